@@ -1,0 +1,32 @@
+"""Pinned numbers: seeded summaries recorded now, before the scenario layer is redesigned; the
+redesign must reproduce them exactly (same seeds, same arithmetic)."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from scenarios.demo import DemoConfig, run_once
+from scenarios.runner import run_scenario, run_seed
+from scenarios.scenario import load
+
+FIXTURE = json.loads((Path(__file__).parent / "fixtures" / "pre_redesign.json").read_text())
+
+
+@pytest.mark.parametrize("case", sorted(FIXTURE["attitude"]))
+def test_section_6_1_summaries_are_unchanged(case, tmp_path):
+    ref = FIXTURE["attitude"][case]
+    summary = run_scenario(load(ref["scenario"], ref["overrides"]), tmp_path, progress=False)
+    assert summary["per_uav"] == ref["per_uav"]
+
+
+def test_the_demo_runs_are_unchanged():
+    ref = FIXTURE["demo"]
+    cfg = DemoConfig(duration=300.0)
+    for r, v in ref["runs"].items():
+        res = run_once(cfg, run_seed(ref["base_seed"], int(r)))
+        np.testing.assert_array_equal(res["est"][-1, [0, 3]], v["est_xy_final"])
+        np.testing.assert_array_equal(res["est"][200, [0, 3]], v["est_xy_200"])
+        np.testing.assert_array_equal(res["mu"][-1], v["mu_final"])
+        np.testing.assert_array_equal(res["uav"][-1], v["uav_xy_final"])
