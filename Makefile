@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 OUT    ?= out/demo
 
-.PHONY: demo test test-all bench lint clean
+.PHONY: demo test test-all bench docs lint clean
 
 $(VENV)/.base: pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -28,6 +28,9 @@ test-all: $(VENV)/.dev
 
 bench: $(VENV)/.base
 	$(PY) benchmarks/run.py
+
+docs: $(VENV)/.base
+	$(PY) -m scenarios.describe docs/scenarios.md
 
 lint: $(VENV)/.dev
 	$(PY) -m ruff check estimation nmpc scenarios tests benchmarks

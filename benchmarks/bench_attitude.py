@@ -11,16 +11,14 @@ import numpy as np
 from estimation import sensors
 from estimation.attitude import SOLVERS, AttitudeCorrector, CorrectionConfig, ErrorModel, pack_params
 
-D2R = np.pi / 180
-
 
 def _params(n, seed=0):
     rng = np.random.default_rng(seed)
     uav = np.tile([5e3, 10e3, 2e3], (n, 1))
     att = np.tile([np.pi / 2, 0.0, 0.0], (n, 1))
     plat = np.tile([5e3, 0.0, 0.0], (n, 1))
-    ep = sensors.SphericalErrors([5, 0.01 * D2R, 0.01 * D2R], [5, 0.01 * D2R, 0.01 * D2R])
-    ea = sensors.AttitudeErrors(np.full(3, 0.05 * D2R), np.full(3, 0.05 * D2R))
+    ep = sensors.SphericalErrors(angle_systematic_deg=[0.01, 0.01], angle_random_std_deg=[0.01, 0.01])
+    ea = sensors.AttitudeErrors(systematic_deg=[0.05] * 3, random_std_deg=[0.05] * 3)
     zc = sensors.observe(plat, uav, att, ep, rng)
     em = ErrorModel.from_errors(np.ones(3), ep, [ep], ea)
     return pack_params(
@@ -53,12 +51,15 @@ def per_call(n=400):
 
 
 def monte_carlo(runs=100, workers=2):
+    from scenarios.executors import ProcessExecutor
     from scenarios.runner import run_scenario
     from scenarios.scenario import load
 
     with tempfile.TemporaryDirectory() as d:
         t0 = time.perf_counter()
-        run_scenario(load("paper-6.1a"), d, runs=runs, workers=workers, progress=False)
+        run_scenario(
+            load("paper-6.1a", [f"monte_carlo.runs={runs}"]), d, ProcessExecutor(workers), progress=False
+        )
         return time.perf_counter() - t0
 
 

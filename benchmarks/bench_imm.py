@@ -10,25 +10,28 @@ import numpy as np
 from filterpy.kalman import IMMEstimator, JulierSigmaPoints, UnscentedKalmanFilter
 
 from estimation.frames import wrap_angle
-from estimation.imm import IMM
-from estimation.measurement import Observation, RangeBearing, range_bearing_noise
+from estimation.measurement import Observation, RangeBearing
 from estimation.truth import coordinated_turn_truth
-from scenarios.demo import DemoConfig, initial_estimate
+from scenarios.scenario import load
 
 
 def _data(cfg, steps, seed=0):
+    """Range/bearing measurements ``Z (steps + 1, 2)`` of the demo scenario's target by its UAV,
+    flying straight, and the UAV's positions ``(steps + 1, 2)``."""
     rng = np.random.default_rng(seed)
-    _, X = coordinated_turn_truth(*cfg.target_start, cfg.T, steps, cfg.turns)
-    uav = np.asarray(cfg.uav_start) + np.arange(steps + 1)[:, None] * cfg.T * np.asarray(cfg.uav_velocity)
+    T, u = cfg.time.dt, cfg.uavs[0]
+    _, X = coordinated_turn_truth(*cfg.target.start, *cfg.target.velocity, T, steps, cfg.target.turns)
+    t = np.arange(steps + 1) * T
+    uav = np.asarray(u.start) + t[:, None] * u.speed * np.array([np.cos(u.heading), np.sin(u.heading)])
     rb = RangeBearing()
     Z = np.stack([rb.h(X[k], uav[k]) for k in range(steps + 1)])
-    return Z + rng.normal(size=Z.shape) * [cfg.sigma_r, cfg.sigma_theta], uav
+    return Z + rng.normal(size=Z.shape) * [u.sensor.sigma_r, u.sensor.sigma_theta], uav
 
 
 def _ours(cfg, Z, uav, R):
     rb = RangeBearing()
-    x0, P0 = initial_estimate(Z[0], uav[0], R, cfg.init_vel_std, cfg.init_acc_std)
-    imm = IMM(cfg.motion_models(), cfg.transition(), cfg.mu0, x0, P0)
+    f = cfg.filter
+    imm = f.build(cfg.time.dt, *f.initial(Z[0], uav[0], R))
     t0 = time.perf_counter()
     for k in range(1, len(Z)):
         imm.predict()
@@ -39,7 +42,8 @@ def _ours(cfg, Z, uav, R):
 
 def _filterpy(cfg, Z, uav, R):
     rb = RangeBearing()
-    x0, P0 = initial_estimate(Z[0], uav[0], R, cfg.init_vel_std, cfg.init_acc_std)
+    fc = cfg.filter
+    x0, P0 = fc.initial(Z[0], uav[0], R)
 
     def residual_z(a, b):
         d = np.subtract(a, b)
@@ -47,11 +51,11 @@ def _filterpy(cfg, Z, uav, R):
         return d
 
     filters = []
-    for m in cfg.motion_models():
+    for m in fc.motion_models(cfg.time.dt):
         f = UnscentedKalmanFilter(
             6,
             2,
-            cfg.T,
+            cfg.time.dt,
             hx=lambda s, sensor: rb.h(s, sensor),
             fx=lambda s, dt, F=m.F: F @ s,
             points=JulierSigmaPoints(6, kappa=0.0),
@@ -59,7 +63,7 @@ def _filterpy(cfg, Z, uav, R):
         )
         f.x, f.P, f.Q, f.R = x0.copy(), P0.copy(), m.Q.copy(), R.copy()
         filters.append(f)
-    imm = IMMEstimator(filters, np.array(cfg.mu0), cfg.transition())
+    imm = IMMEstimator(filters, np.array(fc.mu0), fc.transition())
     t0 = time.perf_counter()
     for k in range(1, len(Z)):
         imm.predict()
@@ -74,8 +78,8 @@ def _filterpy(cfg, Z, uav, R):
 
 
 def main(steps=2000):
-    cfg = DemoConfig()
-    R = range_bearing_noise(cfg.sigma_r, cfg.sigma_theta)
+    cfg = load("demo").config  # the demo scenario file: its target, UAV, sensor and IMM settings
+    R = cfg.uavs[0].sensor.R
     Z, uav = _data(cfg, steps)
     _ours(cfg, Z[:50], uav[:50], R)  # warm-up
     t_ours, x_ours = min((_ours(cfg, Z, uav, R) for _ in range(3)), key=lambda r: r[0])

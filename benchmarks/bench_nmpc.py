@@ -1,9 +1,9 @@
 """The planner's solvers on recorded states of the paper's section 6.2(a) geometry (2 UAVs, N_p = 9).
 
-1. **Record**: a closed loop from t = 0 — the section 6.2 target (from (95, 95) km at (10, 10) m/s),
-   UAV1 at (16.2, 11.7) km and UAV2 at (11.7, 16.2) km heading at the target's start, range/bearing
-   (5 m, 0.2 deg) fused in the IMM-CIF of the demo, the IPOPT planner in the loop — storing every
-   step's UAV states, fused estimate and covariance.
+1. **Record**: the closed loop of the scenario file ``tracking-6.2a`` from t = 0 — the section 6.2
+   target (from (95, 95) km at (10, 10) m/s), UAV1 at (16.2, 11.7) km and UAV2 at (11.7, 16.2) km
+   heading at the target's start, range/bearing (5 m, 0.2 deg) fused in the IMM-CIF, its IPOPT
+   planner in the loop — storing every step's UAV states, fused estimate and covariance.
 2. **Replay** the same recorded states through each solver in turn, each warm-started from its own
    previous solution shifted by one step (what the controller does), on one core, in the same run.
    Reported per solver: median/p95 wall time of the whole ``solve`` call, median/p95 iterations,
@@ -18,21 +18,16 @@ from __future__ import annotations
 import argparse
 import os
 import time
-from dataclasses import replace
 
 import numpy as np
 
-from estimation.imm import IMM
-from estimation.measurement import Observation, RangeBearing, range_bearing_noise
-from estimation.truth import coordinated_turn_truth
-from nmpc import uav
-from nmpc.controller import Controller
 from nmpc.problem import PlannerConfig, Snapshot
 from nmpc.solution import WarmStart
 from nmpc.solvers import IpoptOptions, make_solver
-from scenarios.demo import DemoConfig, initial_estimate
+from scenarios.experiments import tracking
+from scenarios.scenario import load
 
-UAV_STARTS = np.array([[16200.0, 11700.0], [11700.0, 16200.0]])
+SCENARIO = "tracking-6.2a"
 SOLVER_NAMES = ("ipopt", "sqp", "gradient-scaled", "gradient")
 
 
@@ -51,29 +46,21 @@ def restore_affinity(before):
         os.sched_setaffinity(0, before)
 
 
-def record(steps: int, seed: int = 0, config: PlannerConfig | None = None):
-    """Closed loop with the IPOPT planner; returns the list of :class:`Snapshot` it planned from."""
-    demo = DemoConfig()
-    cfg = config or PlannerConfig()
-    rng = np.random.default_rng(seed)
-    _, X = coordinated_turn_truth(*demo.target_start, demo.T, steps, demo.turns)
-    heading = np.arctan2(demo.target_start[1] - UAV_STARTS[:, 1], demo.target_start[0] - UAV_STARTS[:, 0])
-    states = np.column_stack([UAV_STARTS, heading, np.full(2, cfg.uav.v0), np.zeros(2)])
-    R = range_bearing_noise(demo.sigma_r, demo.sigma_theta)
-    sd = np.sqrt(np.diag(R))
-    rb = RangeBearing()
-    z0 = rb.h(X[0], states[0]) + rng.normal(size=2) * sd
-    x0, P0 = initial_estimate(z0, states[0, :2], R, demo.init_vel_std, demo.init_acc_std)
-    imm = IMM(demo.motion_models(), demo.transition(), demo.mu0, x0, P0)
-    controller = Controller(make_solver(cfg, "ipopt"))
+def record(steps: int, seed: int = 0):
+    """The scenario's closed loop over ``steps`` steps; returns its planner settings, the
+    :class:`Snapshot` s the planner was given, and the run's fallback count."""
+    cfg = load(SCENARIO).config
+    cfg = cfg.replace(
+        time=cfg.time.replace(duration=steps * cfg.time.dt), metrics=cfg.metrics.replace(transient_s=0)
+    )
     snaps = []
-    for k in range(1, steps + 1):
-        imm.predict()
-        imm.update([Observation(rb.h(X[k], s) + rng.normal(size=2) * sd, R, s[:2], rb) for s in states])
-        snaps.append(Snapshot(states.copy(), imm.x.copy(), imm.P.copy()))
-        u = controller.step(states, imm.x, imm.P)
-        states = uav.step(states, u, cfg.uav)
-    return snaps, controller
+
+    def keep(k, states, filt):
+        if k < steps:  # the planner is called at steps 0 .. steps - 1
+            snaps.append(Snapshot(states.copy(), filt.x.copy(), filt.P.copy()))
+
+    out = tracking.simulate(cfg, seed, on_step=keep)
+    return cfg.planner, snaps, int(out["fallback"].sum())
 
 
 def replay(solver, snaps):
@@ -141,7 +128,7 @@ def build(cfg: PlannerConfig, solvers, jit: bool, distributed: bool):
         specs.append(("ipopt (jit -O1)", cfg, "ipopt", IpoptOptions(jit=True)))
     specs += [(name, cfg, name, None) for name in solvers if name != "ipopt"]
     if distributed:
-        specs.append(("distributed ipopt", replace(cfg, mode="distributed"), "ipopt", None))
+        specs.append(("distributed ipopt", cfg.replace(mode="distributed"), "ipopt", None))
     built = []
     for label, c, name, opts in specs:
         t0 = time.perf_counter()
@@ -167,16 +154,16 @@ def main(
 
 
 def _main(steps, solvers, seed, jit, distributed, start):
-    cfg = PlannerConfig()
     t0 = time.perf_counter()
-    snaps, ctl = record(start + steps, seed, cfg)
+    cfg, snaps, fallbacks = record(start + steps, seed)
     snaps = snaps[start:]
     T = cfg.uav.T_s
     print(
         f"\nNMPC solvers, paper section 6.2(a): 2 UAVs, N_p = {cfg.horizon}, T_s = {T} s, "
         f"criterion {cfg.criterion}; {len(snaps)} recorded states, "
-        f"t = {(start + 1) * T:g}-{(start + steps) * T:g} s "
-        f"(closed loop recorded in {time.perf_counter() - t0:.1f} s, {ctl.failures} fallbacks); one core"
+        f"t = {start * T:g}-{(start + steps - 1) * T:g} s "
+        f"(closed loop of {SCENARIO} recorded in {time.perf_counter() - t0:.1f} s, "
+        f"{fallbacks} fallbacks); one core"
     )
     built = build(cfg, solvers, jit, distributed)
     results = {}

@@ -44,47 +44,39 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Annotated, Literal
 
 import casadi as ca
 import numpy as np
+from pydantic import Field
 
+from estimation._config import Config, PositiveFloat
 from estimation.frames import rotation, spherical_to_cartesian
 
 SOLVERS = ("gauss-newton", "ipopt", "sqp", "gradient")
 METHODS = ("navigation", "corrected", "static")
 
 
-@dataclass(frozen=True)
-class CorrectionConfig:
-    """How the attitude correction is solved.
+class CorrectionConfig(Config):
+    """How the attitude correction is solved (the number of platforms is the problem's, not a setting)."""
 
-    ``prior_weight`` w >= 0 (0: the paper's unregularised problem); ``iterations``: Gauss-Newton
-    steps; ``gd_*``: the baseline's initial step (rad), reduction factor and stopping step.
-    """
-
-    solver: str = "gauss-newton"
-    prior_weight: float = 1e-6
-    n_platforms: int = 1
-    iterations: int = 6
-    gd_step: float = 1e-3
-    gd_shrink: float = 0.5
-    gd_tol: float = 1e-12
-    gd_max_iter: int = 2000
-    tol: float = 1e-8  # IPOPT / SQP tolerance on the (whitened, O(1)) objective's optimality
-
-    def __post_init__(self):
-        if self.solver not in SOLVERS:
-            raise ValueError(f"solver must be one of {SOLVERS}, got {self.solver!r}")
-        if not (np.isfinite(self.prior_weight) and self.prior_weight >= 0):
-            raise ValueError(f"prior_weight must be finite and >= 0, got {self.prior_weight!r}")
-        if int(self.n_platforms) != self.n_platforms or self.n_platforms < 1:
-            raise ValueError(f"n_platforms must be an integer >= 1, got {self.n_platforms!r}")
-        if int(self.iterations) != self.iterations or not (1 <= self.iterations <= 50):
-            raise ValueError(f"iterations must be an integer in [1, 50], got {self.iterations!r}")
-        if not (0 < self.gd_shrink < 1):
-            raise ValueError(f"gd_shrink must be in (0, 1), got {self.gd_shrink!r}")
-        if not (self.gd_step > 0 and self.gd_tol > 0 and self.gd_max_iter >= 0):
-            raise ValueError("gd_step and gd_tol must be > 0 and gd_max_iter >= 0")
+    solver: Literal[SOLVERS] = "gauss-newton"
+    """``gauss-newton`` (fixed damped steps, the fast path), ``ipopt`` (the reference), ``sqp``
+    (sqpmethod + qrqp) or ``gradient`` (the paper's steepest descent, no prior)."""
+    prior_weight: Annotated[float, Field(ge=0.0, le=1e6)] = 1e-6
+    """Weight w of the navigation-attitude prior (0: the paper's unregularised problem)."""
+    iterations: Annotated[int, Field(ge=1, le=50)] = 6
+    """Gauss-Newton steps."""
+    gd_step: PositiveFloat = 1e-3
+    """Gradient baseline: initial step (rad)."""
+    gd_shrink: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.5
+    """Gradient baseline: step reduction factor when the cost does not fall."""
+    gd_tol: PositiveFloat = 1e-12
+    """Gradient baseline: stop when the step is below this (rad)."""
+    gd_max_iter: Annotated[int, Field(ge=0)] = 2000
+    """Gradient baseline: iteration cap."""
+    tol: PositiveFloat = 1e-8
+    """IPOPT / SQP tolerance on the (whitened, O(1)) objective's optimality."""
 
 
 @dataclass(frozen=True)
@@ -268,9 +260,11 @@ def pack_params(uav_pos, att_nav, z_platform, platform_pos, errors: ErrorModel, 
 class AttitudeCorrector:
     """The attitude-correction NLP for a number of platforms, built once and solved per call."""
 
-    def __init__(self, config: CorrectionConfig = CorrectionConfig()):
-        self.config = config
-        n_p = config.n_platforms
+    def __init__(self, config: CorrectionConfig | None = None, n_platforms: int = 1):
+        if int(n_platforms) != n_platforms or n_platforms < 1:
+            raise ValueError(f"n_platforms must be an integer >= 1, got {n_platforms!r}")
+        self.config = config = CorrectionConfig() if config is None else config
+        self.n_platforms = n_p = int(n_platforms)
         self._problem = _problem(n_p)
         self._mapped = {}
         if config.solver == "gauss-newton":

@@ -59,12 +59,16 @@ path; below ~0.005 the filter cannot hold the gyro bias, above ~0.02 noise passe
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Annotated, Literal
 
 import numpy as np
+from pydantic import Field
 from scipy.spatial.transform import Rotation
 
+from estimation._config import ANGLE, Config, PositiveVec3
 from estimation.frames import rotation, wrap_angle
 
 STANDARD_GRAVITY = 9.80665  # m/s^2 (also the "g" of the accelerometer's ug/sqrt(Hz))
@@ -116,6 +120,31 @@ class ImuSpec:
     def noise_free(cls, rate_hz: float = 20.0) -> ImuSpec:
         """A perfect sensor (no noise, no bias)."""
         return cls(0.0, 0.0, 0.0, 0.0, 0.0, rate_hz)
+
+
+class ImuAttitudeErrors(Config):
+    """Navigation-attitude error of the ``"imu"`` model: the Madgwick filter's error on a simulated
+    MARG sensor (:func:`attitude_error_series`, figures of :class:`ImuSpec` at ``imu_rate_hz``).
+
+    The correction and the covariances assume a zero-mean error of std ``prior_std``
+    (:attr:`systematic` is zero, :attr:`random_std` is ``prior_std``)."""
+
+    model: Literal["imu"]
+    """The time-varying model (the other is ``"constant"``, :class:`estimation.sensors.AttitudeErrors`)."""
+    imu_rate_hz: Annotated[float, Field(ge=1.0, le=2000.0)] = 20.0
+    """MARG sample rate (Hz)."""
+    madgwick_gain: Annotated[float, Field(ge=0.0, le=1.0)] = DEFAULT_GAIN
+    """Madgwick gain beta (1/s)."""
+    prior_std: Annotated[PositiveVec3, ANGLE] = (math.radians(0.1),) * 3
+    """Std of the attitude error (yaw, pitch, roll) assumed by the correction and covariances (rad)."""
+
+    @property
+    def systematic(self) -> np.ndarray:
+        return np.zeros(3)
+
+    @property
+    def random_std(self) -> np.ndarray:
+        return np.asarray(self.prior_std)
 
 
 @dataclass(frozen=True)

@@ -17,11 +17,14 @@ residuals can be wrapped to (-pi, pi].
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from typing import Annotated
 
 import numpy as np
 
 from estimation._backend import ops
+from estimation._config import ANGLE, Config, PositiveFloat
 from estimation.frames import cartesian_to_spherical, spherical_jacobian, spherical_to_cartesian
 from estimation.models import POS_INDEX_6
 
@@ -119,6 +122,20 @@ def range_bearing_noise(sigma_r, sigma_theta):
         if not (np.isfinite(v) and v > 0):
             raise ValueError(f"{name} must be finite and > 0, got {v!r}")
     return np.diag([float(sigma_r) ** 2, float(sigma_theta) ** 2])
+
+
+class RangeBearingNoise(Config):
+    """White noise of a 2-D range/bearing measurement."""
+
+    sigma_r: PositiveFloat = 5.0
+    """Range noise std (m)."""
+    sigma_theta: Annotated[PositiveFloat, ANGLE] = math.radians(0.2)
+    """Bearing noise std (rad)."""
+
+    @property
+    def R(self) -> np.ndarray:
+        """``diag(sigma_r^2, sigma_theta^2)`` (2, 2)."""
+        return range_bearing_noise(self.sigma_r, self.sigma_theta)
 
 
 @dataclass(frozen=True, eq=False)

@@ -18,48 +18,61 @@ leading time axis: points and positions ``(K, 3)``, attitudes ``(K, 3)``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from typing import Annotated, Literal
 
 import numpy as np
 
+from estimation._config import ANGLE, Config, NonNegativeVec3, PositiveFloat, PositiveVec2, Vec2, Vec3
 from estimation.frames import cartesian_to_spherical, rotation
 
 
-def _vec3(name, v, nonneg=True):
-    a = np.broadcast_to(np.asarray(v, dtype=float), (3,)).copy()
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} must be finite, got {v!r}")
-    if nonneg and np.any(a < 0):
-        raise ValueError(f"{name} must be >= 0, got {v!r}")
-    return a
+class SphericalErrors(Config):
+    """Errors of a spherical (range, azimuth, elevation) sensor; :attr:`systematic` and
+    :attr:`random_std` give them per channel ``(r, beta, eps)`` in m, rad, rad (defaults: the
+    paper's section 6.1 target observation)."""
 
+    range_systematic: float = 5.0
+    """Constant offset added to the range (m)."""
+    range_random_std: PositiveFloat = 5.0
+    """Standard deviation of the white range error (m)."""
+    angle_systematic: Annotated[Vec2, ANGLE] = (math.radians(0.02), math.radians(0.02))
+    """Constant offsets added to (azimuth, elevation) (rad)."""
+    angle_random_std: Annotated[PositiveVec2, ANGLE] = (math.radians(0.2), math.radians(0.2))
+    """Standard deviations of the white (azimuth, elevation) errors (rad)."""
 
-@dataclass(frozen=True)
-class SphericalErrors:
-    """Errors of a spherical (range, azimuth, elevation) sensor: m, rad, rad per channel."""
+    @property
+    def systematic(self) -> np.ndarray:
+        """(3,) constant offset added to (r, beta, eps)."""
+        return np.array([self.range_systematic, *self.angle_systematic])
 
-    systematic: np.ndarray  # (3,) constant offset added to (r, beta, eps)
-    random_std: np.ndarray  # (3,) standard deviation of the white error
-
-    def __post_init__(self):
-        object.__setattr__(self, "systematic", _vec3("systematic", self.systematic, nonneg=False))
-        object.__setattr__(self, "random_std", _vec3("random_std", self.random_std))
+    @property
+    def random_std(self) -> np.ndarray:
+        """(3,) standard deviation of the white error of (r, beta, eps)."""
+        return np.array([self.range_random_std, *self.angle_random_std])
 
     @property
     def random_cov(self):
         return np.diag(self.random_std**2)
 
 
-@dataclass(frozen=True)
-class AttitudeErrors:
-    """Navigation-attitude error: constant offset and white error std, (yaw, pitch, roll) in rad."""
+class AttitudeErrors(Config):
+    """Navigation-attitude error of the constant-offset model: offset plus white error,
+    (yaw, pitch, roll) in rad (defaults: the paper's section 6.1(a), 0.05 deg each)."""
 
-    systematic: np.ndarray
-    random_std: np.ndarray
+    model: Literal["constant"] = "constant"
+    """The constant-offset model (the other is ``"imu"``, :class:`estimation.imu.ImuAttitudeErrors`)."""
+    systematic: Annotated[Vec3, ANGLE] = (math.radians(0.05),) * 3
+    """Constant offset of (yaw, pitch, roll) (rad)."""
+    random_std: Annotated[NonNegativeVec3, ANGLE] = (math.radians(0.05),) * 3
+    """Standard deviation of the white error of (yaw, pitch, roll) (rad)."""
 
-    def __post_init__(self):
-        object.__setattr__(self, "systematic", _vec3("systematic", self.systematic, nonneg=False))
-        object.__setattr__(self, "random_std", _vec3("random_std", self.random_std))
+
+def _std3(name, v):
+    a = np.broadcast_to(np.asarray(v, dtype=float), (3,))
+    if not (np.all(np.isfinite(a)) and np.all(a >= 0)):
+        raise ValueError(f"{name} must be finite and >= 0, got {v!r}")
+    return a
 
 
 def true_spherical(points, uav_pos, attitude):
@@ -79,7 +92,7 @@ def observe(points, uav_pos, attitude, errors: SphericalErrors, rng: np.random.G
 def rtk_position(pos, std, rng: np.random.Generator):
     """RTK-measured positions: truth ``(K, 3)`` plus white Gaussian noise of per-axis ``std`` (m)."""
     pos = np.asarray(pos, dtype=float)
-    return pos + rng.standard_normal(pos.shape) * _vec3("rtk std", std)
+    return pos + rng.standard_normal(pos.shape) * _std3("rtk std", std)
 
 
 def navigation_attitude(attitude, errors: AttitudeErrors, rng: np.random.Generator, series=None):
@@ -94,4 +107,8 @@ def navigation_attitude(attitude, errors: AttitudeErrors, rng: np.random.Generat
         if series.shape != attitude.shape:
             raise ValueError(f"attitude error series must have shape {attitude.shape}, got {series.shape}")
         return attitude + series
-    return attitude + errors.systematic + rng.standard_normal(attitude.shape) * errors.random_std
+    return (
+        attitude
+        + np.asarray(errors.systematic)
+        + rng.standard_normal(attitude.shape) * np.asarray(errors.random_std)
+    )

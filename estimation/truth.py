@@ -12,24 +12,29 @@ filters' layout ``[x, vx, ax, y, vy, ay]`` with the centripetal acceleration ``a
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import Annotated
 
 import numpy as np
+from pydantic import model_validator
+
+from estimation._config import ANGLE, Config
 
 
-@dataclass(frozen=True)
-class TurnWindow:
-    """Heading rate ``rate`` (rad/s; > 0 turns left, < 0 right) over ``start <= t < end`` (s)."""
+class TurnWindow(Config):
+    """Heading rate ``rate`` over ``start <= t < end``."""
 
     start: float
+    """Start of the window (s)."""
     end: float
-    rate: float
+    """End of the window (s), after ``start``."""
+    rate: Annotated[float, ANGLE]
+    """Heading rate (rad/s; > 0 turns left, < 0 right)."""
 
-    def __post_init__(self):
-        if not (np.isfinite(self.start) and np.isfinite(self.end) and self.end > self.start):
-            raise ValueError(f"turn window needs start < end, got ({self.start}, {self.end})")
-        if not np.isfinite(self.rate):
-            raise ValueError(f"turn window rate must be finite, got {self.rate}")
+    @model_validator(mode="after")
+    def _ordered(self):
+        if not self.end > self.start:
+            raise ValueError(f"end = {self.end:g} s: must be after start ({self.start:g} s)")
+        return self
 
 
 def _rate_at(windows, t):
@@ -59,7 +64,9 @@ def coordinated_turn_truth(x0, y0, vx0, vy0, T, n_steps, windows=()):
         raise ValueError(f"T must be finite and > 0, got {T!r}")
     if int(n_steps) != n_steps or n_steps < 0:
         raise ValueError(f"n_steps must be a non-negative integer, got {n_steps!r}")
-    windows = tuple(w if isinstance(w, TurnWindow) else TurnWindow(*w) for w in windows)
+    windows = tuple(
+        w if isinstance(w, TurnWindow) else TurnWindow(start=w[0], end=w[1], rate=w[2]) for w in windows
+    )
     v = float(np.hypot(vx0, vy0))
     psi = float(np.arctan2(vy0, vx0))
     x, y = float(x0), float(y0)

@@ -2,7 +2,8 @@
 
 Every call of :meth:`Controller.step` builds a :class:`nmpc.problem.Snapshot` from the UAV states
 and the fused target estimate, warm-starts the solver from the previous plan shifted by one step
-(primal, and the solver's multipliers), and returns the first control of each UAV.
+(primal, and the solver's multipliers; ``warm_start=False`` solves cold every step), and returns the
+first control of each UAV.
 
 **Failures never raise into the simulation.** If the solver raises, returns ``success = False`` or
 non-finite values, the controller applies the previous plan shifted by one step (projected onto the
@@ -41,12 +42,13 @@ class StepRecord:
 class Controller:
     """Receding-horizon stepping around one solver built for all UAVs (joint or distributed)."""
 
-    def __init__(self, solver):
+    def __init__(self, solver, warm_start: bool = True):
         problem = getattr(solver, "problem", None)
         if problem is None or problem.free != tuple(range(problem.config.n_uav)):
             raise ValueError("solver must be built for all UAVs (a joint solver or a DistributedSolver)")
         self.solver = solver
         self.problem = problem
+        self.warm_start = bool(warm_start)
         self.history: list[StepRecord] = []
         self.plan: np.ndarray | None = None  # (n_uav, N, 2), the plan applied at the last step
         self._duals = None
@@ -80,7 +82,8 @@ class Controller:
         mat = target_cov if target_cov is not None else target_information
         X, x, M = self._check_shapes(uav_states, target_mean, mat)
         pb = self.problem
-        guess = None if self.plan is None else shift_plan(self.plan)
+        previous = None if self.plan is None else shift_plan(self.plan)
+        guess = previous if self.warm_start else None
         sol: Solution | None = None
         message = ""
         try:
@@ -96,7 +99,7 @@ class Controller:
         if ok:
             plan, self._duals = sol.plan, sol.duals
         else:
-            plan = guess if guess is not None else np.tile(pb.uav.u_nominal, (pb.config.n_uav, pb.N, 1))
+            plan = previous if previous is not None else np.tile(pb.uav.u_nominal, (pb.config.n_uav, pb.N, 1))
             plan = uav.clip_controls(np.where(np.isfinite(plan), plan, pb.uav.u_nominal), pb.uav)
             self._duals = None
         self.plan = plan

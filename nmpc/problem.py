@@ -42,13 +42,17 @@ Shapes: ``uav_states (n_uav, 5)``, ``plan (n_uav, N_p, 2)`` controls, ``target_m
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import math
+from dataclasses import dataclass
 from functools import cached_property
+from typing import Annotated, Literal
 
 import casadi as ca
 import numpy as np
+from pydantic import Field
 
 from estimation import fim, models
+from estimation._config import ANGLE, Config, NonNegativeFloat, PositiveFloat
 from estimation.measurement import range_bearing_noise
 from nmpc import uav
 from nmpc.uav import NU, NX, UavConfig
@@ -59,78 +63,38 @@ MODES = ("joint", "distributed")
 POSITION_SCALE = 1000.0  # m: constrained solvers measure positions in km from the current state
 
 
-def _check_number(name, value, low=None, high=None, integer=False, low_open=False):
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        v = np.nan
-    ok = np.isfinite(v)
-    if ok and integer:
-        ok = v == int(v)
-    if ok and low is not None:
-        ok = v > low if low_open else v >= low
-    if ok and high is not None:
-        ok = v <= high
-    if not ok:
-        lo = "" if low is None else (f"> {low:g}" if low_open else f">= {low:g}")
-        hi = "" if high is None else f"<= {high:g}"
-        rng = " and ".join(s for s in (lo, hi) if s) or "finite"
-        kind = "an integer" if integer else "a finite number"
-        raise ValueError(f"{name} must be {kind} {rng}, got {value!r}")
-    return int(v) if integer else v
+class PlannerConfig(Config):
+    """The planning problem (SI units; angles in rad)."""
 
-
-@dataclass(frozen=True)
-class PlannerConfig:
-    """Configuration of the planning problem (SI units; angles in rad).
-
-    ``n_uav``: number of UAVs (1-16); ``horizon``: N_p steps of ``uav.T_s``; ``criterion``: one of
-    :data:`CRITERIA`; ``planning_model``: ``"cv6"`` or ``"cv4"``; ``target_q``: white acceleration
-    variance of the planning model (m^2/s^4); ``sigma_r``/``sigma_theta``: range (m) and bearing
-    (rad) noise of each UAV; ``effort_weight``/``rate_weight``: weights on the squared scaled
-    controls and their increments (cost units, default 0); ``standoff``: minimum horizontal range
-    to the predicted target r_min (m, 0 = off); ``separation``: minimum distance between UAVs
-    d_min (m, 0 = off); ``soft_weight``: L1 penalty rho per unit of relative violation; ``mode``:
-    ``"joint"`` or ``"distributed"``; ``uav``: the UAV model.
-    """
-
-    n_uav: int = 2
-    horizon: int = 9
-    criterion: str = "D"
-    planning_model: str = "cv6"
-    target_q: float = 1e-6
-    sigma_r: float = 5.0
-    sigma_theta: float = float(np.deg2rad(0.2))
-    effort_weight: float = 0.0
-    rate_weight: float = 0.0
-    standoff: float = 0.0
-    separation: float = 0.0
-    soft_weight: float = 1e3
-    mode: str = "joint"
-    uav: UavConfig = field(default_factory=UavConfig)
-
-    def __post_init__(self):
-        object.__setattr__(self, "n_uav", _check_number("n_uav", self.n_uav, 1, 16, integer=True))
-        object.__setattr__(self, "horizon", _check_number("horizon", self.horizon, 1, 200, integer=True))
-        if self.criterion not in CRITERIA:
-            raise ValueError(f"criterion must be one of {CRITERIA}, got {self.criterion!r}")
-        if self.planning_model not in PLANNING_MODELS:
-            raise ValueError(f"planning_model must be one of {PLANNING_MODELS}, got {self.planning_model!r}")
-        if self.mode not in MODES:
-            raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
-        for name, low, low_open in (
-            ("target_q", 0.0, False),
-            ("sigma_r", 0.0, True),
-            ("sigma_theta", 0.0, True),
-            ("effort_weight", 0.0, False),
-            ("rate_weight", 0.0, False),
-            ("standoff", 0.0, False),
-            ("separation", 0.0, False),
-            ("soft_weight", 0.0, True),
-        ):
-            object.__setattr__(self, name, _check_number(name, getattr(self, name), low, low_open=low_open))
-        if not isinstance(self.uav, UavConfig):
-            raise ValueError(f"uav must be a UavConfig, got {type(self.uav).__name__}")
+    n_uav: Annotated[int, Field(ge=1, le=16)] = 2
+    """Number of UAVs."""
+    horizon: Annotated[int, Field(ge=1, le=200)] = 9
+    """Prediction horizon N_p (steps of ``uav.T_s``)."""
+    criterion: Literal[CRITERIA] = "D"
+    """Information criterion, minimised: ``D`` (log det P), ``A`` (trace P), ``D-pos``/``A-pos``
+    (the same on the position block)."""
+    planning_model: Literal[PLANNING_MODELS] = "cv6"
+    """Target model of the prediction: the filter's 6-state CV (``cv6``) or the 4-state ``cv4``."""
+    target_q: NonNegativeFloat = 1e-6
+    """White acceleration variance of the planning model (m^2/s^4)."""
+    sigma_r: PositiveFloat = 5.0
+    """Range noise std of each UAV assumed by the Fisher information (m)."""
+    sigma_theta: Annotated[PositiveFloat, ANGLE] = math.radians(0.2)
+    """Bearing noise std of each UAV assumed by the Fisher information (rad)."""
+    effort_weight: NonNegativeFloat = 0.0
+    """Weight on the squared controls in units of their bounds (cost units)."""
+    rate_weight: NonNegativeFloat = 0.0
+    """Weight on the squared control increments in units of their bounds (cost units)."""
+    standoff: NonNegativeFloat = 0.0
+    """Minimum horizontal range r_min to the predicted target (m, 0 = off)."""
+    separation: NonNegativeFloat = 0.0
+    """Minimum distance d_min between UAVs (m, 0 = off)."""
+    soft_weight: PositiveFloat = 1e3
+    """L1 penalty rho per unit of relative violation of the stand-off and separation."""
+    mode: Literal[MODES] = "joint"
+    """``joint`` (one problem over all UAVs) or ``distributed`` (the paper's J_i, one UAV at a time)."""
+    uav: UavConfig = UavConfig()
+    """The UAV model: speed and turn-rate bounds, time constants, sample time."""
 
     @property
     def R(self) -> np.ndarray:

@@ -16,52 +16,45 @@ are vectorised over leading axes (``x (..., 5)``, ``u (..., 2)``); called with C
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import Annotated, Literal
 
 import casadi as ca
 import numpy as np
+from pydantic import model_validator
 
 from estimation._backend import is_symbolic, ops
+from estimation._config import ANGLE, Config, PositiveFloat
 
 NX = 5
 NU = 2
 INTEGRATORS = ("euler", "rk4")
 
 
-def _positive(name, value):
-    v = float(value)
-    if not (np.isfinite(v) and v > 0):
-        raise ValueError(f"{name} must be finite and > 0, got {value!r}")
-    return v
+class UavConfig(Config):
+    """Kinematic limits and discretisation of one UAV (SI units)."""
 
-
-@dataclass(frozen=True)
-class UavConfig:
-    """Kinematic limits and discretisation of one UAV (SI units).
-
-    ``v0``: nominal speed, ``dv_max``: allowed speed-command deviation (0 < dv_max < v0),
-    ``omega_max``: turn-rate command bound, ``tau_v``/``tau_omega``: autopilot time constants,
-    ``T_s``: sample time, ``integrator``: ``"euler"`` or ``"rk4"``, ``altitude``: flight level h.
-    """
-
-    v0: float = 100.0
-    dv_max: float = 10.0
-    omega_max: float = 0.35
-    tau_v: float = 0.5
-    tau_omega: float = 0.5
-    T_s: float = 0.5
-    integrator: str = "euler"
+    v0: PositiveFloat = 100.0
+    """Nominal speed; the speed command is bounded to v0 +- dv_max (m/s)."""
+    dv_max: PositiveFloat = 10.0
+    """Allowed speed-command deviation from v0, below v0 (m/s)."""
+    omega_max: Annotated[PositiveFloat, ANGLE] = 0.35
+    """Turn-rate command bound (rad/s)."""
+    tau_v: PositiveFloat = 0.5
+    """Autopilot speed time constant (s)."""
+    tau_omega: PositiveFloat = 0.5
+    """Autopilot turn-rate time constant (s)."""
+    T_s: PositiveFloat = 0.5
+    """Sample time: a control is held for T_s (s)."""
+    integrator: Literal[INTEGRATORS] = "euler"
+    """Discretisation: ``euler`` (the paper's) or ``rk4``."""
     altitude: float = 2000.0
+    """Flight level h (m); the planner uses only the horizontal position."""
 
-    def __post_init__(self):
-        for name in ("v0", "dv_max", "omega_max", "tau_v", "tau_omega", "T_s"):
-            object.__setattr__(self, name, _positive(name, getattr(self, name)))
+    @model_validator(mode="after")
+    def _speed_band(self):
         if self.dv_max >= self.v0:
-            raise ValueError(f"dv_max must be in (0, v0 = {self.v0:g}) m/s, got {self.dv_max!r}")
-        if self.integrator not in INTEGRATORS:
-            raise ValueError(f"integrator must be one of {INTEGRATORS}, got {self.integrator!r}")
-        if not np.isfinite(float(self.altitude)):
-            raise ValueError(f"altitude must be finite, got {self.altitude!r}")
+            raise ValueError(f"dv_max = {self.dv_max:g} m/s: must be below v0 ({self.v0:g} m/s)")
+        return self
 
     @property
     def u_lower(self) -> np.ndarray:

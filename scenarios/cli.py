@@ -1,17 +1,22 @@
 """The ``cooptrack`` command line.
 
-    cooptrack list                                  shipped scenarios
-    cooptrack run SCENARIO [--runs N] [--seed S] [--workers W] [--out DIR] [--set key=value ...]
-    cooptrack reproduce attitude [--runs N] [--workers W] [--out DIR]
-    cooptrack demo [--runs N] [--seed S] [--out DIR]
+    cooptrack --version
+    cooptrack list                                   the shipped scenarios
+    cooptrack config SCENARIO [--set key=value ...]  the resolved configuration, as TOML
+    cooptrack run SCENARIO [options]                 a scenario's Monte Carlo (resumes)
+    cooptrack reproduce attitude [options]           every section 6.1 scenario and a report
+    cooptrack demo [options]                         the demo scenario
+    cooptrack plot DIR                               redraw the figures of a finished run folder
 
-Errors in the input are reported in one line naming the key and exit with status 2.
+options: --runs N, --seed S, --workers W, --out DIR, --set key=value (repeatable), --quiet.
+Bad input is one line naming the key and exits with status 2; a failed run exits with 1.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+from importlib import metadata
 from pathlib import Path
 
 
@@ -28,62 +33,106 @@ def _int_at_least(name, low):
     return parse
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="cooptrack", description="Cooperative tracking of a maritime target by several UAVs."
-    )
-    sub = p.add_subparsers(dest="command", required=True)
+def _version() -> str:
+    try:
+        return metadata.version("cooptrack")
+    except metadata.PackageNotFoundError:
+        return "unknown"
 
-    sub.add_parser("list", help="list the shipped scenarios")
 
-    r = sub.add_parser("run", help="run a scenario's Monte Carlo (resumes an interrupted run)")
-    r.add_argument("scenario", help="a shipped scenario name (see `cooptrack list`) or a TOML file")
-    r.add_argument("--runs", type=_int_at_least("--runs", 1), help="Monte-Carlo runs (default: the file's)")
-    r.add_argument("--seed", type=_int_at_least("--seed", 0), help="base seed (default: the file's)")
-    r.add_argument("--workers", type=_int_at_least("--workers", 1), default=1, help="processes (default 1)")
-    r.add_argument("--out", type=Path, help="output folder (default out/SCENARIO)")
-    r.add_argument(
+def _set_option(p):
+    p.add_argument(
         "--set",
         dest="overrides",
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="override a scenario value, e.g. --set correction.prior_weight=0 (repeatable)",
+        help="override a scenario value in TOML syntax, e.g. --set planner.horizon=13 (repeatable)",
     )
-    r.add_argument("--quiet", action="store_true", help="no progress bar")
 
-    rep = sub.add_parser("reproduce", help="run a family of the paper's experiments and write a report")
-    rep.add_argument("family", choices=["attitude"], help="attitude: all section 6.1 scenarios")
-    rep.add_argument(
-        "--runs", type=_int_at_least("--runs", 1), help="runs per scenario (default: the paper's)"
-    )
-    rep.add_argument("--workers", type=_int_at_least("--workers", 1), default=1)
-    rep.add_argument("--out", type=Path, default=Path("out/reproduce-attitude"))
 
-    d = sub.add_parser("demo", help="one UAV on a straight path tracks the section 6.2 target (IMM-CIF)")
-    d.add_argument(
-        "--runs", type=_int_at_least("--runs", 1), default=20, help="Monte-Carlo runs (default 20)"
+def _run_options(p, out_help):
+    p.add_argument("--runs", type=_int_at_least("--runs", 1), help="Monte-Carlo runs (default: the file's)")
+    p.add_argument("--seed", type=_int_at_least("--seed", 0), help="base seed (default: the file's)")
+    p.add_argument("--workers", type=_int_at_least("--workers", 1), default=1, help="processes (default 1)")
+    p.add_argument("--out", type=Path, help=out_help)
+    _set_option(p)
+    p.add_argument("--quiet", action="store_true", help="no progress bar or progress messages")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="cooptrack", description="Cooperative tracking of a maritime target by several UAVs."
     )
-    d.add_argument("--seed", type=_int_at_least("--seed", 0), default=0, help="base seed (default 0)")
-    d.add_argument("--out", type=Path, default=Path("out/demo"), help="output folder (default out/demo)")
-    d.add_argument(
-        "--transient",
-        type=float,
-        default=100.0,
-        help="start-up span excluded from the time-averaged RMSE, s (default 100)",
+    p.add_argument("--version", action="version", version=f"cooptrack {_version()}")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    sub.add_parser("list", help="list the shipped scenarios")
+
+    c = sub.add_parser("config", help="print a scenario's resolved configuration (defaults included) as TOML")
+    c.add_argument("scenario", help="a shipped scenario name or a TOML file")
+    _set_option(c)
+
+    r = sub.add_parser("run", help="run a scenario's Monte Carlo (resumes an interrupted run)")
+    r.add_argument("scenario", help="a shipped scenario name (see `cooptrack list`) or a TOML file")
+    _run_options(r, "output folder (default out/NAME)")
+
+    rep = sub.add_parser(
+        "reproduce",
+        help="run a family of the paper's experiments and write a report",
+        description="Run every scenario of a family of the paper's experiments into OUT/NAME and write "
+        "OUT/report.md with their tables in the paper's layout. --runs, --seed and --set apply to each "
+        "scenario; without --runs each uses the paper's run count.",
     )
+    rep.add_argument("family", choices=["attitude"], help="attitude: the section 6.1 scenarios (Tables 2-7)")
+    _run_options(rep, "output folder (default out/reproduce-FAMILY)")
+
+    d = sub.add_parser("demo", help="the demo scenario: one UAV tracks the section 6.2 target (IMM-CIF)")
+    _run_options(d, "output folder (default out/demo)")
+
+    pl = sub.add_parser("plot", help="redraw the figures of a finished run folder from its saved runs")
+    pl.add_argument("folder", type=Path, help="a folder written by run, demo or reproduce")
     return p
 
 
-def _error(msg: str) -> int:
+def _error(msg: str, code: int = 2) -> int:
     print(f"cooptrack: error: {msg}", file=sys.stderr)
-    return 2
+    return code
+
+
+def _overrides(args) -> tuple[list[str], dict[str, str]]:
+    """The ``--set`` overrides plus those of ``--runs`` and ``--seed``, and which flag set what."""
+    out, labels = list(args.overrides), {}
+    for flag, key, value in (
+        ("--runs", "monte_carlo.runs", args.runs),
+        ("--seed", "monte_carlo.seed", args.seed),
+    ):
+        if value is not None:
+            out.append(f"{key}={value}")
+            labels[key] = flag
+    return out, labels
+
+
+def _run(name: str, args, default_out: Path | None = None) -> int:
+    from scenarios.executors import make_executor
+    from scenarios.runner import run_scenario
+    from scenarios.scenario import load
+
+    sc = load(name, *_overrides(args))
+    out = args.out or default_out or Path("out") / sc.name
+    run_scenario(sc, out, make_executor(args.workers), progress=not args.quiet)
+    print((out / "table.md").read_text())
+    figures = sorted((out / "figures").glob("*.png"))
+    print(f"written: {out / 'summary.json'}, {out / 'table.md'}")
+    print("figures: " + ", ".join(str(f) for f in figures))
+    return 0
 
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    from scenarios.config import ScenarioError
+    from scenarios.output import OutputError
     from scenarios.runner import RunFailed
-    from scenarios.schema import ScenarioError
 
     try:
         if args.command == "list":
@@ -92,36 +141,39 @@ def main(argv=None) -> int:
             for name in shipped():
                 print(f"{name:<16} {load(name).description}")
             return 0
-        if args.command == "run":
-            from scenarios.runner import run_scenario, table_markdown
+        if args.command == "config":
+            from scenarios.describe import to_toml
             from scenarios.scenario import load
 
-            overrides = list(args.overrides)
-            if args.seed is not None:
-                overrides.append(f"monte_carlo.seed={args.seed}")
-            sc = load(args.scenario, overrides)
-            out = args.out or Path("out") / sc.name
-            summary = run_scenario(sc, out, runs=args.runs, workers=args.workers, progress=not args.quiet)
-            print(table_markdown(summary))
-            print(f"\nwritten: {out / 'summary.json'}, {out / 'table.md'}, {out / 'figures'}/")
+            sc = load(args.scenario, args.overrides)
+            header = f"{sc.name}: resolved from {sc.source}" + (
+                f" with {' '.join(args.overrides)}" if args.overrides else ""
+            )
+            header += "\nSI units; angles in rad (their degrees in comments). Loads as a scenario file."
+            sys.stdout.write(to_toml(sc.config, header))
             return 0
+        if args.command == "run":
+            return _run(args.scenario, args)
+        if args.command == "demo":
+            return _run("demo", args, Path("out/demo"))
         if args.command == "reproduce":
+            from scenarios.executors import make_executor
             from scenarios.report import reproduce_attitude
 
-            reproduce_attitude(args.out, runs=args.runs, workers=args.workers)
+            out = args.out or Path(f"out/reproduce-{args.family}")
+            overrides, labels = _overrides(args)
+            reproduce_attitude(out, overrides, make_executor(args.workers), not args.quiet, labels)
             return 0
-        if args.command == "demo":
-            from scenarios.demo import DemoConfig, main_demo
+        if args.command == "plot":
+            from scenarios.runner import replot
 
-            cfg = DemoConfig()
-            if not (0.0 <= args.transient < cfg.duration):
-                return _error(f"--transient must be in [0, {cfg.duration:g}) s, got {args.transient}")
-            return main_demo(cfg, runs=args.runs, seed=args.seed, out=args.out, transient_s=args.transient)
+            for path in replot(args.folder):
+                print(path)
+            return 0
     except ScenarioError as e:
         return _error(str(e))
-    except RunFailed as e:
-        print(f"cooptrack: {e}; finished runs are saved", file=sys.stderr)
-        return 1
+    except (RunFailed, OutputError) as e:
+        return _error(f"{e}; finished runs are saved", code=1)
     except KeyboardInterrupt:
         print("\ninterrupted: finished runs are saved; rerun the same command to resume", file=sys.stderr)
         return 130

@@ -10,15 +10,21 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from scenarios.output import save_figure  # noqa: E402
+
 MODE_COLOURS = {"CV": "tab:blue", "CA": "tab:orange", "CT": "tab:green"}
 
 
-def _shade_turns(ax, turns):
+def _shade_turns(ax, turns, t_end):
+    """Shade the turn windows that fall inside [0, t_end] and label them."""
+    ax.set_xlim(0.0, t_end)
     for w in turns:
-        ax.axvspan(w.start, w.end, color="0.9", zorder=0)
+        if w.start >= t_end or w.end <= 0.0:
+            continue
+        ax.axvspan(max(w.start, 0.0), min(w.end, t_end), color="0.9", zorder=0)
         label = "right turn" if w.rate < 0 else "left turn"
         ax.text(
-            (w.start + w.end) / 2,
+            (max(w.start, 0.0) + min(w.end, t_end)) / 2,
             0.97,
             label,
             transform=ax.get_xaxis_transform(),
@@ -29,37 +35,39 @@ def _shade_turns(ax, turns):
         )
 
 
-def tracking_figure(path: Path, run: dict, t, pos_rmse, vel_rmse, turns, runs: int):
-    """Truth vs. estimate of one run (x-y, km) and the Monte-Carlo RMSE over time."""
+def tracking_figure(path: Path, run: dict, t, pos_rmse, vel_rmse, turns, runs: int) -> Path:
+    """Truth vs. estimate of one run (x-y, km) and the Monte-Carlo RMSE over time.
+
+    ``run``: ``truth_xy (K, 2)``, ``est_xy (K, 2)`` and ``uav_xy (K, n_uav, 2)``."""
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.6), constrained_layout=True)
-    X, E = run["truth"], run["est"]
+    X, E = run["truth_xy"], run["est_xy"]
     ax = axes[0]
-    ax.plot(X[:, 0] / 1e3, X[:, 3] / 1e3, "k-", lw=2, label="truth")
+    ax.plot(X[:, 0] / 1e3, X[:, 1] / 1e3, "k-", lw=2, label="truth")
     ax.plot(
         E[:, 0] / 1e3,
-        E[:, 3] / 1e3,
+        E[:, 1] / 1e3,
         "-",
         color="tab:red",
         lw=0.8,
         alpha=0.8,
         label="IMM-CIF estimate",
     )
-    ax.plot(X[0, 0] / 1e3, X[0, 3] / 1e3, "ko", ms=5)
+    ax.plot(X[0, 0] / 1e3, X[0, 1] / 1e3, "ko", ms=5)
     ax.annotate(
         "start",
-        (X[0, 0] / 1e3, X[0, 3] / 1e3),
+        (X[0, 0] / 1e3, X[0, 1] / 1e3),
         textcoords="offset points",
         xytext=(6, -10),
         fontsize=8,
     )
     ax.set(xlabel="east x (km)", ylabel="north y (km)", title="Target: truth vs. estimate (run 0)")
-    u = run["uav"]
-    rng_km = np.hypot(X[:, 0] - u[:, 0], X[:, 3] - u[:, 1]) / 1e3
+    u = run["uav_xy"]
+    rng_km = np.hypot(X[:, None, 0] - u[..., 0], X[:, None, 1] - u[..., 1]) / 1e3
+    starts = ", ".join(f"({a / 1e3:.1f}, {b / 1e3:.1f})" for a, b in u[0])
     ax.text(
         0.98,
         0.03,
-        f"UAV range {rng_km.min():.0f}-{rng_km.max():.0f} km\n"
-        f"(UAV flies east from ({u[0, 0] / 1e3:.1f}, {u[0, 1] / 1e3:.1f}) km)",
+        f"UAV range {rng_km.min():.0f}-{rng_km.max():.0f} km\n(UAVs from {starts} km)",
         transform=ax.transAxes,
         ha="right",
         va="bottom",
@@ -71,7 +79,7 @@ def tracking_figure(path: Path, run: dict, t, pos_rmse, vel_rmse, turns, runs: i
     ax.grid(alpha=0.3)
     ax = axes[1]
     ax.semilogy(t, pos_rmse, color="tab:red")
-    _shade_turns(ax, turns)
+    _shade_turns(ax, turns, t[-1])
     ax.set(
         xlabel="time (s)",
         ylabel="horizontal position RMSE (m)",
@@ -80,17 +88,16 @@ def tracking_figure(path: Path, run: dict, t, pos_rmse, vel_rmse, turns, runs: i
     ax.grid(alpha=0.3, which="both")
     ax = axes[2]
     ax.semilogy(t, vel_rmse, color="tab:purple")
-    _shade_turns(ax, turns)
+    _shade_turns(ax, turns, t[-1])
     ax.set(xlabel="time (s)", ylabel="velocity RMSE (m/s)", title=f"Velocity RMSE over {runs} runs")
     ax.grid(alpha=0.3, which="both")
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    return save_figure(fig, path)
 
 
-def modes_figure(path: Path, t, mu_mean, mu_run, names, turns, runs: int):
+def modes_figure(path: Path, t, mu_mean, mu_run, names, turns, runs: int) -> Path:
     """Mode probabilities over time: Monte-Carlo mean (bold) and run 0 (thin)."""
     fig, ax = plt.subplots(figsize=(10, 4), constrained_layout=True)
-    _shade_turns(ax, turns)
+    _shade_turns(ax, turns, t[-1])
     for j, name in enumerate(names):
         c = MODE_COLOURS.get(name)
         ax.plot(t, mu_run[:, j], color=c, lw=0.5, alpha=0.35)
@@ -104,8 +111,7 @@ def modes_figure(path: Path, t, mu_mean, mu_run, names, turns, runs: int):
     )
     ax.legend(loc="lower right", fontsize=8, ncol=3)
     ax.grid(alpha=0.3)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    return save_figure(fig, path)
 
 
 METHOD_COLOURS = {"navigation": "tab:red", "corrected": "tab:blue", "static": "tab:green"}
@@ -118,7 +124,7 @@ def _smooth_rmse(rmse, window):
     return np.sqrt(ms), k
 
 
-def rmse_methods_figure(path: Path, t, curves: dict, transient_s: float, title: str, runs: int):
+def rmse_methods_figure(path: Path, t, curves: dict, transient_s: float, title: str, runs: int) -> Path:
     """RMSE over time per localisation method: tracked horizontal position and raw 3-D localisation
     (the latter over a sliding window: single samples are dominated by the random error)."""
     fig, axes = plt.subplots(1, 2, figsize=(13, 4.4), constrained_layout=True)
@@ -149,11 +155,10 @@ def rmse_methods_figure(path: Path, t, curves: dict, transient_s: float, title: 
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=8)
     fig.suptitle(f"{title}: RMSE over {runs} runs")
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    return save_figure(fig, path)
 
 
-def attitude_error_figure(path: Path, t, errs, title: str):
+def attitude_error_figure(path: Path, t, errs, title: str) -> Path:
     """Navigation attitude error (yaw, pitch, roll) over time: run 0 and the RMS over runs, in degrees."""
     fig, axes = plt.subplots(3, 1, figsize=(10, 7), sharex=True, constrained_layout=True)
     deg = np.rad2deg(errs)
@@ -167,5 +172,4 @@ def attitude_error_figure(path: Path, t, errs, title: str):
         ax.legend(fontsize=8, loc="upper right")
     axes[-1].set_xlabel("time (s)")
     fig.suptitle(title)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    return save_figure(fig, path)

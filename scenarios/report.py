@@ -8,8 +8,10 @@ import time
 from pathlib import Path
 
 from estimation.attitude import METHODS
+from scenarios.output import atomic_write
 from scenarios.runner import run_scenario
 from scenarios.scenario import load, shipped
+from scenarios.tables import markdown_table
 
 FAMILY = {
     "a": ["paper-6.1a"],
@@ -22,39 +24,37 @@ LABEL = {"navigation": "navigation", "corrected": "attitude correction", "static
 
 def _method_table(summary):
     m = summary["metrics"]
+    header = (
+        "method",
+        "position RMSE, horizontal (m)",
+        "position RMSE at final time (m)",
+        "velocity RMSE (m/s)",
+        "localisation RMSE, 3-D (m)",
+    )
     rows = [
-        "| method | position RMSE, horizontal (m) | position RMSE at final time (m) | velocity RMSE (m/s) "
-        "| localisation RMSE, 3-D (m) |",
-        "|---|---|---|---|---|",
-    ]
-    for k in METHODS:
-        v = m[k]
-        rows.append(
-            f"| {LABEL[k]} | {v['rmse_pos_m']:.1f} | {v['rmse_pos_final_m']:.1f} | {v['rmse_vel_mps']:.3f} "
-            f"| {v['rmse_pos_3d_m']:.1f} |"
+        (
+            LABEL[k],
+            f"{m[k]['rmse_pos_m']:.1f}",
+            f"{m[k]['rmse_pos_final_m']:.1f}",
+            f"{m[k]['rmse_vel_mps']:.3f}",
+            f"{m[k]['rmse_pos_3d_m']:.1f}",
         )
-    return rows
+        for k in METHODS
+    ]
+    return markdown_table(header, rows)
 
 
 def _sweep_table(summaries, label, values):
+    header = (label, *(f"{LABEL[k]} (m)" for k in METHODS), *(f"{LABEL[k]}, 3-D (m)" for k in METHODS))
     rows = [
-        f"| {label} | "
-        + " | ".join(f"{LABEL[k]} (m)" for k in METHODS)
-        + " | "
-        + " | ".join(f"{LABEL[k]}, 3-D (m)" for k in METHODS)
-        + " |",
-        "|---|" + "---|" * (2 * len(METHODS)),
-    ]
-    for value, s in zip(values, summaries, strict=True):
-        m = s["metrics"]
-        rows.append(
-            f"| {value} | "
-            + " | ".join(f"{m[k]['rmse_pos_m']:.1f}" for k in METHODS)
-            + " | "
-            + " | ".join(f"{m[k]['rmse_pos_3d_m']:.1f}" for k in METHODS)
-            + " |"
+        (
+            value,
+            *(f"{s['metrics'][k]['rmse_pos_m']:.1f}" for k in METHODS),
+            *(f"{s['metrics'][k]['rmse_pos_3d_m']:.1f}" for k in METHODS),
         )
-    return rows
+        for value, s in zip(values, summaries, strict=True)
+    ]
+    return markdown_table(header, rows)
 
 
 def _deg(x):
@@ -67,29 +67,29 @@ TABLES = [
     (
         "Table 4 — 6.1(b), attitude error (systematic = random std)",
         FAMILY["b"],
-        ("attitude error", lambda cfg: _deg(cfg["uavs"][0]["attitude"]["systematic"][0])),
+        ("attitude error", lambda cfg: _deg(cfg.uavs[0].attitude.systematic[0])),
     ),
     ("Table 5 — 6.1(c), time-varying attitude error (MARG + Madgwick, 100 s)", FAMILY["c"], None),
     (
         "Table 7 — 6.1(d), target-observation angle systematic error (random 0.2°)",
         FAMILY["d"],
-        ("angle systematic error", lambda cfg: _deg(cfg["uavs"][0]["target_sensor"]["angle_systematic"][0])),
+        ("angle systematic error", lambda cfg: _deg(cfg.uavs[0].target_sensor.angle_systematic[0])),
     ),
 ]
 
 
-def reproduce_attitude(out, runs=None, workers=1) -> Path:
+def reproduce_attitude(out, overrides=(), executor=None, progress=True, labels=None) -> Path:
+    """Run every section 6.1 scenario (with ``overrides``) into ``out/NAME``; write ``out/report.md``."""
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     available = shipped()
     summaries, configs, timing = {}, {}, {}
     for names in FAMILY.values():
         for name in names:
             if name not in available:
                 continue
-            sc = load(name)
+            sc = load(name, overrides, labels)
             t0 = time.perf_counter()
-            summaries[name] = run_scenario(sc, out / name, runs=runs, workers=workers)
+            summaries[name] = run_scenario(sc, out / name, executor, progress=progress)
             configs[name] = sc.config
             timing[name] = time.perf_counter() - t0
     lines = [
@@ -101,6 +101,8 @@ def reproduce_attitude(out, runs=None, workers=1) -> Path:
         "filter is the CV cubature information filter (see docs/attitude.md).",
         "",
     ]
+    if overrides:
+        lines += ["Overrides applied to every scenario: " + ", ".join(f"`{o}`" for o in overrides), ""]
     for title, names, sweep in TABLES:
         names = [n for n in names if n in summaries]
         if not names:
@@ -110,7 +112,7 @@ def reproduce_attitude(out, runs=None, workers=1) -> Path:
         else:
             label, value = sweep
             body = _sweep_table([summaries[n] for n in names], label, [value(configs[n]) for n in names])
-        lines += [f"## {title}", "", *body, ""]
+        lines += [f"## {title}", "", body, ""]
         for n in names:
             sm = summaries[n]
             lines.append(
@@ -119,6 +121,7 @@ def reproduce_attitude(out, runs=None, workers=1) -> Path:
             )
         lines.append("")
     path = out / "report.md"
-    path.write_text("\n".join(lines))
+    text = "\n".join(lines)
+    atomic_write(path, lambda f: f.write(text.encode()))
     print(f"report: {path}")
     return path

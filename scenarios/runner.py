@@ -1,24 +1,38 @@
-"""Monte Carlo: seeded runs, saved as they finish, resumed on rerun, aggregated into RMSE metrics.
+"""Monte Carlo of any experiment: seeded runs, saved as they finish, resumed on rerun, summarised.
 
-Run r of a scenario uses the seed ``SeedSequence([seed, r])``, so results do not depend on the
-number of workers or the order runs finish in. Each finished run is written atomically to
-``OUT/runs/run-NNNNN.npz`` (with the scenario's fingerprint); a rerun skips the runs already there.
-``OUT/summary.json``, ``OUT/table.md`` and ``OUT/figures/*.png`` are written at the end.
+Run r of a scenario uses the seed ``SeedSequence([seed, r])``, so results depend neither on the
+executor nor on the order runs finish in. Each finished run is written atomically to
+``OUT/runs/run-NNNNN.npz`` with a header binding it to the scenario's fingerprint, its run index and
+its seed; a rerun keeps the valid files and recomputes the rest (a truncated, corrupt, mis-shaped or
+misplaced file is recomputed, with a line naming it). At the end ``OUT/summary.json`` (the
+experiment's numbers and their provenance), ``OUT/table.md`` and ``OUT/figures/*.png`` are written.
+The runner knows nothing of what an experiment computes (:mod:`scenarios.experiments`).
 """
 
 from __future__ import annotations
 
 import json
-import os
-from concurrent.futures import ProcessPoolExecutor, as_completed
+import math
+import sys
+import time
+import zipfile
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
-from estimation.attitude import METHODS
-from scenarios.scenario import Scenario
-from scenarios.schema import ScenarioError
+from scenarios import provenance
+from scenarios.config import ScenarioError
+from scenarios.executors import SerialExecutor
+from scenarios.output import atomic_write, make_folder, prepare_output
+from scenarios.scenario import Scenario, from_data
+
+#: Largest total size of the runs' results held for the summary.
+MAX_RESULT_BYTES = 4 * 2**30
+
+
+class RunFailed(RuntimeError):
+    """A run raised or returned malformed results; the message names the run and its seed."""
 
 
 def run_seed(base_seed: int, run: int) -> int:
@@ -26,214 +40,238 @@ def run_seed(base_seed: int, run: int) -> int:
     return int(np.random.SeedSequence([base_seed, run]).generate_state(1)[0])
 
 
-def _run_file(out: Path, r: int) -> Path:
+def _warn(message: str) -> None:
+    print(f"cooptrack: {message}", file=sys.stderr)
+
+
+# ---- files ---------------------------------------------------------------------------------------
+def run_file(out: Path, r: int) -> Path:
     return out / "runs" / f"run-{r:05d}.npz"
 
 
-def _flatten(result: dict) -> dict:
-    flat = {"t": result["t"]}
-    for uav, methods in result.items():
-        if uav == "t":
-            continue
-        for method, arrays in methods.items():
-            for key, a in arrays.items():
-                flat[f"{uav}/{method}/{key}"] = a
-    return flat
+def _save(out: Path, r: int, arrays: dict, meta: dict) -> None:
+    header = np.array(json.dumps(meta))
+    atomic_write(run_file(out, r), lambda f: np.savez(f, __meta__=header, **arrays))
 
 
-class RunFailed(RuntimeError):
-    """A Monte-Carlo run raised; the message names the run and its seed."""
-
-
-def _execute(args):
-    scenario, r = args
-    seed = run_seed(scenario.config["monte_carlo"]["seed"], r)
+def _load(path: Path, meta: dict, shapes: dict) -> tuple[dict | None, str]:
+    """The arrays of a saved run and ``""``, or ``None`` and why the file cannot be used."""
     try:
-        return r, _flatten(scenario.experiment.run_once(scenario.config, seed))
-    except (ArithmeticError, ValueError, np.linalg.LinAlgError) as e:
-        raise RunFailed(f"run {r} (seed {seed}) of {scenario.name} failed: {e}") from e
-
-
-def _save(out: Path, r: int, flat: dict, fingerprint: str):
-    path = _run_file(out, r)
-    tmp = path.with_suffix(".tmp.npz")
-    np.savez(tmp, fingerprint=np.array(fingerprint), **flat)
-    os.replace(tmp, path)
-
-
-def _load(path: Path, fingerprint: str) -> dict | None:
-    try:
-        with np.load(path) as z:
-            stored = str(z["fingerprint"])
-            data = {k: z[k] for k in z.files if k != "fingerprint"}
-    except (OSError, ValueError, KeyError):
-        return None  # unreadable (e.g. cut off): run it again
-    if stored != fingerprint:
+        with np.load(path, allow_pickle=False) as z:
+            stored = json.loads(str(z["__meta__"]))
+            data = {k: z[k] for k in z.files if k != "__meta__"}
+    except (OSError, ValueError, EOFError, KeyError, TypeError, zipfile.BadZipFile, json.JSONDecodeError):
+        return None, "unreadable (empty, truncated or corrupt)"
+    if not isinstance(stored, dict) or stored.get("fingerprint") != meta["fingerprint"]:
         raise ScenarioError(
-            f"{path}: holds a run of a different scenario or seed; use another --out or remove it"
+            f"{path}: holds a run of a different scenario or seed; use another --out or remove the folder"
         )
-    return data
+    if stored.get("run") != meta["run"] or stored.get("seed") != meta["seed"]:
+        return None, f"holds run {stored.get('run')} (seed {stored.get('seed')}), not run {meta['run']}"
+    bad = _shape_problem(data, shapes)
+    return (None, bad) if bad else (data, "")
 
 
-def run_scenario(scenario: Scenario, out, runs=None, workers=1, progress=True, on_run_done=None) -> dict:
-    """Run (or resume) the Monte Carlo of ``scenario`` into ``out``; returns the summary dict.
+def _shape_problem(data: dict, shapes: dict) -> str:
+    missing = sorted(set(shapes) - set(data))
+    if missing:
+        return f"arrays missing ({', '.join(missing[:3])}{', ...' if len(missing) > 3 else ''})"
+    for k, shape in shapes.items():
+        if data[k].shape != tuple(shape):
+            return f"array {k} has shape {data[k].shape}, expected {tuple(shape)}"
+    return ""
 
-    ``on_run_done(r)`` is called after run r has been saved (tests use it to interrupt a run).
-    """
-    out = Path(out)
-    (out / "runs").mkdir(parents=True, exist_ok=True)
-    runs = scenario.config["monte_carlo"]["runs"] if runs is None else int(runs)
-    if runs < 1:
-        raise ScenarioError(f"runs = {runs}: must be an integer >= 1")
-    if workers < 1:
-        raise ScenarioError(f"workers = {workers}: must be an integer >= 1")
-    fp = scenario.fingerprint()
-    done = {}
-    for r in range(runs):
-        path = _run_file(out, r)
-        if path.exists():
-            loaded = _load(path, fp)
-            if loaded is not None:
-                done[r] = loaded
-    todo = [r for r in range(runs) if r not in done]
-    bar = tqdm(total=runs, initial=len(done), desc=scenario.name, unit="run", disable=not progress)
 
-    def finished(r, flat):
-        _save(out, r, flat, fp)
-        done[r] = flat
-        bar.update()
-        if on_run_done:
-            on_run_done(r)
-
+# ---- running -------------------------------------------------------------------------------------
+def _execute(task):
+    """One run in whatever process the executor chose: ``(r, arrays, compute seconds)``."""
+    scenario, r = task
+    seed = run_seed(scenario.config.monte_carlo.seed, r)
+    t0 = time.perf_counter()
     try:
-        if workers == 1 or len(todo) <= 1:
-            for r in todo:
-                finished(*_execute((scenario, r)))
-        else:
-            import multiprocessing as mp
-
-            with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
-                for fut in as_completed([pool.submit(_execute, (scenario, r)) for r in todo]):
-                    finished(*fut.result())
-    finally:
-        bar.close()
-    summary = summarise(scenario, [done[r] for r in range(runs)])
-    write_outputs(out, scenario, summary, [done[r] for r in range(runs)])
-    return summary
+        arrays = scenario.experiment.run_once(scenario.config, seed)
+    except Exception as e:
+        msg = f"{type(e).__name__}: {e}".splitlines()[0]
+        raise RunFailed(f"run {r} (seed {seed}) of {scenario.name} failed: {msg}") from e
+    return r, arrays, time.perf_counter() - t0
 
 
-def _rmse(sq, t, transient):
-    keep = t >= transient
-    curve = np.sqrt(np.mean(sq, axis=0))
-    return curve, float(np.sqrt(np.mean(sq[:, keep]))), float(curve[-1])
+def _check_size(scenario: Scenario, runs: int, shapes: dict) -> None:
+    per_run = 8 * sum(math.prod(s) for s in shapes.values())
+    if runs * per_run > MAX_RESULT_BYTES:
+        raise ScenarioError(
+            f"monte_carlo.runs = {runs}: {runs} runs of {per_run / 1e6:.3g} MB of results need "
+            f"{runs * per_run / 1e9:.3g} GB, more than the {MAX_RESULT_BYTES / 2**30:g} GiB a summary may "
+            "hold; use fewer runs or a shorter time.duration"
+        )
 
 
-def summarise(scenario: Scenario, results: list[dict]) -> dict:
-    """RMSE numbers per UAV and method (SPEC section 6) from per-run squared errors."""
-    cfg = scenario.config
-    t = results[0]["t"]
-    transient = cfg["metrics"]["transient_s"]
-    per_uav = {}
-    for u in cfg["uavs"]:
-        name = u["name"]
-        per_uav[name] = {}
-        for m in METHODS:
-            sq = {
-                key: np.stack([res[f"{name}/{m}/{key}"] for res in results])
-                for key in ("track_pos2", "track_vel2", "loc_pos2", "loc_pos3d2")
-            }
-            _, pos, pos_final = _rmse(sq["track_pos2"], t, transient)
-            _, vel, vel_final = _rmse(sq["track_vel2"], t, transient)
-            _, loc, _ = _rmse(sq["loc_pos2"], t, transient)
-            _, loc3, _ = _rmse(sq["loc_pos3d2"], t, transient)
-            per_uav[name][m] = {
-                "rmse_pos_m": pos,
-                "rmse_pos_3d_m": loc3,
-                "rmse_vel_mps": vel,
-                "rmse_pos_final_m": pos_final,
-                "rmse_vel_final_mps": vel_final,
-                "rmse_loc_pos_m": loc,
-            }
-    first = cfg["uavs"][0]["name"]
+def _meta(scenario: Scenario, r: int) -> dict:
     return {
-        "scenario": scenario.name,
-        "description": scenario.description,
-        "runs": len(results),
-        "seed": cfg["monte_carlo"]["seed"],
-        "transient_s": transient,
-        "duration_s": float(t[-1]),
-        "metrics": per_uav[first],
-        "per_uav": per_uav,
-        "definitions": {
-            "rmse_pos_m": "tracked target, horizontal position, over runs and steps with t >= transient_s",
-            "rmse_pos_3d_m": "raw localisation, 3-D position, over runs and steps with t >= transient_s",
-            "rmse_vel_mps": "tracked target, horizontal velocity, t >= transient_s",
-            "rmse_pos_final_m": "tracked target, horizontal position, at the final time",
-            "rmse_vel_final_mps": "tracked target, horizontal velocity, at the final time",
-            "rmse_loc_pos_m": "raw localisation, horizontal position, t >= transient_s",
-        },
+        "fingerprint": scenario.fingerprint(),
+        "run": r,
+        "seed": run_seed(scenario.config.monte_carlo.seed, r),
     }
 
 
-def table_markdown(summary: dict) -> str:
+def load_runs(scenario: Scenario, out: Path, runs: int, shapes: dict, warn=_warn) -> dict[int, dict]:
+    """The valid saved runs among ``0..runs-1`` (unusable files are named through ``warn``)."""
+    done = {}
+    for r in range(runs):
+        path = run_file(out, r)
+        if not path.exists():
+            continue
+        data, why = _load(path, _meta(scenario, r), shapes)
+        if data is None:
+            warn(f"{path}: {why}; computing it again")
+        else:
+            done[r] = data
+    return done
+
+
+def run_scenario(scenario: Scenario, out, executor=None, progress=True, on_run_done=None) -> dict:
+    """Run (or resume) the Monte Carlo of ``scenario`` into ``out``; returns the summary dict.
+
+    ``executor``: where runs execute (:mod:`scenarios.executors`; default serial). ``on_run_done(r)``
+    is called after run r has been saved (tests use it to interrupt a run).
+    """
+    t_start = time.perf_counter()
+    executor = executor or SerialExecutor()
+    cfg = scenario.config
+    runs = cfg.monte_carlo.runs
+    shapes = scenario.experiment.outputs(cfg)
+    _check_size(scenario, runs, shapes)
+    out = prepare_output(out)
+    done = load_runs(scenario, out, runs, shapes)
+    compute = {}
+    if done and progress:
+        print(f"resuming: {len(done)} of {runs} runs found in {out / 'runs'}", file=sys.stderr)
+    todo = [r for r in range(runs) if r not in done]
+    bar = tqdm(total=runs, initial=len(done), desc=scenario.name, unit="run", disable=not progress)
+    try:
+        for r, arrays, seconds in executor.map(_execute, [(scenario, r) for r in todo]):
+            arrays = {k: np.asarray(v, dtype=float) for k, v in arrays.items()}
+            bad = _shape_problem(arrays, shapes)
+            if bad:
+                raise RunFailed(f"run {r} of {scenario.name} returned wrong results: {bad}")
+            _save(out, r, arrays, {**_meta(scenario, r), "compute_s": seconds})
+            done[r], compute[r] = arrays, seconds
+            bar.update()
+            if on_run_done:
+                on_run_done(r)
+    finally:
+        bar.close()
+    results = [done[r] for r in range(runs)]
+    summary = scenario.experiment.summarise(cfg, results)
+    record = provenance_record(scenario, resumed=runs - len(todo), wall=time.perf_counter() - t_start)
+    record["compute_time_s"] = float(sum(compute.values()))
+    summary = {**_header(scenario), **summary, "provenance": record}
+    write_outputs(out, scenario, summary, results)
+    return summary
+
+
+def _header(scenario: Scenario) -> dict:
+    cfg = scenario.config
+    return {
+        "scenario": scenario.name,
+        "experiment": cfg.experiment,
+        "description": scenario.description,
+        "runs": cfg.monte_carlo.runs,
+        "seed": cfg.monte_carlo.seed,
+    }
+
+
+def provenance_record(scenario: Scenario, resumed: int, wall: float) -> dict:
+    """What produced a summary: the resolved config, the overrides, versions, revision, date, time."""
+    return {
+        "source": scenario.source,
+        "overrides": list(scenario.overrides),
+        "config": scenario.resolved(),
+        "fingerprint": scenario.fingerprint(),
+        "runs": scenario.config.monte_carlo.runs,
+        "seed": scenario.config.monte_carlo.seed,
+        "runs_resumed": resumed,
+        "versions": provenance.versions(),
+        "git": provenance.git_revision(),
+        "date": provenance.now(),
+        "wall_time_s": wall,
+    }
+
+
+# ---- outputs -------------------------------------------------------------------------------------
+def json_ready(obj, path="", bad=None):
+    """A copy with every non-finite float replaced by ``None``; their key paths are appended to ``bad``."""
+    if isinstance(obj, dict):
+        return {k: json_ready(v, f"{path}.{k}" if path else str(k), bad) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [json_ready(v, f"{path}[{i}]", bad) for i, v in enumerate(obj)]
+    if isinstance(obj, float | np.floating) and not math.isfinite(obj):
+        if bad is not None:
+            bad.append(f"{path} = {obj}")
+        return None
+    if isinstance(obj, np.generic):
+        return obj.item()
+    return obj
+
+
+def table_markdown(summary: dict, experiment) -> str:
+    """``table.md``: what was run (the provenance header) and the experiment's table."""
+    p = summary["provenance"]
+    v, git = p["versions"], p["git"]
+    rev = f" (git {git['commit'][:10]}{', modified' if git['dirty'] else ''})" if git.get("commit") else ""
+    cfg = p["config"]
+    overrides = ", ".join(f"`{o}`" for o in p["overrides"]) or "none"
     lines = [
         f"# {summary['scenario']}: {summary['runs']} runs, seed {summary['seed']}",
         "",
         summary.get("description", ""),
         "",
-        f"RMSE over runs and the steps with t >= {summary['transient_s']:g} s (the start-up transient "
-        f"excluded), and at the final time t = {summary['duration_s']:g} s. Tracked = after the tracking "
-        "filter; localisation = the raw localised positions.",
+        f"- experiment `{summary['experiment']}` from `{p['source']}`; overrides: {overrides}",
+        f"- {cfg['time']['duration']:g} s at dt = {cfg['time']['dt']:g} s per run; "
+        f"{p['runs'] - p['runs_resumed']} runs computed, {p['runs_resumed']} resumed",
+        f"- cooptrack {v['cooptrack']}{rev}, casadi {v['casadi']}, numpy {v['numpy']}, scipy {v['scipy']}; "
+        f"{p['date']}, wall time {p['wall_time_s']:.1f} s",
         "",
+        experiment.table(summary),
     ]
-    for uav, methods in summary["per_uav"].items():
-        lines += [
-            f"## {uav}",
-            "",
-            "| method | tracked pos. horizontal (m) | tracked pos. final (m) | tracked vel. (m/s) "
-            "| localisation horizontal (m) | localisation 3-D (m) |",
-            "|---|---|---|---|---|---|",
-        ]
-        for m, v in methods.items():
-            lines.append(
-                f"| {m} | {v['rmse_pos_m']:.1f} | {v['rmse_pos_final_m']:.1f} | {v['rmse_vel_mps']:.3f} "
-                f"| {v['rmse_loc_pos_m']:.1f} | {v['rmse_pos_3d_m']:.1f} |"
-            )
-        lines.append("")
     return "\n".join(lines)
 
 
-def write_outputs(out: Path, scenario: Scenario, summary: dict, results: list[dict]):
-    from scenarios import plots
+def write_outputs(out: Path, scenario: Scenario, summary: dict, results: list[dict]) -> None:
+    bad: list[str] = []
+    clean = json_ready(summary, bad=bad)
+    for b in bad:
+        _warn(f"summary: {b} is not finite; written as null")
+    text = json.dumps(clean, indent=2, allow_nan=False) + "\n"
+    atomic_write(out / "summary.json", lambda f: f.write(text.encode()))
+    table = table_markdown(summary, scenario.experiment)
+    atomic_write(out / "table.md", lambda f: f.write(table.encode()))
+    draw_figures(out, scenario, summary, results)
 
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    (out / "table.md").write_text(table_markdown(summary))
-    figs = out / "figures"
-    figs.mkdir(exist_ok=True)
-    t = results[0]["t"]
-    for u in scenario.config["uavs"]:
-        name = u["name"]
-        curves = {
-            m: {
-                key: np.sqrt(np.mean(np.stack([res[f"{name}/{m}/{key}"] for res in results]), axis=0))
-                for key in ("track_pos2", "loc_pos3d2")
-            }
-            for m in METHODS
-        }
-        key = f"{name}/attitude/nav_err"
-        if key in results[0]:
-            errs = np.stack([res[key] for res in results])
-            plots.attitude_error_figure(
-                figs / f"attitude-error-{name}.png",
-                t,
-                errs,
-                f"{scenario.name}, {name}: navigation attitude error",
-            )
-        plots.rmse_methods_figure(
-            figs / f"rmse-{name}.png",
-            t,
-            curves,
-            summary["transient_s"],
-            f"{scenario.name}, {name}",
-            len(results),
+
+def draw_figures(out: Path, scenario: Scenario, summary: dict, results: list[dict]) -> list[Path]:
+    folder = make_folder(Path(out) / "figures")
+    return scenario.experiment.figures(scenario.config, summary, results, folder)
+
+
+def replot(out) -> list[Path]:
+    """Redraw the figures of a finished run folder from its saved runs and ``summary.json``."""
+    out = Path(out)
+    path = out / "summary.json"
+    try:
+        summary = json.loads(path.read_text())
+        p = summary["provenance"]
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise ScenarioError(f"{path}: not a finished run folder's summary ({type(e).__name__})") from None
+    scenario = from_data(p["config"], p["source"], ())
+    if scenario.fingerprint() != p["fingerprint"]:
+        raise ScenarioError(f"{path}: its configuration no longer validates to the same scenario")
+    runs = scenario.config.monte_carlo.runs
+    done = load_runs(scenario, out, runs, scenario.experiment.outputs(scenario.config))
+    missing = [r for r in range(runs) if r not in done]
+    if missing:
+        raise ScenarioError(
+            f"{out}: {len(missing)} of {runs} run files missing or unusable "
+            f"(first: {run_file(out, missing[0])}); rerun the scenario into {out} first"
         )
+    return draw_figures(out, scenario, summary, [done[r] for r in range(runs)])

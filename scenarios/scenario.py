@@ -8,29 +8,39 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-from scenarios import attitude_experiment
-from scenarios.schema import ScenarioError, apply_override, parse_toml, validate
+from scenarios.config import ScenarioConfig, ScenarioError, apply_override, read_toml, validate
+from scenarios.experiments import EXPERIMENTS
 
 FILES = Path(__file__).resolve().parent / "files"
-EXPERIMENTS = {"attitude": attitude_experiment}
 
 
 @dataclass(frozen=True)
 class Scenario:
-    """A validated experiment: ``config`` is plain data (SI units, radians)."""
+    """A validated experiment: its typed ``config``, where it came from and the overrides applied."""
 
-    name: str
-    description: str
+    config: ScenarioConfig
     source: str
-    config: dict
+    overrides: tuple[str, ...] = ()
+
+    @property
+    def name(self) -> str:
+        return self.config.name
+
+    @property
+    def description(self) -> str:
+        return self.config.description
 
     @property
     def experiment(self):
-        return EXPERIMENTS[self.config["experiment"]]
+        return EXPERIMENTS[self.config.experiment]
+
+    def resolved(self) -> dict:
+        """The whole configuration, defaults included, as JSON-ready data (SI units)."""
+        return self.config.model_dump(mode="json")
 
     def fingerprint(self) -> str:
-        """Hash of everything that determines a run's result (not the run count)."""
-        cfg = copy.deepcopy(self.config)
+        """Hash of everything that determines a run's result (not the run count or the description)."""
+        cfg = self.resolved()
         cfg["monte_carlo"].pop("runs", None)
         cfg.pop("description", None)
         return hashlib.sha256(json.dumps(cfg, sort_keys=True).encode()).hexdigest()[:16]
@@ -41,20 +51,32 @@ def shipped() -> dict[str, Path]:
     return {p.stem: p for p in sorted(FILES.glob("*.toml"))}
 
 
-def load(name_or_path: str, overrides=()) -> Scenario:
-    """Load a shipped scenario by name or a file by path, apply ``key=value`` overrides, validate."""
+def from_data(data: dict, source: str, overrides=(), labels=None) -> Scenario:
+    """Validate a parsed document (after applying ``key=value`` overrides to a copy of it)."""
+    data = copy.deepcopy(data)
+    for o in overrides:
+        apply_override(data, o)
+    kind = data.get("experiment")
+    if kind not in EXPERIMENTS:
+        allowed = ", ".join(map(repr, EXPERIMENTS))
+        raise ScenarioError(
+            "experiment: missing required key" + f" (one of {allowed})"
+            if kind is None
+            else f"experiment = {kind!r}: must be one of {allowed}"
+        )
+    config = validate(EXPERIMENTS[kind].Config, data, labels)
+    return Scenario(config, source, tuple(overrides))
+
+
+def load(name_or_path: str, overrides=(), labels=None) -> Scenario:
+    """Load a shipped scenario by name or a file by path, apply ``key=value`` overrides, validate.
+
+    ``labels``: where override values came from, for the messages (``{"monte_carlo.runs": "--runs"}``).
+    """
     files = shipped()
     path = files.get(name_or_path) or Path(name_or_path)
     if not path.is_file():
         known = ", ".join(files)
         raise ScenarioError(f"scenario {name_or_path!r}: no such shipped scenario or file (shipped: {known})")
-    data = parse_toml(path.read_text(), str(path))
-    for o in overrides:
-        apply_override(data, o)
-    kind = data.get("experiment", "attitude")
-    if kind not in EXPERIMENTS:
-        raise ScenarioError(f"experiment = {kind!r}: must be one of {', '.join(map(repr, EXPERIMENTS))}")
-    module = EXPERIMENTS[kind]
-    cfg = validate(data, module.SCHEMA)
-    module.check(cfg)
-    return Scenario(cfg["name"], cfg["description"], str(path), cfg)
+    source = f"shipped scenario {name_or_path}" if name_or_path in files else str(path)
+    return from_data(read_toml(path), source, overrides, labels)

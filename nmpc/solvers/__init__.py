@@ -6,10 +6,18 @@
 * ``sqp`` (:mod:`nmpc.solvers.sqp`): sqpmethod + qrqp with a Gauss-Newton-type Hessian.
 
 :func:`make_solver` builds one for a configuration (joint, or distributed per SPEC section 4).
+:data:`PlannerSettings` is a whole planner — the problem (:class:`nmpc.problem.PlannerConfig`), the
+solver by name, its options and the warm-start switch — as one typed object, a discriminated union
+on ``solver`` so that the options are those of the chosen solver (a scenario's ``[planner]`` table).
 """
 
 from __future__ import annotations
 
+from typing import Annotated, Literal
+
+from pydantic import Field, Tag, create_model
+
+from estimation._config import model_tag
 from nmpc.distributed import DistributedSolver
 from nmpc.problem import PlannerConfig, Problem
 from nmpc.solvers.gradient import GradientOptions, GradientSolver
@@ -23,21 +31,54 @@ SOLVERS = {
     "gradient-scaled": (ScaledGradientSolver, ScaledGradientOptions),
     "sqp": (SqpSolver, SqpOptions),
 }
+DEFAULT_SOLVER = "ipopt"
 
 
-def make_solver(config: PlannerConfig, name: str = "ipopt", options=None):
+class _PlannerTable(PlannerConfig):
+    warm_start: bool = True
+    """Start each solve from the previous plan shifted by one step (and the solver's multipliers);
+    false solves every step cold from straight flight."""
+
+
+def _settings_class(name, opt_cls):
+    cls_name = opt_cls.__name__.replace("Options", "Planner")
+    cls = create_model(
+        cls_name,
+        __base__=_PlannerTable,
+        __module__=__name__,
+        __doc__=f"A planner solved by ``{name}``.",
+        solver=(Literal[name], Field(name, description="The solver, by name: " + ", ".join(SOLVERS) + ".")),
+        options=(opt_cls, Field(opt_cls(), description=f"Options of ``{name}``: {opt_cls.__doc__}")),
+    )
+    globals()[cls_name] = cls  # importable by name, so that settings pickle (process pools)
+    return Annotated[cls, Tag(name)]
+
+
+PlannerSettings = Annotated[
+    _settings_class("ipopt", IpoptOptions)
+    | _settings_class("gradient", GradientOptions)
+    | _settings_class("gradient-scaled", ScaledGradientOptions)
+    | _settings_class("sqp", SqpOptions),
+    model_tag(default=DEFAULT_SOLVER, key="solver"),
+]
+
+
+def make_solver(config: PlannerConfig, name: str | None = None, options=None):
     """Build the solver ``name`` once for ``config`` (``config.mode`` picks joint or distributed).
 
-    ``options``: the solver's options dataclass (e.g. :class:`IpoptOptions`) or a dict of its fields.
+    ``config``: a :class:`PlannerConfig`, or planner settings (:data:`PlannerSettings`), whose
+    ``solver`` and ``options`` are then the defaults of ``name`` and ``options``. ``options``: the
+    solver's options object (e.g. :class:`IpoptOptions`) or a dict of its fields.
     """
+    if name is None:
+        name = getattr(config, "solver", DEFAULT_SOLVER)
+        if options is None:
+            options = getattr(config, "options", None)
     if name not in SOLVERS:
         raise ValueError(f"solver must be one of {tuple(SOLVERS)}, got {name!r}")
     cls, opt_cls = SOLVERS[name]
     if isinstance(options, dict):
-        try:
-            options = opt_cls(**options)
-        except TypeError as e:
-            raise ValueError(f"bad options for solver {name!r}: {e}") from None
+        options = opt_cls(**options)
     elif options is not None and not isinstance(options, opt_cls):
         raise ValueError(f"options for {name!r} must be a {opt_cls.__name__} or a dict")
     if config.mode == "distributed":
@@ -52,6 +93,7 @@ __all__ = [
     "GradientSolver",
     "IpoptOptions",
     "IpoptSolver",
+    "PlannerSettings",
     "ScaledGradientOptions",
     "ScaledGradientSolver",
     "SqpOptions",

@@ -22,38 +22,35 @@ dynamically consistent plan no worse than the start, so reaching the cap is a no
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from typing import Annotated
 
 import numpy as np
+from pydantic import Field
 
+from estimation._config import Config, PositiveFloat
 from nmpc.costate import costate_gradient_function
 from nmpc.problem import Problem
 from nmpc.solution import Solution, WarmStart
 from nmpc.solvers._common import bound_violation, finish, start_plan
 
 
-@dataclass(frozen=True)
-class GradientOptions:
-    """Algorithm 1's constants (paper defaults); ``max_iter`` counts gradient steps tried;
-    ``warm``: start from the warm start instead of U0 (the paper restarts from U0)."""
+class GradientOptions(Config):
+    """Algorithm 1's constants (the paper's defaults)."""
 
-    step0: float = 0.05
-    alpha: float = 0.9
-    eps: float = 1e-3
-    mu_v: float = 1e5
-    mu_omega: float = 1e5
-    max_iter: int = 2000
+    step0: PositiveFloat = 0.05
+    """Initial step Delta0 (applied to the physical controls)."""
+    alpha: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.9
+    """Step reduction factor when a trial does not lower the cost."""
+    eps: PositiveFloat = 1e-3
+    """Stop when the step is below eps."""
+    mu_v: PositiveFloat = 1e5
+    """Penalty weight on speed-bound violations."""
+    mu_omega: PositiveFloat = 1e5
+    """Penalty weight on turn-rate-bound violations."""
+    max_iter: Annotated[int, Field(ge=0)] = 2000
+    """Cap on the gradient steps tried (the paper states none)."""
     warm: bool = False
-
-    def __post_init__(self):
-        for name in ("step0", "eps", "mu_v", "mu_omega"):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be finite and > 0, got {v!r}")
-        if not (0 < self.alpha < 1):
-            raise ValueError(f"alpha must be in (0, 1), got {self.alpha!r}")
-        if int(self.max_iter) != self.max_iter or self.max_iter < 0:
-            raise ValueError(f"max_iter must be an integer >= 0, got {self.max_iter!r}")
+    """Start from the warm start instead of U0 = [v0, 0] (the paper restarts from U0)."""
 
 
 class GradientSolver:

@@ -16,42 +16,37 @@ The same single-shooting cost and costate gradient as ``gradient`` (:mod:`nmpc.c
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from typing import Annotated
 
 import numpy as np
+from pydantic import Field
 
+from estimation._config import Config, PositiveFloat
 from nmpc.costate import costate_gradient_function
 from nmpc.problem import Problem
 from nmpc.solution import Solution, WarmStart
 from nmpc.solvers._common import finish, start_plan
 
 
-@dataclass(frozen=True)
-class ScaledGradientOptions:
-    """``max_iter`` gradient iterations; ``tol`` on the projected-gradient step (scaled units);
-    ``armijo`` the sufficient-decrease constant; ``backtrack`` the step reduction factor;
-    ``max_backtracks`` per iteration; ``step_min``/``step_max`` clip the BB step; ``warm``."""
+class ScaledGradientOptions(Config):
+    """Stopping rule, line search and start of the projected spectral gradient."""
 
-    max_iter: int = 100
-    tol: float = 1e-6
-    armijo: float = 1e-4
-    backtrack: float = 0.5
-    max_backtracks: int = 30
-    step_min: float = 1e-6
-    step_max: float = 1e3
+    max_iter: Annotated[int, Field(ge=0)] = 100
+    """Gradient iterations."""
+    tol: PositiveFloat = 1e-6
+    """Stop when the projected-gradient step is below tol (scaled units)."""
+    armijo: PositiveFloat = 1e-4
+    """Sufficient-decrease constant."""
+    backtrack: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.5
+    """Step reduction factor of the backtracking."""
+    max_backtracks: Annotated[int, Field(ge=0)] = 30
+    """Backtracking steps per iteration."""
+    step_min: PositiveFloat = 1e-6
+    """Lower clip of the Barzilai-Borwein step."""
+    step_max: PositiveFloat = 1e3
+    """Upper clip of the Barzilai-Borwein step."""
     warm: bool = True
-
-    def __post_init__(self):
-        for name in ("tol", "armijo", "step_min", "step_max"):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be finite and > 0, got {v!r}")
-        if not (0 < self.backtrack < 1):
-            raise ValueError(f"backtrack must be in (0, 1), got {self.backtrack!r}")
-        for name in ("max_iter", "max_backtracks"):
-            v = getattr(self, name)
-            if int(v) != v or v < 0:
-                raise ValueError(f"{name} must be an integer >= 0, got {v!r}")
+    """Start from the warm start (else from straight flight)."""
 
 
 class ScaledGradientSolver:

@@ -23,11 +23,13 @@ default barrier start) and a warm one (``warm_start_init_point``, ``mu_init = 1e
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from typing import Annotated, Literal
 
 import casadi as ca
 import numpy as np
+from pydantic import Field
 
+from estimation._config import Config, PositiveFloat
 from nmpc.jit import compile_nlp, compiled_nlpsol
 from nmpc.problem import Problem
 from nmpc.shooting import MultipleShooting
@@ -37,37 +39,33 @@ from nmpc.solvers._common import evaluation_failure, finish, start_plan
 HESSIANS = ("exact", "limited-memory")
 
 
-@dataclass(frozen=True)
-class IpoptOptions:
-    """``max_iter``; ``tol``/``acceptable_tol``: IPOPT's tolerances on the scaled problem;
-    ``mu_init_warm``/``warm_bound_push``: barrier parameter and bound pushes of warm starts;
-    ``hessian``: ``"exact"`` or ``"limited-memory"``; ``scale_cost``: normalise the objective per
-    solve; ``print_level``: IPOPT's verbosity; ``shift_duals``: shift the multipliers with the plan;
-    ``jit``: compile the NLP functions (cached in ``jit_dir``, default ``./jit_cache``) with
-    ``jit_flags``."""
+class IpoptOptions(Config):
+    """IPOPT's settings on the scaled multiple-shooting NLP."""
 
-    max_iter: int = 100
-    tol: float = 1e-6
-    acceptable_tol: float = 1e-4
-    mu_init_warm: float = 1e-8
-    warm_bound_push: float = 1e-9
-    hessian: str = "exact"
+    max_iter: Annotated[int, Field(ge=0)] = 100
+    """IPOPT iterations."""
+    tol: PositiveFloat = 1e-6
+    """IPOPT's tolerance on the scaled problem."""
+    acceptable_tol: PositiveFloat = 1e-4
+    """IPOPT's acceptable tolerance."""
+    mu_init_warm: PositiveFloat = 1e-8
+    """Barrier parameter of warm starts."""
+    warm_bound_push: PositiveFloat = 1e-9
+    """Bound pushes of warm starts."""
+    hessian: Literal[HESSIANS] = "exact"
+    """``exact`` or ``limited-memory``."""
     scale_cost: bool = True
-    print_level: int = 0
+    """Normalise the objective per solve."""
+    print_level: Annotated[int, Field(ge=0, le=12)] = 0
+    """IPOPT's verbosity."""
     shift_duals: bool = False
+    """Shift the multipliers with the plan (the textbook warm start; unshifted ones converge faster here)."""
     jit: bool = False
+    """Compile the NLP functions to C once (needs a C compiler)."""
     jit_dir: str = "jit_cache"
+    """Folder of the compiled functions."""
     jit_flags: str = "-O1"
-
-    def __post_init__(self):
-        if int(self.max_iter) != self.max_iter or self.max_iter < 0:
-            raise ValueError(f"max_iter must be an integer >= 0, got {self.max_iter!r}")
-        for name in ("tol", "acceptable_tol", "mu_init_warm", "warm_bound_push"):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be finite and > 0, got {v!r}")
-        if self.hessian not in HESSIANS:
-            raise ValueError(f"hessian must be one of {HESSIANS}, got {self.hessian!r}")
+    """Compiler flags of the JIT."""
 
 
 _SUCCESS = {"Solve_Succeeded": "converged", "Solved_To_Acceptable_Level": "converged"}

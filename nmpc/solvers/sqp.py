@@ -31,11 +31,13 @@ The matrix is positive semidefinite by construction, so every QP is convex.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from typing import Annotated, Literal
 
 import casadi as ca
 import numpy as np
+from pydantic import Field
 
+from estimation._config import Config, NonNegativeFloat, PositiveFloat
 from nmpc.problem import Problem
 from nmpc.shooting import MultipleShooting
 from nmpc.solution import Solution, WarmStart
@@ -44,33 +46,24 @@ from nmpc.solvers._common import evaluation_failure, finish, start_plan
 HESSIANS = ("gauss-newton", "limited-memory", "exact")
 
 
-@dataclass(frozen=True)
-class SqpOptions:
-    """``max_iter`` SQP iterations; ``tol_pr``/``tol_du`` sqpmethod's stopping tolerances (scaled
-    problem); ``acceptable_du``: a stop on a vanishing step counts as converged if the dual
-    infeasibility is below it (and the iterate feasible); ``hessian``: ``"gauss-newton"`` (default,
-    above), ``"limited-memory"`` (BFGS) or ``"exact"`` (indefinite; for comparison only);
-    ``regularization``: delta; ``warm``: start from the warm start's primal and dual values."""
+class SqpOptions(Config):
+    """sqpmethod's settings on the scaled multiple-shooting NLP."""
 
-    max_iter: int = 50
-    tol_pr: float = 1e-8
-    tol_du: float = 1e-6
-    acceptable_du: float = 1e-4
-    hessian: str = "gauss-newton"
-    regularization: float = 1e-6
+    max_iter: Annotated[int, Field(ge=0)] = 50
+    """SQP iterations."""
+    tol_pr: PositiveFloat = 1e-8
+    """Primal stopping tolerance (scaled problem)."""
+    tol_du: PositiveFloat = 1e-6
+    """Dual stopping tolerance (scaled problem)."""
+    acceptable_du: PositiveFloat = 1e-4
+    """A stop on a vanishing step counts as converged if the dual infeasibility is below this (and
+    the iterate is feasible)."""
+    hessian: Literal[HESSIANS] = "gauss-newton"
+    """``gauss-newton`` (above), ``limited-memory`` (BFGS) or ``exact`` (indefinite; comparison only)."""
+    regularization: NonNegativeFloat = 1e-6
+    """delta, the regularisation of directions the cost does not see."""
     warm: bool = True
-
-    def __post_init__(self):
-        if int(self.max_iter) != self.max_iter or self.max_iter < 0:
-            raise ValueError(f"max_iter must be an integer >= 0, got {self.max_iter!r}")
-        for name in ("tol_pr", "tol_du", "acceptable_du"):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be finite and > 0, got {v!r}")
-        if not (np.isfinite(self.regularization) and self.regularization >= 0):
-            raise ValueError(f"regularization must be finite and >= 0, got {self.regularization!r}")
-        if self.hessian not in HESSIANS:
-            raise ValueError(f"hessian must be one of {HESSIANS}, got {self.hessian!r}")
+    """Start from the warm start's primal and dual values."""
 
 
 def positive_diagonal(H):

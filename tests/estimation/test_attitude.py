@@ -19,9 +19,9 @@ TRUE_ATT = np.array([np.pi / 2, 0.0, 0.0])  # level, heading north
 UAV = np.array([5e3, 10e3, 2e3])
 PLATFORMS = np.array([[5e3, 0.0, 0.0], [-3e3, 6e3, 0.0], [9e3, 2e3, 50.0]])
 TARGET = np.array([5e3, 199e3, 0.0])
-ERR_T = sensors.SphericalErrors([5, 0.02 * D2R, 0.02 * D2R], [5, 0.2 * D2R, 0.2 * D2R])
-ERR_P = sensors.SphericalErrors([5, 0.01 * D2R, 0.01 * D2R], [5, 0.01 * D2R, 0.01 * D2R])
-ERR_A = sensors.AttitudeErrors(np.full(3, 0.05 * D2R), np.full(3, 0.05 * D2R))
+ERR_T = sensors.SphericalErrors(angle_systematic_deg=[0.02, 0.02], angle_random_std_deg=[0.2, 0.2])
+ERR_P = sensors.SphericalErrors(angle_systematic_deg=[0.01, 0.01], angle_random_std_deg=[0.01, 0.01])
+ERR_A = sensors.AttitudeErrors(systematic_deg=[0.05] * 3, random_std_deg=[0.05] * 3)
 
 
 def _params(att_nav, platforms, weight, uav=UAV, z=None):
@@ -50,8 +50,8 @@ def _attitude_from_matrix(M):
 def test_observable_case_recovers_the_true_attitude_from_a_large_error(solver, n_p):
     platforms = PLATFORMS[:n_p]
     att_nav = TRUE_ATT + np.array([12.0, -8.0, 15.0]) * D2R
-    cfg = CorrectionConfig(solver=solver, prior_weight=0.0, n_platforms=n_p, iterations=10)
-    r = AttitudeCorrector(cfg).correct(_params(att_nav, platforms, 0.0))
+    cfg = CorrectionConfig(solver=solver, prior_weight=0.0, iterations=10)
+    r = AttitudeCorrector(cfg, n_platforms=n_p).correct(_params(att_nav, platforms, 0.0))
     np.testing.assert_allclose(r.attitude, TRUE_ATT, atol=1e-9)
     # the independent closed form: Wahba's problem solved by SVD on the same vectors
     body = spherical_to_cartesian(sensors.true_spherical(platforms, UAV, np.tile(TRUE_ATT, (n_p, 1))))
@@ -65,8 +65,8 @@ def test_with_noise_the_correction_agrees_with_wahba_to_the_noise_level():
     n_p = 3
     z = sensors.observe(PLATFORMS, np.tile(UAV, (n_p, 1)), np.tile(TRUE_ATT, (n_p, 1)), ERR_P, rng)
     att_nav = TRUE_ATT + np.array([1.0, -1.0, 2.0]) * D2R
-    cfg = CorrectionConfig(prior_weight=0.0, n_platforms=n_p, iterations=8)
-    th = AttitudeCorrector(cfg).correct(_params(att_nav, PLATFORMS, 0.0, z=z)).attitude
+    cfg = CorrectionConfig(prior_weight=0.0, iterations=8)
+    th = AttitudeCorrector(cfg, n_platforms=n_p).correct(_params(att_nav, PLATFORMS, 0.0, z=z)).attitude
     M = _wahba(spherical_to_cartesian(z), PLATFORMS - UAV)
     # the two weight the residuals differently, so they agree to the noise level, not exactly
     assert np.abs(_attitude_from_matrix(M) - th).max() < 0.05 * D2R
@@ -132,9 +132,10 @@ def test_first_order_covariance_matches_monte_carlo(method):
     (random errors only, so the truth is zero-mean)."""
     rng = np.random.default_rng(11)
     n = 3000
-    no_bias_t = sensors.SphericalErrors(np.zeros(3), ERR_T.random_std)
-    no_bias_p = sensors.SphericalErrors(np.zeros(3), ERR_P.random_std)
-    no_bias_a = sensors.AttitudeErrors(np.zeros(3), ERR_A.random_std)
+    unbiased = dict(range_systematic=0.0, angle_systematic=(0.0, 0.0))
+    no_bias_t = ERR_T.replace(**unbiased)
+    no_bias_p = ERR_P.replace(**unbiased)
+    no_bias_a = ERR_A.replace(systematic=(0.0, 0.0, 0.0))
     uav, att = np.tile(UAV, (n, 1)), np.tile(TRUE_ATT, (n, 1))
     zt = sensors.observe(np.tile(TARGET, (n, 1)), uav, att, no_bias_t, rng)
     zc = sensors.observe(np.tile(PLATFORMS[0], (n, 1)), uav, att, no_bias_p, rng)
@@ -163,7 +164,6 @@ def test_first_order_covariance_matches_monte_carlo(method):
     [
         (dict(solver="newton"), "solver"),
         (dict(prior_weight=-1.0), "prior_weight"),
-        (dict(n_platforms=0), "n_platforms"),
         (dict(iterations=0), "iterations"),
         (dict(gd_shrink=1.5), "gd_shrink"),
     ],
@@ -171,6 +171,11 @@ def test_first_order_covariance_matches_monte_carlo(method):
 def test_bad_correction_config_names_the_field(kwargs, field):
     with pytest.raises(ValueError, match=field):
         CorrectionConfig(**kwargs)
+
+
+def test_the_platform_count_must_be_a_positive_integer():
+    with pytest.raises(ValueError, match="n_platforms"):
+        AttitudeCorrector(n_platforms=0)
 
 
 def test_all_solvers_are_listed():

@@ -31,7 +31,9 @@ def test_imm_matches_filterpy_imm_estimator_on_linear_models():
         kfs.append(kf)
     ref = IMMEstimator(kfs, MU0.copy(), PI.copy())
     imm = IMM(ms, PI, MU0, x0, P0)
-    _, X = coordinated_turn_truth(1000, 500, 10, -5, T, 100, [TurnWindow(20, 40, np.deg2rad(3.0))])
+    _, X = coordinated_turn_truth(
+        1000, 500, 10, -5, T, 100, [TurnWindow(start=20, end=40, rate=np.deg2rad(3.0))]
+    )
     for k in range(1, 101):
         z = X[k, [0, 3]] + rng.normal(size=2) * np.sqrt(np.diag(Rz))
         ref.predict()
@@ -53,22 +55,6 @@ def test_imm_matches_filterpy_imm_estimator_on_linear_models():
     # mixing probabilities: filterpy's omega[i, j] = mu_{i|j}
     c = imm.mu @ imm.transition
     np.testing.assert_allclose((imm.transition * imm.mu[:, None]) / c, ref.omega, rtol=1e-10)
-
-
-def test_ct_mode_probability_rises_during_the_turns_of_the_paper_truth():
-    from scenarios.demo import DemoConfig, run_once
-
-    cfg = DemoConfig()
-    mu_ct_turn, mu_ct_straight = [], []
-    for seed in range(3):
-        r = run_once(cfg, seed)
-        t = r["t"]
-        turn = ((t > 400) & (t < 650)) | ((t > 900) & (t < 1150))
-        straight = ((t > 150) & (t < 350)) | ((t > 700) & (t < 850)) | (t > 1250)
-        mu_ct_turn.append(r["mu"][turn, 2].mean())
-        mu_ct_straight.append(r["mu"][straight, 2].mean())
-        assert r["mu"][turn, 2].mean() > r["mu"][straight, 2].mean() + 0.01
-    assert np.mean(mu_ct_turn) > np.mean(mu_ct_straight) + 0.015
 
 
 def test_imm_keeps_probabilities_normalised_and_covariances_spd():

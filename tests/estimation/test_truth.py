@@ -27,11 +27,11 @@ def test_turn_keeps_speed_and_follows_the_circle():
 
 def test_windows_split_inside_a_step():
     w = 0.01
-    _, X = coordinated_turn_truth(0, 0, 10, 0, 1.0, 10, [TurnWindow(2.5, 7.25, -w)])
+    _, X = coordinated_turn_truth(0, 0, 10, 0, 1.0, 10, [TurnWindow(start=2.5, end=7.25, rate=-w)])
     heading = np.arctan2(X[-1, 4], X[-1, 1])
     assert heading == pytest.approx(-w * 4.75, abs=1e-12)
 
 
 def test_bad_window_is_rejected():
-    with pytest.raises(ValueError, match="start < end"):
+    with pytest.raises(ValueError, match=r"end = 2 s: must be after start \(5 s\)"):
         coordinated_turn_truth(0, 0, 1, 0, 1.0, 5, [(5.0, 2.0, 0.1)])

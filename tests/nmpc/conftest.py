@@ -19,7 +19,10 @@ def fused_track(n_uav=2, steps=120, seed=0):
     """IMM-CIF fused over ``n_uav`` UAVs flying straight at the target's start; returns the UAV
     states, the fused estimate and covariance after ``steps`` steps, and the target truth."""
     rng = np.random.default_rng(seed)
-    turns = (TurnWindow(350.0, 650.0, -np.deg2rad(0.2)), TurnWindow(850.0, 1150.0, np.deg2rad(0.2)))
+    turns = (
+        TurnWindow(start=350.0, end=650.0, rate=-np.deg2rad(0.2)),
+        TurnWindow(start=850.0, end=1150.0, rate=np.deg2rad(0.2)),
+    )
     t, X = coordinated_turn_truth(*TARGET, T, steps, turns)
     starts = UAV_STARTS[:n_uav]
     heading = np.arctan2(TARGET[1] - starts[:, 1], TARGET[0] - starts[:, 0])

@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+from pydantic import ValidationError
 
 from estimation import fim, models
 from nmpc import uav
@@ -81,22 +82,27 @@ def test_snapshot_from_information_inverts_y(snapshot2):
 
 
 @pytest.mark.parametrize(
-    "kwargs, message",
+    "kwargs, error",
     [
-        ({"n_uav": 0}, r"n_uav must be an integer >= 1 and <= 16"),
-        ({"horizon": 2.5}, r"horizon must be an integer >= 1 and <= 200"),
-        ({"criterion": "E"}, "criterion must be one of"),
-        ({"planning_model": "ca"}, "planning_model must be one of"),
-        ({"mode": "central"}, "mode must be one of"),
-        ({"standoff": -5.0}, "standoff must be a finite number >= 0"),
-        ({"sigma_theta": 0.0}, "sigma_theta must be a finite number > 0"),
-        ({"soft_weight": float("inf")}, "soft_weight must be a finite number > 0"),
-        ({"effort_weight": -1.0}, "effort_weight must be a finite number >= 0"),
+        ({"n_uav": 0}, ("greater_than_equal", {"ge": 1})),
+        ({"n_uav": 17}, ("less_than_equal", {"le": 16})),
+        ({"horizon": 2.5}, ("int_type", None)),
+        ({"criterion": "E"}, ("literal_error", None)),
+        ({"planning_model": "ca"}, ("literal_error", None)),
+        ({"mode": "central"}, ("literal_error", None)),
+        ({"standoff": -5.0}, ("greater_than_equal", {"ge": 0})),
+        ({"sigma_theta": 0.0}, ("greater_than", {"gt": 0})),
+        ({"soft_weight": float("inf")}, ("finite_number", None)),
+        ({"effort_weight": -1.0}, ("greater_than_equal", {"ge": 0})),
     ],
 )
-def test_bad_planner_config_names_the_field_and_its_range(kwargs, message):
-    with pytest.raises(ValueError, match=message):
+def test_bad_planner_config_names_the_field_and_its_range(kwargs, error):
+    with pytest.raises(ValidationError) as e:
         PlannerConfig(**kwargs)
+    (err,) = e.value.errors()
+    assert err["loc"] == tuple(kwargs) and err["type"] == error[0]
+    if error[1] is not None:
+        assert err["ctx"] == error[1]
 
 
 def test_bad_snapshot_names_the_field(snapshot2, problem2):

@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+from pydantic import TypeAdapter, ValidationError
 
 from nmpc import uav
 from nmpc.problem import PlannerConfig, Problem, Snapshot
@@ -10,7 +11,9 @@ from nmpc.solvers import (
     GradientSolver,
     IpoptOptions,
     IpoptSolver,
+    PlannerSettings,
     ScaledGradientSolver,
+    SqpOptions,
     SqpSolver,
     make_solver,
 )
@@ -134,14 +137,26 @@ def test_make_solver_builds_every_solver_in_both_modes(name, mode, snapshot2):
 def test_bad_solver_name_and_options_are_rejected():
     with pytest.raises(ValueError, match="solver must be one of"):
         make_solver(PlannerConfig(), "newton")
-    with pytest.raises(ValueError, match="bad options for solver 'ipopt'"):
+    with pytest.raises(ValidationError, match="tolerance"):
         make_solver(PlannerConfig(), "ipopt", {"tolerance": 1})
-    with pytest.raises(ValueError, match="tol must be finite and > 0"):
+    with pytest.raises(ValidationError, match="tol"):
         IpoptOptions(tol=0.0)
-    with pytest.raises(ValueError, match=r"alpha must be in \(0, 1\)"):
+    with pytest.raises(ValidationError, match="alpha"):
         GradientOptions(alpha=1.5)
-    with pytest.raises(ValueError, match="hessian must be one of"):
+    with pytest.raises(ValidationError, match="hessian"):
         IpoptOptions(hessian="bfgs")
+
+
+def test_planner_settings_validate_the_options_of_the_chosen_solver():
+    ta = TypeAdapter(PlannerSettings)
+    s = ta.validate_python({"solver": "sqp", "horizon": 5, "options": {"hessian": "exact"}})
+    assert s.solver == "sqp" and s.options == SqpOptions(hessian="exact") and s.horizon == 5
+    assert ta.validate_python({}).options == IpoptOptions()  # ipopt by default
+    with pytest.raises(ValidationError) as e:
+        ta.validate_python({"solver": "gradient", "options": {"hessian": "exact"}})
+    assert e.value.errors()[0]["loc"] == ("gradient", "options", "hessian")
+    solver = make_solver(ta.validate_python({"solver": "gradient-scaled", "horizon": 4}))
+    assert solver.name == "gradient-scaled" and solver.problem.N == 4
 
 
 def test_warm_start_of_the_wrong_shape_is_rejected(solvers, snapshot2):

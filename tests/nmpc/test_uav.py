@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+from pydantic import ValidationError
 
 from nmpc import uav
 from nmpc.uav import UavConfig
@@ -85,16 +86,28 @@ def test_input_bounds_come_from_v0_dv_max_and_omega_max():
 
 
 @pytest.mark.parametrize(
-    "kwargs, message",
+    "kwargs, loc, kind",
     [
-        ({"v0": -1.0}, "v0 must be finite and > 0"),
-        ({"dv_max": 0.0}, "dv_max must be finite and > 0"),
-        ({"dv_max": 150.0}, r"dv_max must be in \(0, v0 = 100\)"),
-        ({"omega_max": float("nan")}, "omega_max must be finite and > 0"),
-        ({"T_s": 0.0}, "T_s must be finite and > 0"),
-        ({"integrator": "rk45"}, "integrator must be one of"),
+        ({"v0": -1.0}, ("v0",), "greater_than"),
+        ({"dv_max": 0.0}, ("dv_max",), "greater_than"),
+        ({"omega_max": float("nan")}, ("omega_max",), "finite_number"),
+        ({"T_s": 0.0}, ("T_s",), "greater_than"),
+        ({"integrator": "rk45"}, ("integrator",), "literal_error"),
     ],
 )
-def test_bad_uav_config_names_the_field_and_its_range(kwargs, message):
-    with pytest.raises(ValueError, match=message):
+def test_bad_uav_config_names_the_field_and_its_range(kwargs, loc, kind):
+    with pytest.raises(ValidationError) as e:
         UavConfig(**kwargs)
+    (err,) = e.value.errors()
+    assert err["loc"] == loc and err["type"] == kind
+
+
+def test_the_speed_band_must_lie_below_the_nominal_speed():
+    with pytest.raises(ValidationError, match=r"dv_max = 150 m/s: must be below v0 \(100 m/s\)"):
+        UavConfig(dv_max=150.0)
+
+
+def test_the_turn_rate_bound_may_be_given_in_degrees():
+    assert UavConfig(omega_max_deg=20.0).omega_max == pytest.approx(np.deg2rad(20.0))
+    with pytest.raises(ValidationError, match="both given"):
+        UavConfig(omega_max=0.3, omega_max_deg=20.0)

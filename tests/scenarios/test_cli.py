@@ -1,18 +1,18 @@
-import numpy as np
+import json
+import os
+
 import pytest
 
-from scenarios.cli import main
-from scenarios.demo import DemoConfig
-from scenarios.metrics import rmse_curves, summarise
-from scenarios.runner import run_seed
+from scenarios.cli import build_parser, main
 
 
 def test_demo_writes_tables_and_figures(tmp_path, capsys):
-    assert main(["demo", "--runs", "1", "--out", str(tmp_path)]) == 0
-    out = capsys.readouterr().out
-    assert "position RMSE (horizontal)" in out and "right turn" in out
+    out = tmp_path / "demo"
+    assert main(["demo", "--runs", "1", "--out", str(out), "--quiet", "--set", "time.duration=400"]) == 0
+    text = capsys.readouterr().out
+    assert "position RMSE (horizontal)" in text and "right turn" in text and str(out / "figures") in text
     for name in ("tracking.png", "modes.png"):
-        f = tmp_path / "figures" / name
+        f = out / "figures" / name
         assert f.exists() and f.stat().st_size > 10_000
 
 
@@ -22,10 +22,21 @@ def test_demo_writes_tables_and_figures(tmp_path, capsys):
         (["demo", "--runs", "0"], "--runs must be an integer >= 1"),
         (["demo", "--runs", "many"], "--runs must be an integer >= 1"),
         (["demo", "--seed", "-3"], "--seed must be an integer >= 0"),
-        (["demo", "--transient", "2000"], "--transient must be in"),
+        (["demo", "--workers", "0"], "--workers must be an integer >= 1"),
+        (
+            ["run", "paper-6.1a", "--runs", "100000000"],
+            "monte_carlo.runs = 100000000 (from --runs): must be <= 100000",
+        ),
+        (["run", "no-such-scenario"], "no such shipped scenario or file"),
+        (
+            ["demo", "--set", "metrics.transient_s=2000"],
+            "metrics.transient_s = 2000 s: must be < time.duration",
+        ),
+        (["run", "paper-6.1a", "--set", "time"], "--set 'time': expected key=value"),
+        (["plot", "/nonexistent/folder"], "summary.json: not a finished run folder"),
     ],
 )
-def test_bad_arguments_exit_non_zero_with_a_one_line_error(argv, message, capsys):
+def test_bad_arguments_exit_with_2_and_one_line(argv, message, capsys):
     try:
         code = main(argv)
     except SystemExit as e:  # argparse exits with status 2
@@ -35,31 +46,72 @@ def test_bad_arguments_exit_non_zero_with_a_one_line_error(argv, message, capsys
     assert message in err and "Traceback" not in err
 
 
-def test_run_seeds_depend_only_on_base_seed_and_index():
-    assert run_seed(0, 3) == run_seed(0, 3)
-    assert len({run_seed(0, r) for r in range(100)}) == 100
-    assert run_seed(1, 0) != run_seed(0, 0)
+def test_version(capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["--version"])
+    assert e.value.code == 0 and capsys.readouterr().out.startswith("cooptrack ")
 
 
-def test_rmse_definitions():
-    t = np.arange(5.0)
-    truth = np.zeros((2, 5, 6))
-    est = np.zeros((2, 5, 6))
-    est[0, :, 0] = 3.0  # run 0: x error 3, y error 4 -> 5 m
-    est[0, :, 3] = 4.0
-    est[1, :, 1] = 2.0  # run 1: vx error 2
-    pos, vel = rmse_curves(est, truth)
-    np.testing.assert_allclose(pos, np.sqrt(25 / 2))
-    np.testing.assert_allclose(vel, np.sqrt(4 / 2))
-    s = summarise(t, est, truth, transient_s=2.0)
-    assert s.rmse_pos_m == pytest.approx(np.sqrt(12.5)) and s.transient_s == 2.0
-    with pytest.raises(ValueError, match="transient_s"):
-        summarise(t, est, truth, transient_s=10.0)
+@pytest.mark.parametrize("command", [["run", "paper-6.1a"], ["reproduce", "attitude"], ["demo"]])
+def test_run_reproduce_and_demo_take_the_same_options(command):
+    args = build_parser().parse_args(
+        [*command, "--set", "a.b=1", "--seed", "3", "--workers", "2", "--quiet", "--runs", "4", "--out", "x"]
+    )
+    assert (args.overrides, args.seed, args.workers, args.quiet, args.runs) == (["a.b=1"], 3, 2, True, 4)
 
 
-def test_demo_config_matches_the_paper_scenario():
-    cfg = DemoConfig()
-    assert cfg.n_steps == 3000 and cfg.T == 0.5
-    np.testing.assert_allclose(cfg.transition().sum(axis=1), 1.0)
-    assert np.allclose(np.diag(cfg.transition()), 0.95)
-    assert [(w.start, w.end) for w in cfg.turns] == [(350.0, 650.0), (850.0, 1150.0)]
+def test_reproduce_help_describes_its_options(capsys):
+    with pytest.raises(SystemExit):
+        main(["reproduce", "--help"])
+    text = capsys.readouterr().out
+    for option in ("--runs", "--seed", "--workers", "--set", "--quiet", "--out", "report.md"):
+        assert option in text
+
+
+def test_config_prints_the_resolved_defaults(capsys):
+    assert main(["config", "paper-6.1a", "--set", "correction.iterations=9"]) == 0
+    text = capsys.readouterr().out
+    assert "iterations = 9" in text and "[filter]" in text and 'model = "cv"' in text
+    assert "gd_max_iter = 2000" in text  # a default the file does not spell out
+
+
+def test_reproduce_attitude_writes_a_report_with_every_table(tmp_path, capsys):
+    out = tmp_path / "rep"
+    argv = ["reproduce", "attitude", "--runs", "1", "--quiet", "--out", str(out)]
+    argv += ["--set", "time.duration=20", "--set", "metrics.transient_s=5"]
+    assert main(argv) == 0
+    report = (out / "report.md").read_text()
+    for table in ("Table 2", "Table 4", "Table 5", "Table 7"):
+        assert table in report
+    assert "Overrides applied to every scenario: `time.duration=20`" in report
+    assert json.loads((out / "paper-6.1d-4" / "summary.json").read_text())["runs"] == 1
+
+
+def test_plot_redraws_the_figures_from_saved_runs(tmp_path, capsys):
+    out = tmp_path / "o"
+    assert (
+        main(
+            [
+                "run",
+                "paper-6.1a",
+                "--runs",
+                "2",
+                "--quiet",
+                "--out",
+                str(out),
+                "--set",
+                "time.duration=30",
+                "--set",
+                "metrics.transient_s=10",
+            ]
+        )
+        == 0
+    )
+    figure = out / "figures" / "rmse-UAV.png"
+    figure.unlink()
+    capsys.readouterr()
+    assert main(["plot", str(out)]) == 0
+    assert str(figure) in capsys.readouterr().out and figure.stat().st_size > 10_000
+    os.remove(out / "runs" / "run-00001.npz")
+    assert main(["plot", str(out)]) == 2
+    assert "1 of 2 run files missing or unusable" in capsys.readouterr().err

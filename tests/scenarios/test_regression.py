@@ -1,5 +1,4 @@
-"""Pinned numbers: seeded summaries recorded now, before the scenario layer is redesigned; the
-redesign must reproduce them exactly (same seeds, same arithmetic)."""
+"""The redesigned scenario layer reproduces the summaries recorded before it (same seeds, same numbers)."""
 
 import json
 from pathlib import Path
@@ -7,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from scenarios.demo import DemoConfig, run_once
+from scenarios.experiments import tracking
 from scenarios.runner import run_scenario, run_seed
 from scenarios.scenario import load
 
@@ -18,15 +17,15 @@ FIXTURE = json.loads((Path(__file__).parent / "fixtures" / "pre_redesign.json").
 def test_section_6_1_summaries_are_unchanged(case, tmp_path):
     ref = FIXTURE["attitude"][case]
     summary = run_scenario(load(ref["scenario"], ref["overrides"]), tmp_path, progress=False)
-    assert summary["per_uav"] == ref["per_uav"]
+    assert summary["per_uav"] == ref["per_uav"]  # exactly: same arithmetic in the same order
 
 
 def test_the_demo_runs_are_unchanged():
     ref = FIXTURE["demo"]
-    cfg = DemoConfig(duration=300.0)
+    cfg = load("demo", ref["overrides"]).config
     for r, v in ref["runs"].items():
-        res = run_once(cfg, run_seed(ref["base_seed"], int(r)))
-        np.testing.assert_array_equal(res["est"][-1, [0, 3]], v["est_xy_final"])
-        np.testing.assert_array_equal(res["est"][200, [0, 3]], v["est_xy_200"])
+        res = tracking.run_once(cfg, run_seed(ref["base_seed"], int(r)))
+        np.testing.assert_array_equal(res["est_xy"][-1], v["est_xy_final"])
+        np.testing.assert_array_equal(res["est_xy"][200], v["est_xy_200"])
         np.testing.assert_array_equal(res["mu"][-1], v["mu_final"])
-        np.testing.assert_array_equal(res["uav"][-1], v["uav_xy_final"])
+        np.testing.assert_array_equal(res["uav_xy"][-1, 0], v["uav_xy_final"])

@@ -3,8 +3,12 @@ import json
 import numpy as np
 import pytest
 
-from scenarios.runner import run_scenario
+from scenarios.config import ScenarioError
+from scenarios.executors import ProcessExecutor, SerialExecutor
+from scenarios.metrics import nees, rmse
+from scenarios.runner import run_scenario, run_seed
 from scenarios.scenario import load
+from scenarios.tables import markdown_table
 
 TINY = ["time.duration=40", "metrics.transient_s=10", "monte_carlo.runs=4"]
 
@@ -13,7 +17,12 @@ class Interrupt(Exception):
     pass
 
 
-def test_an_interrupted_run_resumes_to_the_same_summary(tmp_path):
+def _numbers(summary):
+    """A summary without its provenance (dates, wall times)."""
+    return {k: v for k, v in summary.items() if k != "provenance"}
+
+
+def test_an_interrupted_run_resumes_to_the_same_summary(tmp_path, capsys):
     sc = load("paper-6.1a", TINY)
     ref = run_scenario(sc, tmp_path / "ref", progress=False)
 
@@ -27,29 +36,41 @@ def test_an_interrupted_run_resumes_to_the_same_summary(tmp_path):
     assert len(list((tmp_path / "cut" / "runs").glob("run-*.npz"))) == 2
     assert not (tmp_path / "cut" / "summary.json").exists()
     resumed_runs = []
-    again = run_scenario(sc, tmp_path / "cut", progress=False, on_run_done=resumed_runs.append)
+    again = run_scenario(sc, tmp_path / "cut", progress=True, on_run_done=resumed_runs.append)
+    assert "resuming: 2 of 4 runs found" in capsys.readouterr().err
     assert len(resumed_runs) == 2  # only the missing runs were computed
-    assert again == ref
-    assert json.loads((tmp_path / "cut" / "summary.json").read_text()) == json.loads(
-        (tmp_path / "ref" / "summary.json").read_text()
-    )
+    assert _numbers(again) == _numbers(ref) and again["provenance"]["runs_resumed"] == 2
+    stored = json.loads((tmp_path / "cut" / "summary.json").read_text())
+    assert _numbers(stored) == _numbers(json.loads((tmp_path / "ref" / "summary.json").read_text()))
 
 
-def test_results_do_not_depend_on_the_number_of_workers(tmp_path):
+def test_results_do_not_depend_on_the_executor(tmp_path):
     sc = load("paper-6.1a", TINY[:2] + ["monte_carlo.runs=3"])
-    one = run_scenario(sc, tmp_path / "w1", progress=False, workers=1)
-    two = run_scenario(sc, tmp_path / "w2", progress=False, workers=2)
-    assert one == two
+    one = run_scenario(sc, tmp_path / "w1", SerialExecutor(), progress=False)
+    two = run_scenario(sc, tmp_path / "w2", ProcessExecutor(2), progress=False)
+    assert _numbers(one) == _numbers(two)
 
 
 def test_a_folder_of_another_scenario_is_refused(tmp_path):
     run_scenario(load("paper-6.1a", TINY[:2] + ["monte_carlo.runs=1"]), tmp_path, progress=False)
-    with pytest.raises(ValueError, match="different scenario"):
+    with pytest.raises(ScenarioError, match="different scenario"):
         run_scenario(
             load("paper-6.1a", TINY[:2] + ["monte_carlo.runs=1", "monte_carlo.seed=9"]),
             tmp_path,
             progress=False,
         )
+
+
+def test_more_runs_extend_a_finished_folder(tmp_path):
+    run_scenario(load("paper-6.1a", TINY[:2] + ["monte_carlo.runs=2"]), tmp_path, progress=False)
+    done = []
+    s = run_scenario(
+        load("paper-6.1a", TINY[:2] + ["monte_carlo.runs=3"]),
+        tmp_path,
+        progress=False,
+        on_run_done=done.append,
+    )
+    assert done == [2] and s["runs"] == 3
 
 
 def test_in_the_6_1a_geometry_correction_beats_navigation_and_matches_static(tmp_path):
@@ -59,3 +80,37 @@ def test_in_the_6_1a_geometry_correction_beats_navigation_and_matches_static(tmp
     assert cor < 0.6 * nav  # a wide margin: the 0.05 deg attitude error is mostly removed
     assert 0.5 < cor / sta < 2.0  # same order as the ideal-attitude reference
     assert np.isfinite([nav, cor, sta]).all()
+
+
+def test_run_seeds_depend_only_on_base_seed_and_index():
+    assert run_seed(0, 3) == run_seed(0, 3)
+    assert len({run_seed(0, r) for r in range(100)}) == 100
+    assert run_seed(1, 0) != run_seed(0, 0)
+
+
+def test_rmse_against_hand_computed_values():
+    t = np.arange(5.0)
+    sq = np.zeros((2, 5))
+    sq[0] = 25.0  # run 0: 5 m error at every step
+    sq[1, 4] = 9.0  # run 1: 3 m at the last step only
+    curve, after, final = rmse(sq, t, transient_s=2.0)
+    np.testing.assert_allclose(curve, np.sqrt([12.5, 12.5, 12.5, 12.5, 17.0]))
+    assert after == pytest.approx(np.sqrt((25 * 3 + 9) / 6)) and final == pytest.approx(np.sqrt(17.0))
+    with pytest.raises(ValueError, match="transient_s"):
+        rmse(sq, t, transient_s=10.0)
+
+
+def test_nees_equals_the_quadratic_form():
+    rng = np.random.default_rng(1)
+    A = rng.normal(size=(3, 4, 4))
+    P = A @ A.transpose(0, 2, 1) + np.eye(4)
+    e = rng.normal(size=(3, 4))
+    expected = [e[i] @ np.linalg.inv(P[i]) @ e[i] for i in range(3)]
+    np.testing.assert_allclose(nees(e, P), expected, rtol=1e-12)
+
+
+def test_markdown_table_aligns_columns():
+    text = markdown_table(("a", "long header"), [(1, "x"), ("wide cell", 2.5)])
+    lines = text.splitlines()
+    assert lines[0] == "| a         | long header |" and set(lines[1]) <= {"|", "-"}
+    assert len({len(line) for line in lines}) == 1

@@ -1,0 +1,99 @@
+"""Tracking-filter settings (SPEC section 3): the CV cubature information filter or the IMM-CIF over
+{CV, CA, CT(|Omega|)}, and how a filter is started from a first range/bearing measurement.
+
+``FilterConfig`` is a discriminated union on ``model``: :class:`CvFilter` (``"cv"``) or
+:class:`ImmFilter` (``"imm"``); a key that only one of them has is an error in the other. Both build
+their motion models for a sample time (:meth:`motion_models`), the Markov chain (:meth:`transition`,
+:attr:`mu0`) and the initial estimate (:meth:`initial`): position from inverting the first
+measurement, velocity 0 +- ``init_vel_std``, acceleration 0 +- ``init_acc_std``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, ClassVar, Literal
+
+import numpy as np
+from pydantic import BeforeValidator, Field, Tag, model_validator
+
+from estimation import models
+from estimation._config import ANGLE, Config, PositiveFloat, as_tuple, model_tag
+from estimation.imm import IMM
+from estimation.measurement import RangeBearing
+
+Probability = Annotated[float, Field(ge=0.0, le=1.0)]
+Probabilities3 = Annotated[tuple[Probability, Probability, Probability], BeforeValidator(as_tuple)]
+
+
+class _Start(Config):
+    init_vel_std: PositiveFloat = 5.0
+    """Prior std of the (unobserved) initial velocity (m/s)."""
+    init_acc_std: PositiveFloat = 0.01
+    """Prior std of the initial acceleration (m/s^2)."""
+
+    def initial(self, z, sensor, R):
+        """``(x0 (6,), P0 (6, 6))`` from one range/bearing ``z`` taken at ``sensor`` with noise ``R``."""
+        return models.initial_state(
+            *RangeBearing().invert(z, sensor, R), self.init_vel_std, self.init_acc_std
+        )
+
+    def build(self, T: float, x0, P0) -> IMM:
+        """The filter for sample time ``T`` (s) started at ``(x0, P0)`` (one model: a plain CIF)."""
+        return IMM(self.motion_models(T), self.transition(), self.mu0, x0, P0)
+
+
+class CvFilter(_Start):
+    """The constant-velocity cubature information filter."""
+
+    model: Literal["cv"] = "cv"
+    """One CV model (the other choice is ``"imm"``)."""
+    q: PositiveFloat = 1e-6
+    """White acceleration variance of the CV model (m^2/s^4)."""
+
+    names: ClassVar[tuple[str, ...]] = ("CV",)
+    mu0: ClassVar[tuple[float, ...]] = (1.0,)
+
+    def motion_models(self, T: float):
+        return [models.cv(T, self.q)]
+
+    def transition(self) -> np.ndarray:
+        return np.ones((1, 1))
+
+
+class ImmFilter(_Start):
+    """The IMM-CIF over CV, CA and CT(|Omega|)."""
+
+    model: Literal["imm"]
+    """The interacting multiple model filter (the other choice is ``"cv"``)."""
+    q: PositiveFloat = 1e-6
+    """CV white acceleration variance (m^2/s^4)."""
+    q_ca: PositiveFloat = 1e-6
+    """CA white jerk variance (m^2/s^6)."""
+    q_ct: PositiveFloat = 1e-6
+    """CT white jerk variance (m^2/s^6)."""
+    ct_rate: Annotated[float, Field(gt=0.0, le=math.pi / 2), ANGLE] = math.radians(0.2)
+    """|turn rate| Omega of the CT model (rad/s)."""
+    p_stay: Annotated[float, Field(gt=0.0, le=1.0)] = 0.95
+    """Probability of keeping the mode over one step (the rest is shared equally by the others)."""
+    mu0: Probabilities3 = (1 / 3, 1 / 3, 1 / 3)
+    """Initial mode probabilities of (CV, CA, CT); they sum to 1."""
+
+    names: ClassVar[tuple[str, ...]] = ("CV", "CA", "CT")
+
+    @model_validator(mode="after")
+    def _mu0_sums_to_one(self):
+        if not math.isclose(sum(self.mu0), 1.0, abs_tol=1e-9):
+            raise ValueError(f"mu0 = {list(self.mu0)}: must sum to 1 (sums to {sum(self.mu0):.6g})")
+        return self
+
+    def motion_models(self, T: float):
+        return [models.cv(T, self.q), models.ca(T, self.q_ca), models.ct(T, self.ct_rate, self.q_ct)]
+
+    def transition(self) -> np.ndarray:
+        off = (1.0 - self.p_stay) / 2
+        return np.full((3, 3), off) + np.eye(3) * (self.p_stay - off)
+
+
+FilterConfig = Annotated[
+    Annotated[CvFilter, Tag("cv")] | Annotated[ImmFilter, Tag("imm")], model_tag(default="cv")
+]

@@ -1,0 +1,320 @@
+"""The scenario file: its common tables, reading it (TOML, ``--set`` overrides) and one-line errors.
+
+Every experiment's configuration is a :class:`ScenarioConfig` subclass whose tables are the typed
+settings objects the code itself takes (``estimation`` and ``nmpc`` configs); validation is theirs.
+A validation error becomes a :class:`ScenarioError` whose one-line message names the key path as
+written in the file (``uavs[0].attitude.systematic_deg``), the value given and what is allowed.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+import types
+import typing
+from pathlib import Path
+from typing import Annotated, get_args, get_origin
+
+from pydantic import AfterValidator, BaseModel, Discriminator, Field, Tag, ValidationError, model_validator
+
+from estimation._config import Config, NonNegativeFloat, PositiveFloat
+
+#: Longest run (time steps per run) and most runs a scenario may ask for; the file and the CLI share them.
+MAX_STEPS = 1_000_000
+MAX_RUNS = 100_000
+_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")
+
+
+class ScenarioError(ValueError):
+    """A scenario file or override that is not valid (one line, names the key)."""
+
+
+def _check_name(v: str) -> str:
+    if not _NAME.fullmatch(v):
+        raise ValueError(
+            f"{v!r} is not a valid name: use 1-64 letters, digits, '.', '_' or '-', starting with a "
+            "letter or digit (it names folders and files)"
+        )
+    return v
+
+
+Name = Annotated[str, AfterValidator(_check_name)]
+
+
+class Time(Config):
+    """The simulated time span."""
+
+    duration: PositiveFloat
+    """Length of one run (s)."""
+    dt: Annotated[float, Field(ge=1e-3, le=100.0)]
+    """Sample time (s)."""
+
+    @property
+    def steps(self) -> int:
+        """Number of steps after t = 0."""
+        return int(round(self.duration / self.dt))
+
+    @model_validator(mode="after")
+    def _fits(self):
+        if self.dt > self.duration:
+            raise ValueError(f"dt = {self.dt:g} s: must be <= duration ({self.duration:g} s)")
+        if self.steps > MAX_STEPS:
+            raise ValueError(
+                f"duration / dt = {self.steps:.3g} steps: must be <= {MAX_STEPS} steps per run "
+                "(shorten the duration or lengthen dt)"
+            )
+        return self
+
+
+class MonteCarlo(Config):
+    """How many seeded runs, from which base seed (run r uses the seed of (seed, r))."""
+
+    runs: Annotated[int, Field(ge=1, le=MAX_RUNS)] = 100
+    """Number of Monte-Carlo runs."""
+    seed: Annotated[int, Field(ge=0, lt=2**63)] = 0
+    """Base seed."""
+
+
+class Metrics(Config):
+    """How the one-number metrics are formed."""
+
+    transient_s: NonNegativeFloat = 100.0
+    """Start-up span excluded from the time-averaged RMSE (s); the final-time RMSE is reported too."""
+
+
+class ScenarioConfig(Config):
+    """What every scenario file has; an experiment adds its own tables."""
+
+    name: Name
+    """Scenario name (the default output folder is ``out/NAME``)."""
+    description: str = ""
+    """One line shown by ``cooptrack list`` and in the reports."""
+    experiment: str
+    """Which experiment runs the file."""
+    time: Time
+    """The simulated time span."""
+    monte_carlo: MonteCarlo = MonteCarlo()
+    """Run count and base seed."""
+    metrics: Metrics = Metrics()
+    """How the one-number metrics are formed."""
+
+    @model_validator(mode="after")
+    def _transient_inside_the_run(self):
+        if self.metrics.transient_s >= self.time.duration:
+            raise ValueError(
+                f"metrics.transient_s = {self.metrics.transient_s:g} s: must be < time.duration "
+                f"({self.time.duration:g} s)"
+            )
+        return self
+
+
+def unique_names(items, what: str):
+    """Raise if the ``name`` of ``items`` repeat (for model validators)."""
+    names = [i.name for i in items]
+    if len(set(names)) != len(names):
+        raise ValueError(f"{what}: names must be unique, got {names}")
+
+
+# ---- reading ------------------------------------------------------------------------------------
+def read_toml(path: Path) -> dict:
+    """The parsed TOML document of ``path`` (UTF-8 without BOM), or a one-line ScenarioError."""
+    try:
+        data = path.read_bytes()
+    except OSError as e:
+        raise ScenarioError(f"{path}: cannot read ({e.strerror or e})") from None
+    if data.startswith(b"\xef\xbb\xbf"):
+        raise ScenarioError(f"{path}: starts with a byte-order mark (BOM); save it as UTF-8 without BOM")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise ScenarioError(
+            f"{path}: not UTF-8 text (byte 0x{data[e.start]:02x} at offset {e.start}); save it as UTF-8"
+        ) from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ScenarioError(f"{path}: malformed TOML: {e}") from None
+
+
+def apply_override(data: dict, assignment: str) -> None:
+    """Apply ``key.path=value`` in place (value in TOML syntax, or a bare string; list items by
+    index: ``uavs.0.name``). Setting ``x`` removes ``x_deg`` and vice versa: the override wins."""
+    if "=" not in assignment:
+        raise ScenarioError(f"--set {assignment!r}: expected key=value")
+    key, text = (s.strip() for s in assignment.split("=", 1))
+    try:
+        value = tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = text  # a bare string
+    parts = key.split(".")
+    if not all(parts):
+        raise ScenarioError(f"--set {assignment!r}: empty part in the key")
+    node = data
+    for i, part in enumerate(parts[:-1]):
+        where = ".".join(parts[: i + 1])
+        if isinstance(node, list):
+            if not part.isdigit() or int(part) >= len(node):
+                raise ScenarioError(f"--set {key}: {where} is not an index of a list of {len(node)}")
+            node = node[int(part)]
+        else:
+            node = node.setdefault(part, {})
+        if not isinstance(node, dict | list):
+            raise ScenarioError(f"--set {key}: {where} is not a table")
+    last = parts[-1]
+    if isinstance(node, list):
+        raise ScenarioError(f"--set {key}: give an index into the list")
+    twin = last[:-4] if last.endswith("_deg") else f"{last}_deg"
+    node.pop(twin, None)
+    node[last] = value
+
+
+def validate(model: type[BaseModel], data: dict, labels: dict[str, str] | None = None):
+    """``model`` validated from ``data``, or a ScenarioError naming the first bad key.
+
+    ``labels`` maps a key path to where its value came from (e.g. ``{"monte_carlo.runs": "--runs"}``).
+    """
+    try:
+        return model.model_validate(data)
+    except ValidationError as e:
+        raise ScenarioError(error_line(e.errors(include_url=False)[0], model, data, labels or {})) from None
+
+
+# ---- one-line messages ---------------------------------------------------------------------------
+def _unwrap(tp):
+    """``(type, metadata)`` with Annotated layers removed."""
+    meta = []
+    while get_origin(tp) is Annotated:
+        tp, *m = get_args(tp)
+        meta = m + meta
+    return tp, meta
+
+
+def _step(tp, item):
+    """The type one loc item deeper, and whether that item is a union tag (not a key the user wrote)."""
+    tp, meta = _unwrap(tp)
+    origin = get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        members = {}
+        for arg in get_args(tp):
+            inner, m = _unwrap(arg)
+            tags = [x.tag for x in m if isinstance(x, Tag)]
+            if tags:
+                members[tags[0]] = inner
+            elif inner is not type(None):
+                members[None] = inner
+        if item in members:
+            return members[item], True
+        return _step(members.get(None), item)
+    if isinstance(tp, type) and issubclass(tp, BaseModel):
+        f = tp.model_fields.get(item)
+        if f is None:
+            return None, False
+        meta = [*f.metadata, *([f.discriminator] if isinstance(f.discriminator, Discriminator) else [])]
+        return (Annotated[(f.annotation, *meta)] if meta else f.annotation), False
+    if origin in (list, tuple):
+        args = get_args(tp)
+        return (args[0] if args else None), False
+    return None, False
+
+
+def _discriminator_key(tp) -> str:
+    """The key that selects a union's variant (``model_tag`` discriminators carry it as ``.key``)."""
+    tp, meta = _unwrap(tp)
+    for m in meta:
+        if isinstance(m, Discriminator):
+            return getattr(m.discriminator, "key", str(m.discriminator))
+    if get_origin(tp) in (typing.Union, types.UnionType):  # e.g. an optional tagged union
+        for arg in get_args(tp):
+            if arg is not type(None):
+                return _discriminator_key(arg)
+    return "model"
+
+
+def _tuple_length(tp):
+    tp, _ = _unwrap(tp)
+    return len(get_args(tp)) if get_origin(tp) is tuple else None
+
+
+def _allowed_keys(tp) -> list[str]:
+    tp, _ = _unwrap(tp)
+    if not (isinstance(tp, type) and issubclass(tp, BaseModel)):
+        return []
+    keys = []
+    for name in tp.model_fields:
+        keys.append(name)
+        if issubclass(tp, Config) and name in tp.angle_fields():
+            keys.append(f"{name}_deg")
+    return keys
+
+
+def _fmt(x):
+    return f"{x:g}" if isinstance(x, float) else str(x)
+
+
+def error_line(err: dict, model, raw: dict, labels: dict[str, str]) -> str:
+    """One line for one pydantic error: the key path as written, the value given, what is allowed."""
+    loc, kind, ctx = err["loc"], err["type"], err.get("ctx", {})
+    path, node, tp, in_degrees = "", raw, model, False
+    parent_tp = model
+    for item in loc:
+        nxt, is_tag = _step(tp, item)
+        if is_tag:  # a union's variant: not a key the user wrote
+            tp = nxt
+            continue
+        parent_tp, tp = tp, nxt
+        if isinstance(item, int):
+            path += f"[{item}]"
+            node = node[item] if isinstance(node, list | tuple) and item < len(node) else None
+            continue
+        if isinstance(node, dict) and item not in node and f"{item}_deg" in node:
+            item, in_degrees = f"{item}_deg", True
+        path += f".{item}" if path else item
+        node = node.get(item) if isinstance(node, dict) else None
+    key_path = re.sub(r"\[(\d+)\]", r".\1", path)
+    source = labels.get(key_path)
+    value = node if node is not None else err.get("input")
+    shown = f"{path} = {value!r}" + (f" (from {source})" if source else "")
+
+    def limit(x):
+        return _fmt(math.degrees(x) if in_degrees else x)
+
+    if kind == "missing":
+        if loc and isinstance(loc[-1], int):  # a vector too short
+            n = _tuple_length(parent_tp)
+            return f"{path.rsplit('[', 1)[0]}: must be a list of {n} numbers"
+        return f"{path}: missing required key"
+    if kind == "extra_forbidden":
+        allowed = ", ".join(sorted(_allowed_keys(parent_tp)))
+        return f"{path}: unknown key (allowed here: {allowed})"
+    bounds = {"greater_than": ">", "greater_than_equal": ">=", "less_than": "<", "less_than_equal": "<="}
+    if kind in bounds:
+        bound = next(iter(ctx.values()))
+        return f"{shown}: must be {bounds[kind]} {limit(bound)}"
+    if kind in ("too_short", "too_long", "tuple_type"):
+        n = _tuple_length(tp)
+        return f"{shown}: must be a list of {n} numbers" if n else f"{shown}: must be a list"
+    if kind == "union_tag_invalid":
+        key = _discriminator_key(tp)
+        tag_path = f"{path}.{key}" if path else key
+        return f"{tag_path} = {ctx.get('tag')!r}: must be one of {ctx.get('expected_tags')}"
+    simple = {
+        "finite_number": "must be finite",
+        "int_type": "must be an integer",
+        "int_from_float": "must be an integer",
+        "float_type": "must be a number",
+        "bool_type": "must be true or false",
+        "string_type": "must be a string",
+        "literal_error": f"must be one of {ctx.get('expected')}",
+        "model_type": "must be a table",
+        "dict_type": "must be a table",
+        "list_type": "must be a list",
+    }
+    if kind in simple:
+        return f"{shown}: {simple[kind]}"
+    message = str(ctx.get("error", err["msg"])) if kind == "value_error" else err["msg"]
+    if not path:
+        return message
+    model_level = isinstance(_unwrap(tp)[0], type) and issubclass(_unwrap(tp)[0], BaseModel)
+    # a model's own check names its key relative to the model: "mu0 = ..." becomes "filter.mu0 = ..."
+    return f"{path}.{message}" if model_level and re.match(r"\w+ ", message) else f"{path}: {message}"

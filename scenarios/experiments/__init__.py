@@ -1,0 +1,43 @@
+"""The experiments a scenario file can run, and the protocol they follow.
+
+An experiment is a module with a configuration model and five functions over plain data; the
+runner (:mod:`scenarios.runner`) knows nothing else about it:
+
+* ``Config``: the pydantic model of its scenario files (a :class:`scenarios.config.ScenarioConfig`);
+* ``outputs(config) -> {name: shape}``: the arrays one run returns (the runner checks saved runs
+  against it);
+* ``run_once(config, seed) -> {name: array}``: one seeded Monte-Carlo run;
+* ``summarise(config, results) -> dict``: the JSON-ready numbers of a list of runs, with a
+  ``metrics`` entry;
+* ``table(summary) -> str``: Markdown for ``table.md`` and the terminal;
+* ``figures(config, summary, results, folder) -> [paths]``: PNG figures.
+
+Adding an experiment is adding a module here and a line in :data:`EXPERIMENTS`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+
+from scenarios.config import ScenarioConfig
+from scenarios.experiments import attitude, tracking
+
+
+class Experiment(Protocol):
+    Config: type[ScenarioConfig]
+
+    def outputs(self, config) -> dict[str, tuple[int, ...]]: ...
+
+    def run_once(self, config, seed: int) -> dict[str, np.ndarray]: ...
+
+    def summarise(self, config, results: list[dict]) -> dict: ...
+
+    def table(self, summary: dict) -> str: ...
+
+    def figures(self, config, summary: dict, results: list[dict], folder: Path) -> list[Path]: ...
+
+
+EXPERIMENTS: dict[str, Experiment] = {"attitude": attitude, "tracking": tracking}

@@ -1,0 +1,345 @@
+"""Tracking a manoeuvring target from UAVs with ideal localisation (the demo; SPEC sections 3-4).
+
+The target follows a coordinated-turn path (:func:`estimation.truth.coordinated_turn_truth`). Each
+UAV measures its range and bearing with white noise (no attitude or sensor bias: the localisation
+of section 6.1 is taken as done), and one filter (the CV CIF or the IMM-CIF) fuses all UAVs'
+measurements additively. Without a ``[planner]`` table every UAV flies straight at constant speed;
+with one, the receding-horizon planner (:mod:`nmpc`) steers the UAVs on the fused estimate and its
+covariance at every step, and each UAV follows its first control through the UAV model.
+
+One run returns the per-step squared position and velocity errors, the NEES of position and
+velocity, the mode probabilities, run-0-style trajectories, and with a planner its statistics.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Annotated, Literal
+
+import numpy as np
+from pydantic import Field, model_validator
+
+from estimation._config import ANGLE, Config, PositiveFloat, Vec2
+from estimation.filters import FilterConfig, ImmFilter
+from estimation.measurement import Observation, RangeBearing, RangeBearingNoise
+from estimation.truth import TurnWindow, coordinated_turn_truth
+from nmpc import uav as uav_model
+from nmpc.controller import Controller
+from nmpc.solvers import PlannerSettings, make_solver
+from scenarios import plots
+from scenarios.config import Name, ScenarioConfig, unique_names
+from scenarios.metrics import nees, rmse
+from scenarios.tables import markdown_table
+
+
+class Target(Config):
+    """The target: constant speed, heading rate piecewise constant in time."""
+
+    start: Vec2
+    """Position (x, y) at t = 0 (m)."""
+    velocity: Vec2
+    """Velocity (vx, vy) at t = 0 (m/s)."""
+    turns: list[TurnWindow] = []
+    """Turn windows (``[[target.turns]]`` with ``start``, ``end`` in s and ``rate_deg`` in deg/s)."""
+
+
+class Uav(Config):
+    """A UAV at the planner's altitude: straight flight, or steered by the planner."""
+
+    name: Name = "UAV"
+    """UAV name."""
+    start: Vec2
+    """Position (x, y) at t = 0 (m)."""
+    heading: Annotated[float | None, ANGLE] = None
+    """Initial heading, counter-clockwise from east (rad); unset: towards the target's start."""
+    speed: PositiveFloat = 100.0
+    """Initial speed (m/s), kept when flying straight."""
+    sensor: RangeBearingNoise = RangeBearingNoise()
+    """Range/bearing noise of the UAV's measurement of the target."""
+
+
+class TrackingScenario(ScenarioConfig):
+    """UAVs observe a manoeuvring target by range and bearing; one filter fuses them."""
+
+    experiment: Literal["tracking"]
+    """``"tracking"``: UAVs on straight paths or steered by the planner track a manoeuvring target."""
+    target: Target
+    """The target's path."""
+    uavs: Annotated[list[Uav], Field(min_length=1)]
+    """The UAVs (``[[uavs]]``, at least one)."""
+    filter: FilterConfig = ImmFilter(model="imm")
+    """The fused tracking filter."""
+    planner: PlannerSettings | None = None
+    """The receding-horizon planner; without this table the UAVs fly straight. ``n_uav``,
+    ``uav.T_s``, ``sigma_r`` and ``sigma_theta`` default to the number of UAVs, ``time.dt`` and the
+    first UAV's sensor."""
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        unique_names(self.uavs, "uavs")
+        p = self.planner
+        if p is None:
+            return self
+        given = p.model_fields_set
+        sensor = self.uavs[0].sensor
+        derived = {
+            "n_uav": len(self.uavs),
+            "sigma_r": sensor.sigma_r,
+            "sigma_theta": sensor.sigma_theta,
+            "uav": p.uav if "T_s" in p.uav.model_fields_set else p.uav.replace(T_s=self.time.dt),
+        }
+        p = p.replace(**{k: v for k, v in derived.items() if k not in given or k == "uav"})
+        if p.n_uav != len(self.uavs):
+            raise ValueError(
+                f"planner.n_uav = {p.n_uav}: must equal the number of [[uavs]] ({len(self.uavs)})"
+            )
+        if not math.isclose(p.uav.T_s, self.time.dt, rel_tol=1e-12):
+            raise ValueError(f"planner.uav.T_s = {p.uav.T_s:g} s: must equal time.dt ({self.time.dt:g} s)")
+        object.__setattr__(self, "planner", p)  # the derived defaults filled in (once, at validation)
+        return self
+
+
+Config = TrackingScenario
+
+
+def outputs(cfg: TrackingScenario) -> dict[str, tuple[int, ...]]:
+    K1, n, M = cfg.time.steps + 1, len(cfg.uavs), len(cfg.filter.names)
+    out = {
+        "pos2": (K1,),
+        "vel2": (K1,),
+        "nees": (K1,),
+        "mu": (K1, M),
+        "est_xy": (K1, 2),
+        "truth_xy": (K1, 2),
+        "uav_xy": (K1, n, 2),
+    }
+    if cfg.planner is not None:
+        out.update(
+            {
+                "solve_ms": (K1 - 1,),
+                "iterations": (K1 - 1,),
+                "fallback": (K1 - 1,),
+                "controls": (K1 - 1, n, 2),
+            }
+        )
+    return out
+
+
+def _initial_states(cfg: TrackingScenario) -> np.ndarray:
+    """``(n_uav, 5)``: start, heading (towards the target's start unless set), speed, no turn."""
+    tx, ty = cfg.target.start
+    rows = []
+    for u in cfg.uavs:
+        psi = math.atan2(ty - u.start[1], tx - u.start[0]) if u.heading is None else u.heading
+        rows.append([u.start[0], u.start[1], psi, u.speed, 0.0])
+    return np.array(rows)
+
+
+def simulate(cfg: TrackingScenario, seed: int, on_step=None) -> dict[str, np.ndarray]:
+    """One seeded run (the arrays of :func:`outputs`). At step k the UAVs measure from their positions
+    at t_k, the filter updates, and the planner chooses the controls held until t_k+1.
+    ``on_step(k, uav_states, filter)`` is called after the filter update of every step, before the
+    planner (benchmarks record the planner's inputs with it)."""
+    rng = np.random.default_rng(seed)
+    T, K = cfg.time.dt, cfg.time.steps
+    t, X = coordinated_turn_truth(*cfg.target.start, *cfg.target.velocity, T, K, cfg.target.turns)
+    n = len(cfg.uavs)
+    R = [u.sensor.R for u in cfg.uavs]
+    sd = np.array([[u.sensor.sigma_r, u.sensor.sigma_theta] for u in cfg.uavs])
+    noise = rng.normal(size=(K + 1, n, 2)) * sd
+    states = _initial_states(cfg)
+    planned = cfg.planner is not None
+    if planned:
+        controller = Controller(make_solver(cfg.planner), warm_start=cfg.planner.warm_start)
+        uav_xy = np.empty((K + 1, n, 2))
+        uav_xy[0] = states[:, :2]
+    else:
+        velocity = states[:, 3:4] * np.column_stack([np.cos(states[:, 2]), np.sin(states[:, 2])])
+        uav_xy = states[None, :, :2] + t[:, None, None] * velocity[None]
+    rb = RangeBearing()
+    z0 = rb.h(X[0], uav_xy[0, 0]) + noise[0, 0]
+    filt = cfg.filter.build(T, *cfg.filter.initial(z0, uav_xy[0, 0], R[0]))
+    est = np.empty((K + 1, 6))
+    P = np.empty((K + 1, 6, 6))
+    mu = np.empty((K + 1, len(filt.mu)))
+    est[0], P[0], mu[0] = filt.x, filt.P, filt.mu
+    controls = np.empty((K, n, 2))
+    for k in range(K + 1):
+        if k > 0:
+            filt.predict()
+            z = [rb.h(X[k], uav_xy[k, i]) + noise[k, i] for i in range(n)]
+            filt.update([Observation(z[i], R[i], uav_xy[k, i], rb) for i in range(n)])
+            est[k], P[k], mu[k] = filt.x, filt.P, filt.mu
+        if on_step is not None:
+            on_step(k, states, filt)
+        if planned and k < K:
+            controls[k] = u = controller.step(states, est[k], P[k])
+            states = uav_model.step(states, u, cfg.planner.uav)
+            uav_xy[k + 1] = states[:, :2]
+    ix = [0, 1, 3, 4]  # x, vx, y, vy
+    err = est[:, ix] - X[:, ix]
+    out = {
+        "pos2": err[:, 0] ** 2 + err[:, 2] ** 2,
+        "vel2": err[:, 1] ** 2 + err[:, 3] ** 2,
+        "nees": nees(err, P[:, ix][:, :, ix]),
+        "mu": mu,
+        "est_xy": est[:, [0, 3]],
+        "truth_xy": X[:, [0, 3]],
+        "uav_xy": uav_xy,
+    }
+    if planned:
+        hist = controller.history
+        out["solve_ms"] = np.array([r.wall_time * 1e3 for r in hist])
+        out["iterations"] = np.array([r.iterations for r in hist], dtype=float)
+        out["fallback"] = np.array([r.fallback for r in hist], dtype=float)
+        out["controls"] = controls
+    return out
+
+
+def run_once(cfg: TrackingScenario, seed: int) -> dict[str, np.ndarray]:
+    """One seeded Monte-Carlo run (see :func:`simulate`)."""
+    return simulate(cfg, seed)
+
+
+def segments(cfg: TrackingScenario):
+    """``[(label, start, end)]``: the straight stretches and the turn windows, in time order."""
+    end = cfg.time.duration
+    out, t0 = [], 0.0
+    for w in sorted(cfg.target.turns, key=lambda w: w.start):
+        a, b = max(w.start, 0.0), min(w.end, end)
+        if a >= end or b <= t0:
+            continue
+        if a > t0:
+            out.append(("straight", t0, a))
+        out.append(("right turn" if w.rate < 0 else "left turn", max(a, t0), b))
+        t0 = b
+    if t0 < end:
+        out.append(("straight", t0, end))
+    return out
+
+
+def _times(cfg):
+    return np.arange(cfg.time.steps + 1) * cfg.time.dt
+
+
+def summarise(cfg: TrackingScenario, results: list[dict]) -> dict:
+    """Position and velocity RMSE, NEES and mode probabilities per segment, planner statistics."""
+    t = _times(cfg)
+    tr = cfg.metrics.transient_s
+    _, pos, pos_final = rmse(np.stack([r["pos2"] for r in results]), t, tr)
+    _, vel, vel_final = rmse(np.stack([r["vel2"] for r in results]), t, tr)
+    nees_all = np.stack([r["nees"] for r in results])
+    mu = np.stack([r["mu"] for r in results]).mean(axis=0)
+    segs = []
+    for label, a, b in segments(cfg):
+        sel = (t >= a) & (t < b) if b < t[-1] else (t >= a)
+        segs.append(
+            {
+                "segment": label,
+                "start_s": a,
+                "end_s": b,
+                "mode_probabilities": dict(zip(cfg.filter.names, mu[sel].mean(axis=0).tolist(), strict=True)),
+                "nees_mean": float(nees_all[:, sel & (t >= tr)].mean()) if (sel & (t >= tr)).any() else None,
+            }
+        )
+    summary = {
+        "transient_s": tr,
+        "duration_s": float(t[-1]),
+        "uavs": len(cfg.uavs),
+        "metrics": {
+            "rmse_pos_m": pos,
+            "rmse_vel_mps": vel,
+            "rmse_pos_final_m": pos_final,
+            "rmse_vel_final_mps": vel_final,
+            "nees_mean": float(nees_all[:, t >= tr].mean()),
+        },
+        "segments": segs,
+        "definitions": {
+            "rmse_pos_m": "fused estimate, horizontal position, over runs and steps with t >= transient_s",
+            "rmse_vel_mps": "fused estimate, horizontal velocity, t >= transient_s",
+            "rmse_pos_final_m": "fused estimate, horizontal position, at the final time",
+            "rmse_vel_final_mps": "fused estimate, horizontal velocity, at the final time",
+            "nees_mean": "mean NEES of (x, vx, y, vy), 4 degrees of freedom (4 if consistent), "
+            "t >= transient_s",
+        },
+    }
+    if cfg.planner is not None:
+        ms = np.concatenate([r["solve_ms"] for r in results])
+        its = np.concatenate([r["iterations"] for r in results])
+        summary["planner"] = {
+            "solver": cfg.planner.solver,
+            "solve_ms_median": float(np.median(ms)),
+            "solve_ms_p95": float(np.percentile(ms, 95)),
+            "iterations_median": float(np.median(its)),
+            "fallbacks": int(sum(r["fallback"].sum() for r in results)),
+            "steps": int(ms.size),
+        }
+    return summary
+
+
+def table(summary: dict) -> str:
+    m, T = summary["metrics"], summary["transient_s"]
+    rows = [
+        (f"position RMSE (horizontal), t >= {T:g} s", f"{m['rmse_pos_m']:.1f} m"),
+        (f"velocity RMSE, t >= {T:g} s", f"{m['rmse_vel_mps']:.2f} m/s"),
+        (f"position RMSE (horizontal) at t = {summary['duration_s']:g} s", f"{m['rmse_pos_final_m']:.1f} m"),
+        (f"velocity RMSE at t = {summary['duration_s']:g} s", f"{m['rmse_vel_final_mps']:.2f} m/s"),
+        (f"NEES of (x, vx, y, vy), t >= {T:g} s (4 = consistent)", f"{m['nees_mean']:.2f}"),
+    ]
+    segs = summary["segments"]
+    names = list(segs[0]["mode_probabilities"]) if segs else []
+    seg_rows = [
+        (
+            s["segment"],
+            f"{s['start_s']:g}-{s['end_s']:g} s",
+            *(f"{s['mode_probabilities'][n]:.3f}" for n in names),
+            "-" if s["nees_mean"] is None else f"{s['nees_mean']:.2f}",
+        )
+        for s in segs
+    ]
+    lines = [
+        f"Fused estimate of {summary['uavs']} UAV(s).",
+        "",
+        markdown_table(("metric", "value"), rows),
+        "",
+        "Mean mode probabilities and NEES per segment (over runs and steps; NEES after the transient):",
+        "",
+        markdown_table(("segment", "span", *names, "NEES"), seg_rows),
+    ]
+    if "planner" in summary:
+        p = summary["planner"]
+        lines += [
+            "",
+            f"Planner ({p['solver']}), {p['steps']} solves:",
+            "",
+            markdown_table(
+                ("solve time median", "p95", "iterations median", "fallbacks"),
+                [
+                    (
+                        f"{p['solve_ms_median']:.2f} ms",
+                        f"{p['solve_ms_p95']:.2f} ms",
+                        f"{p['iterations_median']:g}",
+                        p["fallbacks"],
+                    )
+                ],
+            ),
+        ]
+    return "\n".join(lines) + "\n"
+
+
+def figures(cfg: TrackingScenario, summary: dict, results: list[dict], folder: Path) -> list[Path]:
+    """``tracking.png`` (run 0 against the truth, RMSE over time) and, for the IMM, ``modes.png``."""
+    t = _times(cfg)
+    pos = np.sqrt(np.mean(np.stack([r["pos2"] for r in results]), axis=0))
+    vel = np.sqrt(np.mean(np.stack([r["vel2"] for r in results]), axis=0))
+    turns = cfg.target.turns
+    paths = [plots.tracking_figure(folder / "tracking.png", results[0], t, pos, vel, turns, len(results))]
+    if len(cfg.filter.names) > 1:
+        mu = np.stack([r["mu"] for r in results]).mean(axis=0)
+        paths.append(
+            plots.modes_figure(
+                folder / "modes.png", t, mu, results[0]["mu"], cfg.filter.names, turns, len(results)
+            )
+        )
+    return paths

@@ -1,0 +1,73 @@
+"""Writing results safely: every file appears whole or not at all, and a failure is one line.
+
+A file is written to a hidden temporary name beside its target and renamed into place
+(:func:`atomic_write`); if writing fails (a full disk, a vanished folder) the temporary file is
+removed and the error names the target (:class:`OutputError`). :func:`prepare_output` checks an
+output folder before any work starts.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from scenarios.config import ScenarioError
+
+
+class OutputError(RuntimeError):
+    """A result file could not be written (one line naming the file)."""
+
+
+def atomic_write(path: Path, write) -> None:
+    """Write ``path`` through ``write(binary file)`` into a temporary file renamed into place."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "wb") as f:
+            write(f)
+        os.replace(tmp, path)
+    except BaseException as e:
+        tmp.unlink(missing_ok=True)
+        if isinstance(e, OSError):
+            raise OutputError(f"cannot write {path}: {e.strerror or e}") from None
+        raise
+
+
+def prepare_output(out) -> Path:
+    """Create ``out/runs`` and check it can be written; a ScenarioError naming the path if not."""
+    out = Path(out)
+    for p in (out, *out.parents):
+        if p.exists() and not p.is_dir():
+            where = "is a file" if p == out else f"sits under {p}, which is a file"
+            raise ScenarioError(f"--out {out}: {where}, not a folder")
+        if p.exists():
+            break
+    try:
+        (out / "runs").mkdir(parents=True, exist_ok=True)
+        probe = out / "runs" / f".probe.{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as e:
+        raise ScenarioError(f"--out {out}: cannot write there ({e.strerror or e})") from None
+    return out
+
+
+def make_folder(folder) -> Path:
+    """``folder`` created if missing, or an OutputError naming it."""
+    folder = Path(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise OutputError(f"cannot write {folder}: {e.strerror or e}") from None
+    return folder
+
+
+def save_figure(fig, path) -> Path:
+    """Save a matplotlib figure as PNG atomically and close it; returns the path."""
+    import matplotlib.pyplot as plt
+
+    try:
+        atomic_write(Path(path), lambda f: fig.savefig(f, format="png", dpi=120))
+    finally:
+        plt.close(fig)
+    return Path(path)

@@ -1,0 +1,239 @@
+"""The faults a user hits: each is one line naming the file, path or key, and never loses finished work."""
+
+import errno
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from scenarios import runner
+from scenarios.cli import main
+from scenarios.config import ScenarioError
+from scenarios.experiments import attitude
+from scenarios.output import OutputError
+from scenarios.runner import run_file, run_scenario
+from scenarios.scenario import load
+
+TINY = ["time.duration=30", "metrics.transient_s=10", "monte_carlo.runs=3"]
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _numbers(summary):
+    return {k: v for k, v in summary.items() if k != "provenance"}
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """A clean run of the tiny scenario: its folder and summary."""
+    out = tmp_path_factory.mktemp("ref")
+    return out, run_scenario(load("paper-6.1a", TINY), out, progress=False)
+
+
+def _copy_runs(src: Path, dst: Path):
+    (dst / "runs").mkdir(parents=True)
+    for f in (src / "runs").glob("run-*.npz"):
+        (dst / "runs" / f.name).write_bytes(f.read_bytes())
+
+
+def _truncate(p: Path):
+    p.write_bytes(p.read_bytes()[: p.stat().st_size // 2])
+
+
+def _empty(p: Path):
+    p.write_bytes(b"")
+
+
+def _flip_a_byte(p: Path):
+    data = bytearray(p.read_bytes())
+    data[len(data) // 2] ^= 0xFF  # inside the stored array data: the zip CRC no longer matches
+    p.write_bytes(bytes(data))
+
+
+def _drop_an_array(p: Path):
+    with np.load(p) as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays.pop("UAV/corrected/track_pos2")
+    with open(p, "wb") as f:
+        np.savez(f, **arrays)
+
+
+def _reshape_an_array(p: Path):
+    with np.load(p) as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays["UAV/static/loc_pos2"] = arrays["UAV/static/loc_pos2"][:-1]
+    with open(p, "wb") as f:
+        np.savez(f, **arrays)
+
+
+@pytest.mark.parametrize(
+    "damage, why",
+    [
+        (_truncate, "unreadable"),
+        (_empty, "unreadable"),
+        (_flip_a_byte, "unreadable"),
+        (_drop_an_array, "arrays missing (UAV/corrected/track_pos2)"),
+        (_reshape_an_array, "array UAV/static/loc_pos2 has shape (30,), expected (31,)"),
+    ],
+)
+def test_a_damaged_run_file_is_recomputed_with_a_line_naming_it(reference, tmp_path, capsys, damage, why):
+    ref_out, ref = reference
+    _copy_runs(ref_out, tmp_path)
+    damage(run_file(tmp_path, 1))
+    computed = []
+    again = run_scenario(load("paper-6.1a", TINY), tmp_path, progress=False, on_run_done=computed.append)
+    err = capsys.readouterr().err
+    assert computed == [1] and f"{run_file(tmp_path, 1)}: {why}" in err and err.count("\n") == 1
+    assert _numbers(again) == _numbers(ref)
+
+
+def test_a_run_file_copied_from_another_index_is_detected(reference, tmp_path, capsys):
+    ref_out, ref = reference
+    _copy_runs(ref_out, tmp_path)
+    run_file(tmp_path, 2).write_bytes(run_file(tmp_path, 0).read_bytes())
+    computed = []
+    again = run_scenario(load("paper-6.1a", TINY), tmp_path, progress=False, on_run_done=computed.append)
+    assert computed == [2] and "holds run 0" in capsys.readouterr().err
+    assert _numbers(again) == _numbers(ref)
+
+
+def _tmp_debris(folder: Path):
+    return [p for p in folder.rglob("*") if p.name.endswith(".tmp")]
+
+
+def test_out_that_is_a_file_or_sits_under_one_is_one_line(tmp_path, capsys):
+    f = tmp_path / "a-file"
+    f.write_text("x")
+    for out, what in ((f, "is a file, not a folder"), (f / "sub", f"sits under {f}, which is a file")):
+        assert (
+            main(["run", "paper-6.1a", "--quiet", "--out", str(out), *sum((["--set", o] for o in TINY), [])])
+            == 2
+        )
+        err = capsys.readouterr().err
+        assert f"--out {out}: {what}" in err and err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_an_unwritable_out_is_one_line(tmp_path, monkeypatch, capsys):
+    def refuse(self, *args, **kwargs):
+        raise PermissionError(errno.EACCES, "Permission denied")
+
+    monkeypatch.setattr(Path, "write_bytes", refuse)  # (root ignores file modes, so refuse by hand)
+    assert main(["run", "paper-6.1a", "--quiet", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert f"--out {tmp_path / 'o'}: cannot write there (Permission denied)" in err and err.count("\n") == 1
+
+
+def test_a_full_disk_fails_the_run_in_one_line_and_leaves_no_debris(tmp_path, monkeypatch, capsys):
+    real = np.savez
+    calls = []
+
+    def fill_up(f, **arrays):
+        calls.append(1)
+        if len(calls) == 2:  # the second run file: half written, then the disk is full
+            f.write(b"PK\x03\x04 partial")
+            raise OSError(errno.ENOSPC, "No space left on device")
+        real(f, **arrays)
+
+    monkeypatch.setattr(np, "savez", fill_up)
+    out = tmp_path / "o"
+    assert (
+        main(["run", "paper-6.1a", "--quiet", "--out", str(out), *sum((["--set", o] for o in TINY), [])]) == 1
+    )
+    err = capsys.readouterr().err
+    assert f"cannot write {run_file(out, 1)}: No space left on device" in err and err.count("\n") == 1
+    assert run_file(out, 0).exists() and not run_file(out, 1).exists()  # finished work kept
+    assert _tmp_debris(out) == []
+    with pytest.raises(OutputError):
+        runner.atomic_write(out / "x.json", lambda f: (_ for _ in ()).throw(OSError(errno.ENOSPC, "full")))
+    assert _tmp_debris(out) == []
+
+
+def test_results_that_cannot_fit_in_memory_are_refused_before_any_work(tmp_path, monkeypatch):
+    monkeypatch.setattr(runner, "MAX_RESULT_BYTES", 10_000)
+    with pytest.raises(ScenarioError, match=r"monte_carlo.runs = 3: 3 runs of .* MB of results need"):
+        run_scenario(load("paper-6.1a", TINY), tmp_path / "o", progress=False)
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_summary_with_a_non_finite_metric_is_valid_json(tmp_path, monkeypatch, capsys):
+    real = attitude.summarise
+
+    def with_nan(cfg, results):
+        s = real(cfg, results)
+        s["metrics"]["corrected"]["rmse_pos_m"] = float("nan")
+        return s
+
+    monkeypatch.setattr(attitude, "summarise", with_nan)
+    run_scenario(load("paper-6.1a", TINY), tmp_path, progress=False)
+    assert "metrics.corrected.rmse_pos_m = nan is not finite; written as null" in capsys.readouterr().err
+
+    def refuse(name):
+        raise ValueError(f"non-standard JSON constant {name}")
+
+    stored = json.loads((tmp_path / "summary.json").read_text(), parse_constant=refuse)
+    assert stored["metrics"]["corrected"]["rmse_pos_m"] is None
+
+
+def _children(pid):
+    """Live (not zombie) processes whose parent is ``pid`` (Linux /proc)."""
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid and fields[0] != "Z":
+            out.append(int(stat.parent.name))
+    return out
+
+
+def _alive(pid):
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_killing_the_parent_leaves_no_worker_processes(tmp_path):
+    cmd = [
+        sys.executable,
+        "-m",
+        "scenarios.cli",
+        "run",
+        "paper-6.1a",
+        "--runs",
+        "8",
+        "--workers",
+        "2",
+        "--quiet",
+        "--out",
+        str(tmp_path / "o"),
+        "--set",
+        "time.duration=20000",
+    ]
+    parent = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.time() + 60
+        workers = []
+        while time.time() < deadline and len(workers) < 2:
+            workers = [
+                p for p in _children(parent.pid) if b"spawn_main" in Path(f"/proc/{p}/cmdline").read_bytes()
+            ]
+            time.sleep(0.2)
+        assert len(workers) == 2, "the workers did not start"
+        helpers = _children(parent.pid)
+        os.kill(parent.pid, signal.SIGKILL)
+        parent.wait()
+        deadline = time.time() + 15
+        while time.time() < deadline and any(_alive(p) for p in helpers):
+            time.sleep(0.2)
+        assert not [p for p in helpers if _alive(p)]
+    finally:
+        if parent.poll() is None:
+            parent.kill()
