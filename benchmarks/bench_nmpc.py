@@ -59,7 +59,7 @@ def record(steps: int, seed: int = 0):
         if k < steps:  # the planner is called at steps 0 .. steps - 1
             snaps.append(Snapshot(states.copy(), filt.x.copy(), filt.P.copy()))
 
-    out = tracking.simulate(cfg, seed, on_step=keep)
+    out = tracking.run_once(cfg, seed, on_step=keep)
     return cfg.planner, snaps, int(out["fallback"].sum())
 
 

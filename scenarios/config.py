@@ -190,6 +190,23 @@ def _unwrap(tp):
     return tp, meta
 
 
+def tables_of(tp) -> dict:
+    """The models (tables) a field of type ``tp`` holds, by variant tag (``None`` when untagged)."""
+    tp, _ = _unwrap(tp)
+    origin = get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        out = {}
+        for arg in get_args(tp):
+            tag = next((m.tag for m in _unwrap(arg)[1] if isinstance(m, Tag)), None)
+            for t, m in tables_of(arg).items():
+                out[tag if tag is not None else t] = m
+        return out
+    if origin in (list, tuple):
+        args = get_args(tp)
+        return tables_of(args[0]) if args else {}
+    return {None: tp} if isinstance(tp, type) and issubclass(tp, BaseModel) else {}
+
+
 def _step(tp, item):
     """The type one loc item deeper, and whether that item is a union tag (not a key the user wrote)."""
     tp, meta = _unwrap(tp)

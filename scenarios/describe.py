@@ -15,9 +15,10 @@ import types
 import typing
 from typing import Annotated, Literal, get_args, get_origin
 
-from pydantic import BaseModel, Tag
+from pydantic import BaseModel
 
 from estimation._config import Config
+from scenarios.config import tables_of
 
 # ---- TOML ----------------------------------------------------------------------------------------
 
@@ -42,69 +43,29 @@ def _degrees_comment(v) -> str:
     return f"  # = {math.degrees(v):.6g} in degrees"
 
 
-def _is_table(v) -> bool:
-    return isinstance(v, dict)
-
-
 def _is_table_array(v) -> bool:
-    return isinstance(v, list) and bool(v) and all(isinstance(x, dict) for x in v)
+    return isinstance(v, list | tuple) and bool(v) and all(isinstance(x, BaseModel) for x in v)
 
 
-def _write(lines: list[str], data: dict, model, prefix: str) -> None:
-    angles = model.angle_fields() if isinstance(model, type) and issubclass(model, Config) else frozenset()
-    keys = sorted(data, key=lambda k: k != "model" and k != "solver")  # the variant tag first
+def _write(lines: list[str], obj: BaseModel, prefix: str) -> None:
+    data = obj.model_dump(mode="json")
+    angles = obj.angle_fields() if isinstance(obj, Config) else frozenset()
+    keys = sorted(type(obj).model_fields, key=lambda k: k not in ("model", "solver"))  # the variant tag first
+    tables = [k for k in keys if isinstance(getattr(obj, k), BaseModel) or _is_table_array(getattr(obj, k))]
     for k in keys:
-        v = data[k]
-        if v is None or _is_table(v) or _is_table_array(v):
-            continue
-        lines.append(f"{k} = {_value(v)}" + (_degrees_comment(v) if k in angles else ""))
-    for k in keys:
-        v = data[k]
-        sub = _field_model(model, k, v)
-        if _is_table(v):
-            lines += ["", f"[{prefix}{k}]"]
-            _write(lines, v, sub, f"{prefix}{k}.")
-        elif _is_table_array(v):
-            for item in v:
-                lines += ["", f"[[{prefix}{k}]]"]
-                _write(lines, item, _field_model(model, k, item), f"{prefix}{k}.")
-
-
-def _models_in(tp):
-    """The pydantic models a field's type can hold, by variant tag (``None`` when untagged)."""
-    while get_origin(tp) is Annotated:
-        tp = get_args(tp)[0]
-    origin = get_origin(tp)
-    if origin in (typing.Union, types.UnionType):
-        out = {}
-        for arg in get_args(tp):
-            tag = next((m.tag for m in getattr(arg, "__metadata__", ()) if isinstance(m, Tag)), None)
-            for t, m in _models_in(arg).items():
-                out[tag if tag is not None else t] = m
-        return out
-    if origin in (list, tuple):
-        args = get_args(tp)
-        return _models_in(args[0]) if args else {}
-    return {None: tp} if isinstance(tp, type) and issubclass(tp, BaseModel) else {}
-
-
-def _field_model(model, key, value):
-    if not (isinstance(model, type) and issubclass(model, BaseModel)) or key not in model.model_fields:
-        return None
-    models = _models_in(model.model_fields[key].annotation)
-    if len(models) == 1:
-        return next(iter(models.values()))
-    if isinstance(value, dict):
-        for tag_key in ("model", "solver"):
-            if value.get(tag_key) in models:
-                return models[value[tag_key]]
-    return None
+        if k not in tables and data[k] is not None:
+            lines.append(f"{k} = {_value(data[k])}" + (_degrees_comment(data[k]) if k in angles else ""))
+    for k in tables:
+        v = getattr(obj, k)
+        for item, brackets in [(v, "[{}]")] if isinstance(v, BaseModel) else [(x, "[[{}]]") for x in v]:
+            lines += ["", brackets.format(f"{prefix}{k}")]
+            _write(lines, item, f"{prefix}{k}.")
 
 
 def to_toml(config: BaseModel, header: str = "") -> str:
     """``config`` with every default, as TOML text that validates back to an equal object."""
     lines = [f"# {line}" if line else "#" for line in header.splitlines()]
-    _write(lines, config.model_dump(mode="json"), type(config), "")
+    _write(lines, config, "")
     return "\n".join(lines).lstrip("\n") + "\n"
 
 
@@ -183,7 +144,7 @@ def _annotation(f):
 
 def _tables(f):
     """``(brackets, {tag: model})`` when field ``f`` holds tables, else ``None``."""
-    models = _models_in(f.annotation)
+    models = tables_of(f.annotation)
     if not models:
         return None
     inner = f.annotation

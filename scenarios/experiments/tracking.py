@@ -136,9 +136,9 @@ def _initial_states(cfg: TrackingScenario) -> np.ndarray:
     return np.array(rows)
 
 
-def simulate(cfg: TrackingScenario, seed: int, on_step=None) -> dict[str, np.ndarray]:
-    """One seeded run (the arrays of :func:`outputs`). At step k the UAVs measure from their positions
-    at t_k, the filter updates, and the planner chooses the controls held until t_k+1.
+def run_once(cfg: TrackingScenario, seed: int, on_step=None) -> dict[str, np.ndarray]:
+    """One seeded Monte-Carlo run (the arrays of :func:`outputs`). At step k the UAVs measure from
+    their positions at t_k, the filter updates, and the planner chooses the controls held until t_k+1.
     ``on_step(k, uav_states, filter)`` is called after the filter update of every step, before the
     planner (benchmarks record the planner's inputs with it)."""
     rng = np.random.default_rng(seed)
@@ -195,11 +195,6 @@ def simulate(cfg: TrackingScenario, seed: int, on_step=None) -> dict[str, np.nda
         out["fallback"] = np.array([r.fallback for r in hist], dtype=float)
         out["controls"] = controls
     return out
-
-
-def run_once(cfg: TrackingScenario, seed: int) -> dict[str, np.ndarray]:
-    """One seeded Monte-Carlo run (see :func:`simulate`)."""
-    return simulate(cfg, seed)
 
 
 def segments(cfg: TrackingScenario):

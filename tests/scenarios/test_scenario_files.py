@@ -3,13 +3,15 @@ import math
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from estimation.attitude import CorrectionConfig
 from nmpc.problem import PlannerConfig
 from nmpc.solvers import IpoptOptions, SqpOptions
 from scenarios.cli import main
 from scenarios.config import ScenarioError
-from scenarios.describe import reference
+from scenarios.describe import reference, to_toml
 from scenarios.experiments import EXPERIMENTS
 from scenarios.scenario import load, shipped
 
@@ -226,3 +228,25 @@ def test_run_writes_summary_table_figures_and_provenance(tmp_path, capsys):
     assert table.startswith("# paper-6.1a: 2 runs, seed 2024") and "`time.duration=60`" in table
     assert "60 s at dt = 1 s" in table and "final time t = 60 s" in table
     assert (out / "figures" / "rmse-UAV.png").stat().st_size > 10_000
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    q=st.floats(1e-12, 1e3),
+    rate=st.floats(-5.0, 5.0).filter(lambda x: x != 0),
+    horizon=st.integers(1, 200),
+    sigma_deg=st.floats(1e-3, 10.0),
+)
+def test_any_valid_config_round_trips_through_its_toml_exactly(tmp_path_factory, q, rate, horizon, sigma_deg):
+    sc = load(
+        "tracking-6.2a",
+        [
+            f"filter.q={q!r}",
+            f"target.turns.0.rate_deg={rate!r}",
+            f"planner.horizon={horizon}",
+            f"uavs.0.sensor.sigma_theta_deg={sigma_deg!r}",
+        ],
+    )
+    path = tmp_path_factory.mktemp("rt") / "s.toml"
+    path.write_text(to_toml(sc.config))
+    assert load(str(path)).config == sc.config
