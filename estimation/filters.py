@@ -2,7 +2,8 @@
 {CV, CA, CT(|Omega|)}, and how a filter is started from a first range/bearing measurement.
 
 ``FilterConfig`` is a discriminated union on ``model``: :class:`CvFilter` (``"cv"``) or
-:class:`ImmFilter` (``"imm"``); a key that only one of them has is an error in the other. Both build
+:class:`ImmFilter` (``"imm"``); a key that only one of them has is an error in the other
+(:func:`filter_config` makes the union with another default variant). Both build
 their motion models for a sample time (:meth:`motion_models`), the Markov chain (:meth:`transition`,
 :attr:`mu0`) and the initial estimate (:meth:`initial`): position from inverting the first
 measurement, velocity 0 +- ``init_vel_std``, acceleration 0 +- ``init_acc_std``.
@@ -63,7 +64,7 @@ class CvFilter(_Start):
 class ImmFilter(_Start):
     """The IMM-CIF over CV, CA and CT(|Omega|)."""
 
-    model: Literal["imm"]
+    model: Literal["imm"] = "imm"
     """The interacting multiple model filter (the other choice is ``"cv"``)."""
     q: PositiveFloat = 1e-6
     """CV white acceleration variance (m^2/s^4)."""
@@ -94,6 +95,10 @@ class ImmFilter(_Start):
         return np.full((3, 3), off) + np.eye(3) * (self.p_stay - off)
 
 
-FilterConfig = Annotated[
-    Annotated[CvFilter, Tag("cv")] | Annotated[ImmFilter, Tag("imm")], model_tag(default="cv")
-]
+def filter_config(default: str = "cv"):
+    """The type of a ``[filter]`` table: :class:`CvFilter` or :class:`ImmFilter` by ``model``; a table
+    without ``model`` is the ``default`` variant (use the same one as the field's default)."""
+    return Annotated[Annotated[CvFilter, Tag("cv")] | Annotated[ImmFilter, Tag("imm")], model_tag(default)]
+
+
+FilterConfig = filter_config("cv")

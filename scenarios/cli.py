@@ -120,17 +120,17 @@ def _run(name: str, args, default_out: Path | None = None) -> int:
 
     sc = load(name, *_overrides(args))
     out = args.out or default_out or Path("out") / sc.name
-    run_scenario(sc, out, make_executor(args.workers), progress=not args.quiet)
+    summary = run_scenario(sc, out, make_executor(args.workers), progress=not args.quiet)
     print((out / "table.md").read_text())
-    figures = sorted((out / "figures").glob("*.png"))
     print(f"written: {out / 'summary.json'}, {out / 'table.md'}")
-    print("figures: " + ", ".join(str(f) for f in figures))
+    print("figures: " + ", ".join(str(out / f) for f in summary["figures"]))
     return 0
 
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     from scenarios.config import ScenarioError
+    from scenarios.executors import WorkerDied
     from scenarios.output import OutputError
     from scenarios.runner import RunFailed
 
@@ -172,7 +172,7 @@ def main(argv=None) -> int:
             return 0
     except ScenarioError as e:
         return _error(str(e))
-    except (RunFailed, OutputError) as e:
+    except (RunFailed, OutputError, WorkerDied) as e:
         return _error(f"{e}; finished runs are saved", code=1)
     except KeyboardInterrupt:
         print("\ninterrupted: finished runs are saved; rerun the same command to resume", file=sys.stderr)

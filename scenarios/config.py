@@ -16,6 +16,7 @@ import typing
 from pathlib import Path
 from typing import Annotated, get_args, get_origin
 
+import numpy as np
 from pydantic import AfterValidator, BaseModel, Discriminator, Field, Tag, ValidationError, model_validator
 
 from estimation._config import Config, NonNegativeFloat, PositiveFloat
@@ -55,10 +56,19 @@ class Time(Config):
         """Number of steps after t = 0."""
         return int(round(self.duration / self.dt))
 
+    @property
+    def times(self) -> np.ndarray:
+        """The sample times ``k dt``, k = 0 .. steps (s)."""
+        return np.arange(self.steps + 1) * self.dt
+
     @model_validator(mode="after")
     def _fits(self):
         if self.dt > self.duration:
             raise ValueError(f"dt = {self.dt:g} s: must be <= duration ({self.duration:g} s)")
+        if not math.isclose(self.steps * self.dt, self.duration, rel_tol=1e-9):
+            raise ValueError(
+                f"duration = {self.duration:g} s: must be a whole number of steps of dt ({self.dt:g} s)"
+            )
         if self.steps > MAX_STEPS:
             raise ValueError(
                 f"duration / dt = {self.steps:.3g} steps: must be <= {MAX_STEPS} steps per run "
@@ -163,7 +173,8 @@ def apply_override(data: dict, assignment: str) -> None:
             raise ScenarioError(f"--set {key}: {where} is not a table")
     last = parts[-1]
     if isinstance(node, list):
-        raise ScenarioError(f"--set {key}: give an index into the list")
+        where = ".".join(parts[:-1])
+        raise ScenarioError(f"--set {key}: {where} is a list; set it whole (--set {where}=[...])")
     twin = last[:-4] if last.endswith("_deg") else f"{last}_deg"
     node.pop(twin, None)
     node[last] = value
@@ -235,7 +246,7 @@ def _step(tp, item):
     return None, False
 
 
-def _discriminator_key(tp) -> str:
+def discriminator_key(tp) -> str:
     """The key that selects a union's variant (``model_tag`` discriminators carry it as ``.key``)."""
     tp, meta = _unwrap(tp)
     for m in meta:
@@ -244,7 +255,7 @@ def _discriminator_key(tp) -> str:
     if get_origin(tp) in (typing.Union, types.UnionType):  # e.g. an optional tagged union
         for arg in get_args(tp):
             if arg is not type(None):
-                return _discriminator_key(arg)
+                return discriminator_key(arg)
     return "model"
 
 
@@ -269,6 +280,15 @@ def _fmt(x):
     return f"{x:g}" if isinstance(x, float) else str(x)
 
 
+def _show(v) -> str:
+    """A value as the user wrote it: TOML's ``true``/``false`` for booleans, else its repr."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, list):
+        return "[" + ", ".join(_show(x) for x in v) + "]"
+    return repr(v)
+
+
 def error_line(err: dict, model, raw: dict, labels: dict[str, str]) -> str:
     """One line for one pydantic error: the key path as written, the value given, what is allowed."""
     loc, kind, ctx = err["loc"], err["type"], err.get("ctx", {})
@@ -291,7 +311,7 @@ def error_line(err: dict, model, raw: dict, labels: dict[str, str]) -> str:
     key_path = re.sub(r"\[(\d+)\]", r".\1", path)
     source = labels.get(key_path)
     value = node if node is not None else err.get("input")
-    shown = f"{path} = {value!r}" + (f" (from {source})" if source else "")
+    shown = f"{path} = {_show(value)}" + (f" (from {source})" if source else "")
 
     def limit(x):
         return _fmt(math.degrees(x) if in_degrees else x)
@@ -310,11 +330,19 @@ def error_line(err: dict, model, raw: dict, labels: dict[str, str]) -> str:
         return f"{shown}: must be {bounds[kind]} {limit(bound)}"
     if kind in ("too_short", "too_long", "tuple_type"):
         n = _tuple_length(tp)
-        return f"{shown}: must be a list of {n} numbers" if n else f"{shown}: must be a list"
+        if n:
+            return f"{shown}: must be a list of {n} numbers"
+        if "min_length" in ctx and kind == "too_short":
+            n = ctx["min_length"]
+            return f"{path}: must have at least {n} entr{'y' if n == 1 else 'ies'}"
+        return f"{shown}: must be a list"
     if kind == "union_tag_invalid":
-        key = _discriminator_key(tp)
+        key = discriminator_key(tp)
         tag_path = f"{path}.{key}" if path else key
-        return f"{tag_path} = {ctx.get('tag')!r}: must be one of {ctx.get('expected_tags')}"
+        tag = node.get(key) if isinstance(node, dict) else ctx.get("tag")
+        return f"{tag_path} = {_show(tag)}: must be one of {ctx.get('expected_tags')}"
+    if kind == "union_tag_not_found":
+        return f"{shown}: must be a table"
     simple = {
         "finite_number": "must be finite",
         "int_type": "must be an integer",

@@ -18,7 +18,7 @@ from typing import Annotated, Literal, get_args, get_origin
 from pydantic import BaseModel
 
 from estimation._config import Config
-from scenarios.config import tables_of
+from scenarios.config import discriminator_key, tables_of
 
 # ---- TOML ----------------------------------------------------------------------------------------
 
@@ -101,7 +101,8 @@ def _type_text(tp, angle=False) -> str:
         return text + (" (may be left out)" if len(args) < len(get_args(tp)) else "")
     if origin is tuple:
         items = get_args(tp)
-        each = _constraints(getattr(items[0], "__metadata__", ()), angle)
+        item_meta = [m for x in getattr(items[0], "__metadata__", ()) for m in getattr(x, "metadata", [x])]
+        each = _constraints(item_meta, angle)
         return f"list of {len(items)} numbers" + (f", each {each}" if each else "")
     if any(getattr(getattr(m, "func", None), "__name__", "") == "_check_name" for m in meta):
         return "name (letters, digits, `.`, `_`, `-`)"
@@ -163,7 +164,7 @@ def _rows(model, names) -> list[str]:
         if tables:
             kind = "tables" if tables[0] == "[[{}]]" else "table"
             if len(tables[1]) > 1:
-                key = "solver" if "solver" in next(iter(tables[1].values())).model_fields else "model"
+                key = discriminator_key(_annotation(f))
                 desc += f" Variants by `{key}`: " + ", ".join(f"`{json.dumps(t)}`" for t in tables[1]) + "."
             rows.append(f"| `{name}` | {kind} | {_default_text(f, False)} | {desc} |")
             continue
@@ -173,14 +174,14 @@ def _rows(model, names) -> list[str]:
     return rows
 
 
-def _section(out: list[str], label: str, models: dict, path: str, seen: dict) -> None:
-    """Document the table ``label`` (one model, or the variants of a tagged union)."""
+def _section(out: list[str], label: str, models: dict, path: str, seen: dict, tag_key: str = "") -> None:
+    """Document the table ``label``: one model, or the variants of a union tagged by ``tag_key``."""
     variants = list(models.items())
     first = variants[0][1]
-    if len(variants) == 1 and first in seen:
-        out += [f"#### `{label}`", "", f"As `{seen[first]}` above.", ""]
+    if tuple(models.values()) in seen:
+        out += [f"#### `{label}`", "", f"As `{seen[tuple(models.values())]}` above.", ""]
         return
-    seen.setdefault(first, label)
+    seen[tuple(models.values())] = label
     common = [
         n
         for n in first.model_fields
@@ -194,10 +195,9 @@ def _section(out: list[str], label: str, models: dict, path: str, seen: dict) ->
     out += [f"#### `{label}`", "", doc, ""] + ([*head, *_rows(first, common), ""] if common else [])
     nested = [(n, first) for n in common if _tables(first.model_fields[n])]
     for tag, m in variants if len(variants) > 1 else []:
-        key = "solver" if "solver" in m.model_fields else "model"
         own = [n for n in m.model_fields if n not in common]
         out += [
-            f"##### `{label}` with `{key} = {json.dumps(tag)}`",
+            f"##### `{label}` with `{tag_key} = {json.dumps(tag)}`",
             "",
             _text(m.__doc__),
             "",
@@ -211,9 +211,9 @@ def _section(out: list[str], label: str, models: dict, path: str, seen: dict) ->
         sub_label = brackets.format(f"{path}{name}")
         if len(variants) > 1 and name not in common:
             tag = next(t for t, v in variants if v is m)
-            key = "solver" if "solver" in m.model_fields else "model"
-            sub_label += f" ({key} = {json.dumps(tag)})"
-        _section(out, sub_label, sub, f"{path}{name}.", seen)
+            sub_label += f" ({tag_key} = {json.dumps(tag)})"
+        key = discriminator_key(_annotation(m.model_fields[name]))
+        _section(out, sub_label, sub, f"{path}{name}.", seen, key)
 
 
 NOTE = (

@@ -3,7 +3,7 @@
 A file is written to a hidden temporary name beside its target and renamed into place
 (:func:`atomic_write`); if writing fails (a full disk, a vanished folder) the temporary file is
 removed and the error names the target (:class:`OutputError`). :func:`prepare_output` checks an
-output folder before any work starts.
+output folder before any work starts and removes temporary files of writers that were killed.
 """
 
 from __future__ import annotations
@@ -49,7 +49,23 @@ def prepare_output(out) -> Path:
         probe.unlink()
     except OSError as e:
         raise ScenarioError(f"--out {out}: cannot write there ({e.strerror or e})") from None
+    for folder in (out, out / "runs", out / "figures"):
+        for tmp in folder.glob(".*.tmp"):  # left by a writer that was killed
+            if not _alive(tmp.name.rsplit(".", 2)[-2]):
+                tmp.unlink(missing_ok=True)
     return out
+
+
+def _alive(pid: str) -> bool:
+    try:
+        os.kill(int(pid), 0)
+    except ValueError:
+        return True  # not one of our temporary files: leave it
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def make_folder(folder) -> Path:

@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 from estimation.attitude import METHODS
+from scenarios.config import ScenarioError
 from scenarios.output import atomic_write
 from scenarios.runner import run_scenario
 from scenarios.scenario import load, shipped
@@ -82,16 +83,18 @@ def reproduce_attitude(out, overrides=(), executor=None, progress=True, labels=N
     """Run every section 6.1 scenario (with ``overrides``) into ``out/NAME``; write ``out/report.md``."""
     out = Path(out)
     available = shipped()
-    summaries, configs, timing = {}, {}, {}
-    for names in FAMILY.values():
-        for name in names:
-            if name not in available:
-                continue
-            sc = load(name, overrides, labels)
-            t0 = time.perf_counter()
-            summaries[name] = run_scenario(sc, out / name, executor, progress=progress)
-            configs[name] = sc.config
-            timing[name] = time.perf_counter() - t0
+    scenarios = {}
+    for name in (n for names in FAMILY.values() for n in names if n in available):
+        try:  # every scenario is checked before any runs
+            scenarios[name] = load(name, overrides, labels)
+        except ScenarioError as e:
+            raise ScenarioError(f"{name}: {e}") from None
+    summaries, timing = {}, {}
+    for name, sc in scenarios.items():
+        t0 = time.perf_counter()
+        summaries[name] = run_scenario(sc, out / name, executor, progress=progress)
+        timing[name] = time.perf_counter() - t0
+    configs = {name: sc.config for name, sc in scenarios.items()}
     lines = [
         "# Reproduction of the paper's section 6.1 (attitude correction and localisation)",
         "",

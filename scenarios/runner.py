@@ -54,22 +54,29 @@ def _save(out: Path, r: int, arrays: dict, meta: dict) -> None:
     atomic_write(run_file(out, r), lambda f: np.savez(f, __meta__=header, **arrays))
 
 
-def _load(path: Path, meta: dict, shapes: dict) -> tuple[dict | None, str]:
-    """The arrays of a saved run and ``""``, or ``None`` and why the file cannot be used."""
+def _load(path: Path, meta: dict, shapes: dict) -> tuple[dict | None, str, dict]:
+    """``(arrays, "", header)`` of a saved run, or ``(None, why it cannot be used, header)``."""
     try:
+        with zipfile.ZipFile(path) as zf:  # numpy reads members without checking their CRC
+            if zf.testzip() is not None:
+                raise zipfile.BadZipFile("CRC mismatch")
         with np.load(path, allow_pickle=False) as z:
             stored = json.loads(str(z["__meta__"]))
             data = {k: z[k] for k in z.files if k != "__meta__"}
     except (OSError, ValueError, EOFError, KeyError, TypeError, zipfile.BadZipFile, json.JSONDecodeError):
-        return None, "unreadable (empty, truncated or corrupt)"
+        return None, "unreadable (empty, truncated or corrupt)", {}
     if not isinstance(stored, dict) or stored.get("fingerprint") != meta["fingerprint"]:
         raise ScenarioError(
             f"{path}: holds a run of a different scenario or seed; use another --out or remove the folder"
         )
     if stored.get("run") != meta["run"] or stored.get("seed") != meta["seed"]:
-        return None, f"holds run {stored.get('run')} (seed {stored.get('seed')}), not run {meta['run']}"
+        return (
+            None,
+            f"holds run {stored.get('run')} (seed {stored.get('seed')}), not run {meta['run']}",
+            stored,
+        )
     bad = _shape_problem(data, shapes)
-    return (None, bad) if bad else (data, "")
+    return (None, bad, stored) if bad else (data, "", stored)
 
 
 def _shape_problem(data: dict, shapes: dict) -> str:
@@ -96,14 +103,20 @@ def _execute(task):
     return r, arrays, time.perf_counter() - t0
 
 
-def _check_size(scenario: Scenario, runs: int, shapes: dict) -> None:
+def _check_size(runs: int, shapes: dict, labels: dict) -> None:
     per_run = 8 * sum(math.prod(s) for s in shapes.values())
     if runs * per_run > MAX_RESULT_BYTES:
+        source = f" (from {labels['monte_carlo.runs']})" if "monte_carlo.runs" in labels else ""
         raise ScenarioError(
-            f"monte_carlo.runs = {runs}: {runs} runs of {per_run / 1e6:.3g} MB of results need "
-            f"{runs * per_run / 1e9:.3g} GB, more than the {MAX_RESULT_BYTES / 2**30:g} GiB a summary may "
-            "hold; use fewer runs or a shorter time.duration"
+            f"monte_carlo.runs = {runs}{source}: {runs} runs of {per_run / 2**20:.3g} MiB of results need "
+            f"{runs * per_run / 2**30:.3g} GiB, more than the {MAX_RESULT_BYTES / 2**30:g} GiB a summary "
+            "may hold; use fewer runs or a shorter time.duration"
         )
+
+
+def _code() -> dict:
+    """Which code computed a run (recorded in its file)."""
+    return {"cooptrack": provenance.versions()["cooptrack"], "commit": provenance.git_revision()["commit"]}
 
 
 def _meta(scenario: Scenario, r: int) -> dict:
@@ -114,18 +127,28 @@ def _meta(scenario: Scenario, r: int) -> dict:
     }
 
 
-def load_runs(scenario: Scenario, out: Path, runs: int, shapes: dict, warn=_warn) -> dict[int, dict]:
-    """The valid saved runs among ``0..runs-1`` (unusable files are named through ``warn``)."""
-    done = {}
+def load_runs(scenario: Scenario, out: Path, runs: int, shapes: dict, then="computing it again") -> dict:
+    """The valid saved runs among ``0..runs-1``; each unusable file is named in a warning ending with
+    ``then``, and runs saved by other code than this are pointed out once."""
+    done, others = {}, set()
     for r in range(runs):
         path = run_file(out, r)
         if not path.exists():
             continue
-        data, why = _load(path, _meta(scenario, r), shapes)
+        data, why, header = _load(path, _meta(scenario, r), shapes)
         if data is None:
-            warn(f"{path}: {why}; computing it again")
-        else:
-            done[r] = data
+            _warn(f"{path}: {why}; {then}")
+            continue
+        done[r] = data
+        code = header.get("code")
+        if code and code != _code():
+            others.add(f"cooptrack {code.get('cooptrack')} (git {str(code.get('commit'))[:10]})")
+    if others:
+        now = _code()
+        _warn(
+            f"{out / 'runs'}: some runs were computed by {', '.join(sorted(others))}, not by this cooptrack "
+            f"{now['cooptrack']} (git {str(now['commit'])[:10]}); they are kept (remove them to recompute)"
+        )
     return done
 
 
@@ -140,7 +163,7 @@ def run_scenario(scenario: Scenario, out, executor=None, progress=True, on_run_d
     cfg = scenario.config
     runs = cfg.monte_carlo.runs
     shapes = scenario.experiment.outputs(cfg)
-    _check_size(scenario, runs, shapes)
+    _check_size(runs, shapes, scenario.labels)
     out = prepare_output(out)
     done = load_runs(scenario, out, runs, shapes)
     compute = {}
@@ -154,7 +177,7 @@ def run_scenario(scenario: Scenario, out, executor=None, progress=True, on_run_d
             bad = _shape_problem(arrays, shapes)
             if bad:
                 raise RunFailed(f"run {r} of {scenario.name} returned wrong results: {bad}")
-            _save(out, r, arrays, {**_meta(scenario, r), "compute_s": seconds})
+            _save(out, r, arrays, {**_meta(scenario, r), "compute_s": seconds, "code": _code()})
             done[r], compute[r] = arrays, seconds
             bar.update()
             if on_run_done:
@@ -238,6 +261,8 @@ def table_markdown(summary: dict, experiment) -> str:
 
 
 def write_outputs(out: Path, scenario: Scenario, summary: dict, results: list[dict]) -> None:
+    """The figures, then ``summary.json`` (listing them) and ``table.md``; ``summary`` gains ``figures``."""
+    summary["figures"] = [str(p.relative_to(out)) for p in draw_figures(out, scenario, summary, results)]
     bad: list[str] = []
     clean = json_ready(summary, bad=bad)
     for b in bad:
@@ -246,7 +271,6 @@ def write_outputs(out: Path, scenario: Scenario, summary: dict, results: list[di
     atomic_write(out / "summary.json", lambda f: f.write(text.encode()))
     table = table_markdown(summary, scenario.experiment)
     atomic_write(out / "table.md", lambda f: f.write(table.encode()))
-    draw_figures(out, scenario, summary, results)
 
 
 def draw_figures(out: Path, scenario: Scenario, summary: dict, results: list[dict]) -> list[Path]:
@@ -261,13 +285,18 @@ def replot(out) -> list[Path]:
     try:
         summary = json.loads(path.read_text())
         p = summary["provenance"]
+        config, source, fingerprint = p["config"], str(p["source"]), p["fingerprint"]
     except (OSError, ValueError, KeyError, TypeError) as e:
-        raise ScenarioError(f"{path}: not a finished run folder's summary ({type(e).__name__})") from None
-    scenario = from_data(p["config"], p["source"], ())
-    if scenario.fingerprint() != p["fingerprint"]:
-        raise ScenarioError(f"{path}: its configuration no longer validates to the same scenario")
+        why = e.strerror if isinstance(e, OSError) else f"{type(e).__name__}: {e}"
+        raise ScenarioError(f"{path}: not the summary of a finished run folder ({why})") from None
+    try:
+        scenario = from_data(config, source)
+    except ScenarioError as e:
+        raise ScenarioError(f"{path}: its configuration does not validate: {e}") from None
+    if scenario.fingerprint() != fingerprint:
+        raise ScenarioError(f"{path}: its configuration no longer gives the scenario its runs were made for")
     runs = scenario.config.monte_carlo.runs
-    done = load_runs(scenario, out, runs, scenario.experiment.outputs(scenario.config))
+    done = load_runs(scenario, out, runs, scenario.experiment.outputs(scenario.config), then="skipped")
     missing = [r for r in range(runs) if r not in done]
     if missing:
         raise ScenarioError(

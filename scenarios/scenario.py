@@ -5,7 +5,7 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from scenarios.config import ScenarioConfig, ScenarioError, apply_override, read_toml, validate
@@ -14,13 +14,15 @@ from scenarios.experiments import EXPERIMENTS
 FILES = Path(__file__).resolve().parent / "files"
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Scenario:
-    """A validated experiment: its typed ``config``, where it came from and the overrides applied."""
+    """A validated experiment: its typed ``config``, where it came from, the overrides applied and
+    ``labels``, which flag set which key (for messages: ``{"monte_carlo.runs": "--runs"}``)."""
 
     config: ScenarioConfig
     source: str
     overrides: tuple[str, ...] = ()
+    labels: dict = field(default_factory=dict)
 
     @property
     def name(self) -> str:
@@ -39,10 +41,12 @@ class Scenario:
         return self.config.model_dump(mode="json")
 
     def fingerprint(self) -> str:
-        """Hash of everything that determines a run's result (not the run count or the description)."""
+        """Hash of everything that determines a run's result: the resolved configuration without the
+        run count, the name, the description and the metrics (which only shape the summary)."""
         cfg = self.resolved()
         cfg["monte_carlo"].pop("runs", None)
-        cfg.pop("description", None)
+        for key in ("name", "description", "metrics"):
+            cfg.pop(key, None)
         return hashlib.sha256(json.dumps(cfg, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -57,7 +61,7 @@ def from_data(data: dict, source: str, overrides=(), labels=None) -> Scenario:
     for o in overrides:
         apply_override(data, o)
     kind = data.get("experiment")
-    if kind not in EXPERIMENTS:
+    if not isinstance(kind, str) or kind not in EXPERIMENTS:
         allowed = ", ".join(map(repr, EXPERIMENTS))
         raise ScenarioError(
             "experiment: missing required key" + f" (one of {allowed})"
@@ -65,7 +69,7 @@ def from_data(data: dict, source: str, overrides=(), labels=None) -> Scenario:
             else f"experiment = {kind!r}: must be one of {allowed}"
         )
     config = validate(EXPERIMENTS[kind].Config, data, labels)
-    return Scenario(config, source, tuple(overrides))
+    return Scenario(config, source, tuple(overrides), dict(labels or {}))
 
 
 def load(name_or_path: str, overrides=(), labels=None) -> Scenario:

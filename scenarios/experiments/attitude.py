@@ -193,7 +193,7 @@ def run_once(cfg: AttitudeScenario, seed: int) -> dict[str, np.ndarray]:
     of the raw localisation, and ``UAV/attitude/nav_err``, the navigation attitude error (rad)."""
     rng = np.random.default_rng(seed)
     T = cfg.time.dt
-    t = np.arange(cfg.time.steps + 1) * T
+    t = cfg.time.times
     target = _track(t, cfg.target.start, cfg.target.end)
     target_vel = (np.asarray(cfg.target.end) - np.asarray(cfg.target.start)) / t[-1]
     plats = np.stack([_track(t, p.start, p.end) for p in cfg.platforms], axis=1)  # (K, n_p, 3)
@@ -235,13 +235,9 @@ DEFINITIONS = {
 }
 
 
-def _times(cfg):
-    return np.arange(cfg.time.steps + 1) * cfg.time.dt
-
-
 def summarise(cfg: AttitudeScenario, results: list[dict]) -> dict:
     """RMSE numbers per UAV and method (SPEC section 6); ``metrics`` is the first UAV's."""
-    t = _times(cfg)
+    t = cfg.time.times
     transient = cfg.metrics.transient_s
     per_uav = {}
     for u in cfg.uavs:
@@ -303,7 +299,7 @@ def table(summary: dict) -> str:
 
 def figures(cfg: AttitudeScenario, summary: dict, results: list[dict], folder: Path) -> list[Path]:
     """Per UAV: RMSE over time per method, and the navigation attitude error."""
-    t = _times(cfg)
+    t = cfg.time.times
     paths = []
     for u in cfg.uavs:
         curves = {

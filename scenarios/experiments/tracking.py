@@ -21,7 +21,7 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from estimation._config import ANGLE, Config, PositiveFloat, Vec2
-from estimation.filters import FilterConfig, ImmFilter
+from estimation.filters import ImmFilter, filter_config
 from estimation.measurement import Observation, RangeBearing, RangeBearingNoise
 from estimation.truth import TurnWindow, coordinated_turn_truth
 from nmpc import uav as uav_model
@@ -31,6 +31,8 @@ from scenarios import plots
 from scenarios.config import Name, ScenarioConfig, unique_names
 from scenarios.metrics import nees, rmse
 from scenarios.tables import markdown_table
+
+ImmByDefault = filter_config("imm")
 
 
 class Target(Config):
@@ -68,8 +70,8 @@ class TrackingScenario(ScenarioConfig):
     """The target's path."""
     uavs: Annotated[list[Uav], Field(min_length=1)]
     """The UAVs (``[[uavs]]``, at least one)."""
-    filter: FilterConfig = ImmFilter(model="imm")
-    """The fused tracking filter."""
+    filter: ImmByDefault = ImmFilter()
+    """The fused tracking filter (the IMM unless ``model = "cv"``)."""
     planner: PlannerSettings | None = None
     """The receding-horizon planner; without this table the UAVs fly straight. ``n_uav``,
     ``uav.T_s``, ``sigma_r`` and ``sigma_theta`` default to the number of UAVs, ``time.dt`` and the
@@ -143,7 +145,7 @@ def run_once(cfg: TrackingScenario, seed: int, on_step=None) -> dict[str, np.nda
     planner (benchmarks record the planner's inputs with it)."""
     rng = np.random.default_rng(seed)
     T, K = cfg.time.dt, cfg.time.steps
-    t, X = coordinated_turn_truth(*cfg.target.start, *cfg.target.velocity, T, K, cfg.target.turns)
+    _, X = coordinated_turn_truth(*cfg.target.start, *cfg.target.velocity, T, K, cfg.target.turns)
     n = len(cfg.uavs)
     R = [u.sensor.R for u in cfg.uavs]
     sd = np.array([[u.sensor.sigma_r, u.sensor.sigma_theta] for u in cfg.uavs])
@@ -156,7 +158,7 @@ def run_once(cfg: TrackingScenario, seed: int, on_step=None) -> dict[str, np.nda
         uav_xy[0] = states[:, :2]
     else:
         velocity = states[:, 3:4] * np.column_stack([np.cos(states[:, 2]), np.sin(states[:, 2])])
-        uav_xy = states[None, :, :2] + t[:, None, None] * velocity[None]
+        uav_xy = states[None, :, :2] + cfg.time.times[:, None, None] * velocity[None]
     rb = RangeBearing()
     z0 = rb.h(X[0], uav_xy[0, 0]) + noise[0, 0]
     filt = cfg.filter.build(T, *cfg.filter.initial(z0, uav_xy[0, 0], R[0]))
@@ -214,13 +216,9 @@ def segments(cfg: TrackingScenario):
     return out
 
 
-def _times(cfg):
-    return np.arange(cfg.time.steps + 1) * cfg.time.dt
-
-
 def summarise(cfg: TrackingScenario, results: list[dict]) -> dict:
     """Position and velocity RMSE, NEES and mode probabilities per segment, planner statistics."""
-    t = _times(cfg)
+    t = cfg.time.times
     tr = cfg.metrics.transient_s
     _, pos, pos_final = rmse(np.stack([r["pos2"] for r in results]), t, tr)
     _, vel, vel_final = rmse(np.stack([r["vel2"] for r in results]), t, tr)
@@ -229,6 +227,8 @@ def summarise(cfg: TrackingScenario, results: list[dict]) -> dict:
     segs = []
     for label, a, b in segments(cfg):
         sel = (t >= a) & (t < b) if b < t[-1] else (t >= a)
+        if not sel.any():  # a window shorter than a step holds no sample
+            continue
         segs.append(
             {
                 "segment": label,
@@ -325,7 +325,7 @@ def table(summary: dict) -> str:
 
 def figures(cfg: TrackingScenario, summary: dict, results: list[dict], folder: Path) -> list[Path]:
     """``tracking.png`` (run 0 against the truth, RMSE over time) and, for the IMM, ``modes.png``."""
-    t = _times(cfg)
+    t = cfg.time.times
     pos = np.sqrt(np.mean(np.stack([r["pos2"] for r in results]), axis=0))
     vel = np.sqrt(np.mean(np.stack([r["vel2"] for r in results]), axis=0))
     turns = cfg.target.turns

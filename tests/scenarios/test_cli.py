@@ -33,7 +33,7 @@ def test_demo_writes_tables_and_figures(tmp_path, capsys):
             "metrics.transient_s = 2000 s: must be < time.duration",
         ),
         (["run", "paper-6.1a", "--set", "time"], "--set 'time': expected key=value"),
-        (["plot", "/nonexistent/folder"], "summary.json: not a finished run folder"),
+        (["plot", "/nonexistent/folder"], "summary.json: not the summary of a finished run folder (No such"),
     ],
 )
 def test_bad_arguments_exit_with_2_and_one_line(argv, message, capsys):
@@ -85,6 +85,35 @@ def test_reproduce_attitude_writes_a_report_with_every_table(tmp_path, capsys):
         assert table in report
     assert "Overrides applied to every scenario: `time.duration=20`" in report
     assert json.loads((out / "paper-6.1d-4" / "summary.json").read_text())["runs"] == 1
+
+
+@pytest.mark.parametrize(
+    "content, message",
+    [
+        ("{", "not the summary of a finished run folder (JSONDecodeError"),
+        ('{"provenance": 3}', "not the summary of a finished run folder (TypeError"),
+        (
+            '{"provenance": {"config": {}, "source": "x"}}',
+            "not the summary of a finished run folder (KeyError",
+        ),
+        (
+            '{"provenance": {"config": {}, "source": "x", "fingerprint": "0"}}',
+            "its configuration does not validate: experiment: missing required key",
+        ),
+    ],
+)
+def test_plot_of_a_damaged_summary_is_one_line(tmp_path, capsys, content, message):
+    (tmp_path / "summary.json").write_text(content)
+    assert main(["plot", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert f"{tmp_path / 'summary.json'}: {message}" in err and err.count("\n") == 1
+
+
+def test_reproduce_checks_every_scenario_before_running_any(tmp_path, capsys):
+    argv = ["reproduce", "attitude", "--runs", "1", "--quiet", "--out", str(tmp_path)]
+    assert main([*argv, "--set", "uavs.0.attitude.systematic_deg=[0.1, 0.1, 0.1]"]) == 2
+    assert "paper-6.1c: uavs[0].attitude.systematic_deg: unknown key" in capsys.readouterr().err
+    assert not list(tmp_path.rglob("run-*.npz"))
 
 
 def test_plot_redraws_the_figures_from_saved_runs(tmp_path, capsys):

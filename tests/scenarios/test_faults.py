@@ -15,8 +15,9 @@ import pytest
 from scenarios import runner
 from scenarios.cli import main
 from scenarios.config import ScenarioError
-from scenarios.experiments import attitude
-from scenarios.output import OutputError
+from scenarios.executors import SerialExecutor
+from scenarios.experiments import attitude, tracking
+from scenarios.output import OutputError, prepare_output
 from scenarios.runner import run_file, run_scenario
 from scenarios.scenario import load
 
@@ -153,9 +154,19 @@ def test_a_full_disk_fails_the_run_in_one_line_and_leaves_no_debris(tmp_path, mo
     assert _tmp_debris(out) == []
 
 
+def test_temporary_files_of_killed_writers_are_removed(tmp_path):
+    (tmp_path / "runs").mkdir()
+    dead = tmp_path / "runs" / ".run-00000.npz.999999999.tmp"  # no such process
+    live = tmp_path / "runs" / f".run-00001.npz.{os.getpid()}.tmp"
+    for p in (dead, live):
+        p.write_bytes(b"partial")
+    prepare_output(tmp_path)
+    assert not dead.exists() and live.exists()
+
+
 def test_results_that_cannot_fit_in_memory_are_refused_before_any_work(tmp_path, monkeypatch):
     monkeypatch.setattr(runner, "MAX_RESULT_BYTES", 10_000)
-    with pytest.raises(ScenarioError, match=r"monte_carlo.runs = 3: 3 runs of .* MB of results need"):
+    with pytest.raises(ScenarioError, match=r"monte_carlo.runs = 3: 3 runs of .* MiB of results need"):
         run_scenario(load("paper-6.1a", TINY), tmp_path / "o", progress=False)
     assert not (tmp_path / "o").exists()
 
@@ -237,3 +248,102 @@ def test_killing_the_parent_leaves_no_worker_processes(tmp_path):
     finally:
         if parent.poll() is None:
             parent.kill()
+
+
+@pytest.mark.parametrize("workers", ["1", "2"])
+def test_ctrl_c_stops_the_run_and_keeps_only_trustworthy_runs(tmp_path, workers):
+    """CasADi swallows an interrupt inside a solve; the runner must still stop, exit 130, and never
+    save a run that was computed across the interrupt."""
+    out = tmp_path / "o"
+    overrides = ["time.duration=100", "metrics.transient_s=2"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "scenarios.cli",
+        "run",
+        "tracking-6.2a",
+        "--runs",
+        "40",
+        "--workers",
+        workers,
+        "--quiet",
+        "--out",
+        str(out),
+        *sum((["--set", o] for o in overrides), []),
+    ]
+    p = subprocess.Popen(
+        cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True
+    )
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline and len(list((out / "runs").glob("run-*.npz"))) < 2:
+            time.sleep(0.1)
+        os.killpg(p.pid, signal.SIGINT)  # what Ctrl-C in a terminal does
+        _, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+    assert p.returncode == 130 and b"interrupted: finished runs are saved" in err
+    saved = sorted((out / "runs").glob("run-*.npz"))
+    assert 2 <= len(saved) < 40 and not list(out.rglob("*.tmp"))
+    cfg = load("tracking-6.2a", overrides).config
+    for path in saved:  # each saved run is exactly what an uninterrupted run gives
+        r = int(path.stem.split("-")[1])
+        with np.load(path) as z:
+            np.testing.assert_array_equal(
+                z["est_xy"], tracking.run_once(cfg, runner.run_seed(0, r))["est_xy"]
+            )
+
+
+def _swallows_an_interrupt(x):
+    """A task like a CasADi solve that catches the Ctrl-C arriving inside it and carries on."""
+    try:
+        signal.raise_signal(signal.SIGINT)
+    except KeyboardInterrupt:
+        pass
+    return x
+
+
+def test_a_task_that_swallowed_a_ctrl_c_is_not_returned():
+    results = []
+    with pytest.raises(KeyboardInterrupt):
+        for r in SerialExecutor().map(_swallows_an_interrupt, [1, 2, 3]):
+            results.append(r)
+    assert results == []
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the handler is restored
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_a_worker_killed_by_the_system_fails_the_run_in_one_line(tmp_path):
+    cmd = [
+        sys.executable,
+        "-m",
+        "scenarios.cli",
+        "run",
+        "paper-6.1a",
+        "--runs",
+        "8",
+        "--workers",
+        "2",
+        "--quiet",
+        "--out",
+        str(tmp_path / "o"),
+        "--set",
+        "time.duration=20000",
+    ]
+    parent = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        deadline = time.time() + 60
+        workers = []
+        while time.time() < deadline and not workers:
+            workers = [
+                p for p in _children(parent.pid) if b"spawn_main" in Path(f"/proc/{p}/cmdline").read_bytes()
+            ]
+            time.sleep(0.2)
+        os.kill(workers[0], signal.SIGKILL)  # what the out-of-memory killer does
+        _, err = parent.communicate(timeout=60)
+    finally:
+        if parent.poll() is None:
+            parent.kill()
+    lines = err.decode().strip().splitlines()
+    assert parent.returncode == 1 and len(lines) == 1 and "a worker process died" in lines[0]

@@ -3,6 +3,7 @@ import json
 import numpy as np
 import pytest
 
+from scenarios import runner
 from scenarios.config import ScenarioError
 from scenarios.executors import ProcessExecutor, SerialExecutor
 from scenarios.metrics import nees, rmse
@@ -59,6 +60,21 @@ def test_a_folder_of_another_scenario_is_refused(tmp_path):
             tmp_path,
             progress=False,
         )
+
+
+def test_the_transient_and_the_name_reuse_the_saved_runs(tmp_path):
+    run_scenario(load("paper-6.1a", TINY), tmp_path, progress=False)
+    done = []
+    again = load("paper-6.1a", TINY + ["metrics.transient_s=20", 'name="renamed"'])
+    s = run_scenario(again, tmp_path, progress=False, on_run_done=done.append)
+    assert done == [] and s["transient_s"] == 20.0 and s["scenario"] == "renamed"
+
+
+def test_runs_saved_by_other_code_are_pointed_out(tmp_path, monkeypatch, capsys):
+    run_scenario(load("paper-6.1a", TINY), tmp_path, progress=False)
+    monkeypatch.setattr(runner, "_code", lambda: {"cooptrack": "9.9", "commit": "f" * 40})
+    run_scenario(load("paper-6.1a", TINY), tmp_path, progress=False)
+    assert "some runs were computed by cooptrack 0.1.0" in capsys.readouterr().err
 
 
 def test_more_runs_extend_a_finished_folder(tmp_path):

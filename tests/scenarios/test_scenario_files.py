@@ -1,5 +1,6 @@
 import json
 import math
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -13,7 +14,7 @@ from scenarios.cli import main
 from scenarios.config import ScenarioError
 from scenarios.describe import reference, to_toml
 from scenarios.experiments import EXPERIMENTS
-from scenarios.scenario import load, shipped
+from scenarios.scenario import from_data, load, shipped
 
 GOOD = (shipped()["paper-6.1a"]).read_text()
 DOCS = Path(__file__).resolve().parents[2] / "docs" / "scenarios.md"
@@ -111,6 +112,16 @@ def test_the_tables_are_the_objects_the_code_takes():
             lambda s: s.replace("runs = 100", "runs = 100000000"),
             "monte_carlo.runs = 100000000: must be <= 100000",
         ),
+        (
+            lambda s: s.replace("dt = 1.0 ", "dt = 3.0 "),
+            "time.duration = 1000 s: must be a whole number of steps",
+        ),
+        (
+            lambda s: s.replace('experiment = "attitude"', 'experiment = ["attitude"]'),
+            "experiment = ['attitude']",
+        ),
+        (lambda s: s.replace("dt = 1.0 ", "dt = true "), "time.dt = true: must be a number"),
+        (lambda s: s.replace('model = "cv"', "model = 3"), "filter.model = 3: must be one of 'cv', 'imm'"),
     ],
 )
 def test_malformed_scenarios_give_one_line_errors_naming_the_key(tmp_path, capsys, edit, key):
@@ -140,12 +151,26 @@ def test_malformed_scenarios_give_one_line_errors_naming_the_key(tmp_path, capsy
         ("filter.mu0=[0.5, 0.5, 0.5]", "filter.mu0 = [0.5, 0.5, 0.5]: must sum to 1"),
         ("target.turns.0.end=100", "target.turns[0].end = 100 s: must be after start (350 s)"),
         ('uavs.1.name="UAV1"', "uavs: names must be unique"),
+        ("uavs=[]", "uavs: must have at least 1 entry"),
+        ("filter=3", "filter = 3: must be a table"),
+        (
+            "uavs.0.start.0=5",
+            "--set uavs.0.start.0: uavs.0.start is a list; set it whole (--set uavs.0.start=[...])",
+        ),
     ],
 )
 def test_planner_and_tracking_tables_are_validated_by_their_own_objects(override, key):
     with pytest.raises(ScenarioError) as e:
         load("tracking-6.2a", [override])
     assert key in str(e.value)
+
+
+def test_a_filter_table_without_model_is_the_experiments_default_filter():
+    assert load("paper-6.1a", ["filter.q=2e-6"]).config.filter.model == "cv"
+    data = tomllib.loads(shipped()["tracking-6.2a"].read_text())
+    del data["filter"]
+    assert from_data(data, "test").config.filter.model == "imm"
+    assert from_data(data, "test", ["filter.init_vel_std=20"]).config.filter.model == "imm"
 
 
 def test_the_planner_is_configurable_from_a_file_and_the_command_line():

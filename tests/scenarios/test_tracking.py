@@ -43,6 +43,22 @@ def test_segments_follow_the_turn_windows():
     assert tracking.segments(short) == [("straight", 0.0, 350.0), ("right turn", 350.0, 500.0)]
 
 
+def test_a_turn_window_between_two_samples_adds_no_empty_segment(tmp_path, recwarn):
+    sc = load(
+        "demo",
+        [
+            "time.duration=20",
+            "time.dt=1",
+            "metrics.transient_s=2",
+            "monte_carlo.runs=1",
+            "target.turns=[{start=5.2, end=5.4, rate_deg=1}]",
+        ],
+    )
+    s = run_scenario(sc, tmp_path, progress=False)
+    assert [g["segment"] for g in s["segments"]] == ["straight", "straight"]
+    assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]
+
+
 @pytest.mark.parametrize("solver", ["ipopt", "sqp", "gradient-scaled", "gradient"])
 def test_a_planned_loop_applies_bounded_controls_through_the_uav_model(solver):
     sc = load("tracking-6.2a", ["time.duration=30", "metrics.transient_s=5", f'planner.solver="{solver}"'])
