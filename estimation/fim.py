@@ -22,6 +22,13 @@ so the covariance form used by :func:`horizon_covariance` needs no n x n inverse
 and only a 2x2 inverse per step, whatever the number of UAVs. :func:`horizon_information` is the
 literal information recursion above (kept as the reference; the two are tested equal).
 
+**Bounded at short range.** ``J`` grows like 1/r and is undefined at r = 0, so a plan that takes a
+UAV over the target would make the information unbounded (and NaN at the target). The information
+uses ``J`` with the range softened to ``s = sqrt(r^2 + r_0^2)``, ``r_0 =`` :data:`RANGE_FLOOR` = 1 m:
+``[[dx/s, dy/s], [-dy/s^2, dx/s^2]]``. It is smooth everywhere, zero at r = 0 (no direction to
+observe), its bearing row at most ``1/(2 r_0)``, and equal to the exact form to ``(r_0/r)^2``
+(10^-10 relative at 100 km). The filters' measurement Jacobians stay exact.
+
 Criteria (all *minimised*; they are functions of the posterior covariance ``P = Y^-1``):
 ``"D"``: ``log det P = -log det Y`` (D-optimal, default); ``"A"``: ``trace P = trace Y^-1``;
 ``"D-pos"``/``"A-pos"``: the same on the 2x2 marginal position covariance. The paper writes
@@ -41,6 +48,8 @@ from estimation._backend import ops
 from estimation.measurement import range_bearing_jacobian_xy
 
 CRITERIA = ("D", "A", "D-pos", "A-pos")
+#: m: the range in the information is sqrt(r^2 + RANGE_FLOOR^2) (see the module docstring)
+RANGE_FLOOR = 1.0
 
 
 def _selector(n, pos_index):
@@ -66,15 +75,28 @@ def _n_uav(uav_xy):
     return cols // 2
 
 
-def position_information(uav_xy_row, target_xy, R_inv):
+def _bounded_jacobian(dx, dy, floor):
+    """The range/bearing Jacobian with the range softened to ``s = sqrt(r^2 + floor^2)``:
+    ``[[dx/s, dy/s], [-dy/s^2, dx/s^2]]``; the exact one (:func:`range_bearing_jacobian_xy`) for 0."""
+    if floor == 0:
+        return range_bearing_jacobian_xy(dx, dy)
+    o = ops(dx, dy)
+    s2 = dx * dx + dy * dy + floor * floor
+    s = o.sqrt(s2)
+    return o.matrix([[dx / s, dy / s], [-dy / s2, dx / s2]])
+
+
+def position_information(uav_xy_row, target_xy, R_inv, range_floor=RANGE_FLOOR):
     """``A = sum_i J_i^T R_i^-1 J_i`` (2x2): the information all UAVs add on the target position.
 
-    ``uav_xy_row``: one row ``[x_1, y_1, ...]``; ``target_xy``: (x, y); ``R_inv``: list per UAV.
+    ``uav_xy_row``: one row ``[x_1, y_1, ...]``; ``target_xy``: (x, y); ``R_inv``: list per UAV;
+    ``range_floor`` (m): see the module docstring (0 gives the exact, unbounded form).
     """
     o = ops(uav_xy_row, target_xy[0])
     A = None
     for i, Ri in enumerate(R_inv):
-        J = range_bearing_jacobian_xy(target_xy[0] - uav_xy_row[2 * i], target_xy[1] - uav_xy_row[2 * i + 1])
+        dx, dy = target_xy[0] - uav_xy_row[2 * i], target_xy[1] - uav_xy_row[2 * i + 1]
+        J = _bounded_jacobian(dx, dy, range_floor)
         Ai = o.mm(o.tr(J), o.mm(Ri, J))
         A = Ai if A is None else A + Ai
     return A

@@ -32,8 +32,27 @@ def test_position_information_equals_the_closed_form():
     u = d / r
     t = np.array([-u[1], u[0]])
     expected = np.outer(u, u) / R[0, 0] + np.outer(t, t) / (R[1, 1] * r**2)
-    A = fim.position_information(uav, tgt, [np.linalg.inv(R)])
+    A = fim.position_information(uav, tgt, [np.linalg.inv(R)], range_floor=0.0)
     np.testing.assert_allclose(A, expected, rtol=1e-12)
+    # the bounded form differs from it by (r_0 / r)^2 relative
+    bounded = fim.position_information(uav, tgt, [np.linalg.inv(R)])
+    np.testing.assert_allclose(bounded, expected, rtol=3 * (fim.RANGE_FLOOR / r) ** 2)
+
+
+@pytest.mark.parametrize("r", [0.0, 0.01, 1.0])
+def test_information_stays_finite_and_bounded_over_the_target(r):
+    """A UAV over (or 1 cm from) the target: finite information, below the floor's bound
+    1/s_r^2 + 1/(4 r_0^2 s_t^2), and a finite gradient for the planner."""
+    A = fim.position_information(np.array([500.0, 200.0]), (500.0 + r, 200.0), [np.linalg.inv(R)])
+    bound = 1 / R[0, 0] + 1 / (4 * fim.RANGE_FLOOR**2 * R[1, 1])
+    assert np.all(np.isfinite(A)) and np.linalg.eigvalsh(A).max() <= bound * (1 + 1e-12)
+    x0, P0, _ = _setup(M6, n_uav=1, horizon=3)
+    U = ca.SX.sym("U", 3, 2)
+    J = fim.horizon_cost(ca.DM(x0), ca.DM(P0), U, M6.F, M6.Q, R, M6.pos_index, "D")
+    predicted = [np.linalg.matrix_power(M6.F, m) @ x0 for m in (1, 2, 3)]
+    at_target = np.array([x[list(M6.pos_index)] for x in predicted]) + [r, 0.0]  # over the target
+    j, g = ca.Function("j", [U], [J, ca.gradient(J, U)])(at_target)
+    assert np.isfinite(float(j)) and np.all(np.isfinite(np.asarray(g)))
 
 
 def test_one_horizon_step_equals_an_extended_kalman_update():
