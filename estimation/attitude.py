@@ -448,7 +448,8 @@ def localise_with_covariance(method, attitude_used, P, z_target, var_target, n_p
     """Localise K observations with the attitude each method uses, with first-order covariances.
 
     ``attitude_used`` (K, 3): theta* (navigation), the true attitude (static) or theta_hat
-    (corrected); ``P`` (n_par, K) from :func:`pack_params`; ``z_target`` (K, 3).
+    (corrected); ``P`` (n_par, K) from :func:`pack_params`; ``z_target`` (K, 3); ``var_target``
+    (3,) or one row per call (K, 3).
     """
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
@@ -458,7 +459,8 @@ def localise_with_covariance(method, attitude_used, P, z_target, var_target, n_p
     f = _MAPPED_COV.get(key)
     if f is None:
         f = _MAPPED_COV[key] = _covariance_functions(n_platforms)[method].map(K)
-    vt = np.broadcast_to(np.asarray(var_target, dtype=float).reshape(3, 1), (3, K))
+    vt = np.asarray(var_target, dtype=float)
+    vt = np.broadcast_to(vt.T if vt.ndim == 2 else vt.reshape(3, 1), (3, K))
     X, S, z, R = f(np.asarray(attitude_used, dtype=float).T, P, z_target.T, vt)
     X = np.array(X).T
     S = np.array(S).reshape(3, K, 3).transpose(1, 0, 2)

@@ -13,13 +13,15 @@
   :mod:`estimation.imu`).
 
 Every draw comes from the ``numpy.random.Generator`` passed in. Functions are vectorised over a
-leading time axis: points and positions ``(K, 3)``, attitudes ``(K, 3)``.
+leading axis (time steps, or several UAVs at once): points and positions ``(K, 3)``, attitudes
+``(K, 3)``; the errors' ``systematic`` and ``random_std`` may be ``(3,)`` or one row per point
+``(K, 3)`` (any object with those two attributes, e.g. :class:`ErrorRows`).
 """
 
 from __future__ import annotations
 
 import math
-from typing import Annotated, Literal
+from typing import Annotated, Literal, NamedTuple
 
 import numpy as np
 
@@ -69,10 +71,26 @@ class AttitudeErrors(Config):
 
 
 def _std3(name, v):
-    a = np.broadcast_to(np.asarray(v, dtype=float), (3,))
-    if not (np.all(np.isfinite(a)) and np.all(a >= 0)):
+    a = np.asarray(v, dtype=float)
+    a = np.broadcast_to(a, (3,)) if a.ndim < 2 else a  # one (3,) for all, or one row per point
+    if a.shape[-1] != 3 or not (np.all(np.isfinite(a)) and np.all(a >= 0)):
         raise ValueError(f"{name} must be finite and >= 0, got {v!r}")
     return a
+
+
+class ErrorRows(NamedTuple):
+    """Errors of several sensors stacked, one row each: ``systematic (K, 3)``, ``random_std (K, 3)``."""
+
+    systematic: np.ndarray
+    random_std: np.ndarray
+
+    @classmethod
+    def of(cls, errors) -> ErrorRows:
+        """Stack a sequence of error objects (``SphericalErrors`` or ``AttitudeErrors``)."""
+        return cls(
+            np.stack([np.asarray(e.systematic, dtype=float) for e in errors]),
+            np.stack([np.asarray(e.random_std, dtype=float) for e in errors]),
+        )
 
 
 def true_spherical(points, uav_pos, attitude):
@@ -90,7 +108,8 @@ def observe(points, uav_pos, attitude, errors: SphericalErrors, rng: np.random.G
 
 
 def rtk_position(pos, std, rng: np.random.Generator):
-    """RTK-measured positions: truth ``(K, 3)`` plus white Gaussian noise of per-axis ``std`` (m)."""
+    """RTK-measured positions: truth ``(K, 3)`` plus white Gaussian noise of per-axis ``std`` (m),
+    ``(3,)`` or one row per position ``(K, 3)``."""
     pos = np.asarray(pos, dtype=float)
     return pos + rng.standard_normal(pos.shape) * _std3("rtk std", std)
 

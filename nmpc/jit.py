@@ -49,7 +49,10 @@ def compile_nlp(plugin: str, nlp: dict, opts: dict, cache_dir, flags: str = "-O1
             out = Path(tmp, "nlp.so")
             cmd = [compiler, "-fPIC", "-shared", *flags.split(), str(c_file), "-o", str(out), "-lm"]
             subprocess.run(cmd, check=True, capture_output=True)
-            shutil.move(out, lib)
+            # copy beside the target, then rename: a process loading the cache never sees half a file
+            part = lib.with_name(f".{lib.name}.{os.getpid()}.part")
+            shutil.copyfile(out, part)
+            os.replace(part, lib)
     return lib.resolve()
 
 

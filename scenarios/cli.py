@@ -4,7 +4,7 @@
     cooptrack list                                   the shipped scenarios
     cooptrack config SCENARIO [--set key=value ...]  the resolved configuration, as TOML
     cooptrack run SCENARIO [options]                 a scenario's Monte Carlo (resumes)
-    cooptrack reproduce attitude [options]           every section 6.1 scenario and a report
+    cooptrack reproduce attitude|tracking [options]  every section 6.1 / 6.2 scenario and a report
     cooptrack demo [options]                         the demo scenario
     cooptrack plot DIR                               redraw the figures of a finished run folder
 
@@ -84,7 +84,12 @@ def build_parser() -> argparse.ArgumentParser:
         "OUT/report.md with their tables in the paper's layout. --runs, --seed and --set apply to each "
         "scenario; without --runs each uses the paper's run count.",
     )
-    rep.add_argument("family", choices=["attitude"], help="attitude: the section 6.1 scenarios (Tables 2-7)")
+    rep.add_argument(
+        "family",
+        choices=["attitude", "tracking"],
+        help="attitude: the section 6.1 scenarios (Tables 2-7); "
+        "tracking: the section 6.2 closed loop (Tables 11-13)",
+    )
     _run_options(rep, "output folder (default out/reproduce-FAMILY)")
 
     d = sub.add_parser("demo", help="the demo scenario: one UAV tracks the section 6.2 target (IMM-CIF)")
@@ -157,12 +162,15 @@ def main(argv=None) -> int:
         if args.command == "demo":
             return _run("demo", args, Path("out/demo"))
         if args.command == "reproduce":
+            from scenarios import report
             from scenarios.executors import make_executor
-            from scenarios.report import reproduce_attitude
 
             out = args.out or Path(f"out/reproduce-{args.family}")
             overrides, labels = _overrides(args)
-            reproduce_attitude(out, overrides, make_executor(args.workers), not args.quiet, labels)
+            reproduce = {"attitude": report.reproduce_attitude, "tracking": report.reproduce_tracking}[
+                args.family
+            ]
+            reproduce(out, overrides, make_executor(args.workers), not args.quiet, labels)
             return 0
         if args.command == "plot":
             from scenarios.runner import replot

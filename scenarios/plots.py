@@ -173,3 +173,116 @@ def attitude_error_figure(path: Path, t, errs, title: str) -> Path:
     axes[-1].set_xlabel("time (s)")
     fig.suptitle(title)
     return save_figure(fig, path)
+
+
+UAV_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink")
+
+
+def trajectories_figure(path: Path, uav_xy, truth_xy, est_xy, platforms_xy, names, title: str) -> Path:
+    """UAV and target trajectories of one run (km) with the platforms and the start points; an inset
+    zooms on the target so that the fused estimate is visible against the truth."""
+    fig, ax = plt.subplots(figsize=(9, 8), constrained_layout=True)
+    for i, name in enumerate(names):
+        c = UAV_COLOURS[i % len(UAV_COLOURS)]
+        ax.plot(uav_xy[:, i, 0] / 1e3, uav_xy[:, i, 1] / 1e3, color=c, lw=1.2, label=f"{name}")
+        ax.plot(uav_xy[0, i, 0] / 1e3, uav_xy[0, i, 1] / 1e3, "o", color=c, ms=6)
+    ax.plot(truth_xy[:, 0] / 1e3, truth_xy[:, 1] / 1e3, "k-", lw=2, label="target (truth)")
+    ax.plot(truth_xy[0, 0] / 1e3, truth_xy[0, 1] / 1e3, "ko", ms=6)
+    ax.plot(platforms_xy[:, 0] / 1e3, platforms_xy[:, 1] / 1e3, "k^", ms=9, label="cooperative platform")
+    ax.plot([], [], "o", color="0.4", label="start points")
+    ax.set(xlabel="east x (km)", ylabel="north y (km)", title=title)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper left", fontsize=8)
+    inset = ax.inset_axes([0.55, 0.05, 0.42, 0.42])
+    inset.plot(truth_xy[:, 0] / 1e3, truth_xy[:, 1] / 1e3, "k-", lw=2, label="truth")
+    inset.plot(est_xy[:, 0] / 1e3, est_xy[:, 1] / 1e3, "-", color="tab:red", lw=0.8, label="fused estimate")
+    pad = 0.05 * max(np.ptp(truth_xy[:, 0]), np.ptp(truth_xy[:, 1]), 1.0) / 1e3
+    inset.set_xlim(truth_xy[:, 0].min() / 1e3 - pad, truth_xy[:, 0].max() / 1e3 + pad)
+    inset.set_ylim(truth_xy[:, 1].min() / 1e3 - pad, truth_xy[:, 1].max() / 1e3 + pad)
+    inset.set_title("target: truth and fused estimate (km)", fontsize=8)
+    inset.tick_params(labelsize=7)
+    inset.legend(fontsize=7, loc="lower right")
+    inset.grid(alpha=0.3)
+    return save_figure(fig, path)
+
+
+def los_figure(path: Path, t, sep, pairs, title: str) -> Path:
+    """Angle between the UAVs' lines of sight to the target over time: run 0 (thin) and the mean."""
+    fig, ax = plt.subplots(figsize=(10, 4), constrained_layout=True)
+    for j, pair in enumerate(pairs):
+        c = UAV_COLOURS[j % len(UAV_COLOURS)]
+        ax.plot(t, sep[0, :, j], color=c, lw=0.6, alpha=0.5)
+        ax.plot(t, sep[:, :, j].mean(axis=0), color=c, lw=2, label=f"{pair} (mean of {len(sep)} runs)")
+    for ref in (60, 90, 120):
+        ax.axhline(ref, color="0.6", lw=0.7, ls="--")
+    ax.set(xlabel="time (s)", ylabel="line-of-sight separation (deg)", ylim=(0, 180), xlim=(0, t[-1]))
+    ax.set_yticks(range(0, 181, 30))
+    ax.set_title(f"{title}: angle between the UAVs' lines of sight to the target (thin: run 0)")
+    ax.legend(fontsize=8, loc="lower right")
+    ax.grid(alpha=0.3)
+    return save_figure(fig, path)
+
+
+def rmse_tracks_figure(path: Path, t, curves: dict, names, transient_s: float, title: str, runs: int) -> Path:
+    """Position and velocity RMSE over time of the navigation, corrected and fused tracks (log axes)."""
+    from matplotlib.ticker import LogLocator
+
+    fig, axes = plt.subplots(1, 2, figsize=(14, 4.8), constrained_layout=True)
+    styles = {"navigation": "--", "corrected": "-"}
+    for ax, what, unit in zip(axes, ("pos", "vel"), ("m", "m/s"), strict=True):
+        for i, name in enumerate(names):
+            c = UAV_COLOURS[i % len(UAV_COLOURS)]
+            for m, ls in styles.items():
+                ax.semilogy(t, curves[f"{m}/{name} {what} ({unit})"], ls, color=c, lw=1, label=f"{m}, {name}")
+        ax.semilogy(t, curves[f"fused {what} ({unit})"], color="k", lw=2, label="fused")
+        ax.axvspan(0, transient_s, color="0.92", zorder=0)
+        ax.set_xlim(0, t[-1])
+        ax.yaxis.set_major_locator(LogLocator(base=10))
+        ax.yaxis.set_minor_locator(LogLocator(base=10, subs=(2, 5)))
+        ax.yaxis.set_minor_formatter(plt.FuncFormatter(lambda v, _: f"{v:g}"))
+        ax.yaxis.set_major_formatter(plt.FuncFormatter(lambda v, _: f"{v:g}"))
+        label = "horizontal position RMSE (m)" if what == "pos" else "velocity RMSE (m/s)"
+        ax.set(xlabel="time (s)", ylabel=label)
+        ax.grid(alpha=0.3, which="both")
+    axes[0].legend(fontsize=7, ncol=2)
+    fig.suptitle(f"{title}: RMSE over {runs} runs (grey: start-up transient)")
+    return save_figure(fig, path)
+
+
+def controls_figure(path: Path, t, controls, names, uav_cfg, title: str) -> Path:
+    """Speed and turn-rate commands of run 0 over time, with their bounds."""
+    fig, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True, constrained_layout=True)
+    for i, name in enumerate(names):
+        c = UAV_COLOURS[i % len(UAV_COLOURS)]
+        axes[0].plot(t, controls[:, i, 0], color=c, lw=0.9, label=name)
+        axes[1].plot(t, np.degrees(controls[:, i, 1]), color=c, lw=0.9, label=name)
+    for ax, lo, hi in (
+        (axes[0], uav_cfg.u_lower[0], uav_cfg.u_upper[0]),
+        (axes[1], np.degrees(uav_cfg.u_lower[1]), np.degrees(uav_cfg.u_upper[1])),
+    ):
+        for b in (lo, hi):
+            ax.axhline(b, color="tab:red", lw=0.8, ls="--")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, loc="upper right")
+    axes[0].set_ylabel("speed command u_v (m/s)")
+    axes[1].set_ylabel("turn-rate command u_ω (deg/s)")
+    axes[1].set_xlabel("time (s)")
+    axes[1].set_xlim(0, t[-1] if len(t) else 1)
+    fig.suptitle(f"{title}: the planner's commands, run 0 (dashed: bounds)")
+    return save_figure(fig, path)
+
+
+def solve_time_figure(path: Path, t, solve_ms, solver: str, title: str) -> Path:
+    """The planner's solve time per step: run 0, and the median and 95th percentile over runs."""
+    fig, ax = plt.subplots(figsize=(10, 4), constrained_layout=True)
+    ax.plot(t, solve_ms[0], color="0.6", lw=0.5, label="run 0")
+    ax.plot(t, np.median(solve_ms, axis=0), color="tab:blue", lw=1.2, label=f"median of {len(solve_ms)} runs")
+    ax.plot(t, np.percentile(solve_ms, 95, axis=0), color="tab:red", lw=1.0, label="95th percentile")
+    ax.set_yscale("log")
+    ax.yaxis.set_major_formatter(plt.FuncFormatter(lambda v, _: f"{v:g}"))
+    ax.set(xlabel="time (s)", ylabel=f"{solver} solve time (ms)", xlim=(0, t[-1] if len(t) else 1))
+    ax.set_title(f"{title}: planner solve time per step")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, which="both")
+    return save_figure(fig, path)

@@ -1,5 +1,6 @@
-"""`cooptrack reproduce attitude`: every section 6.1 scenario, then one Markdown report whose tables
-follow the layout of the paper's Tables 2 (6.1a), 4 (6.1b), 5 (6.1c) and 7 (6.1d), with our numbers."""
+"""`cooptrack reproduce attitude | tracking`: every scenario of a family of the paper's experiments,
+then one Markdown report in the layout of the paper's tables, with our numbers: Tables 2 (6.1a),
+4 (6.1b), 5 (6.1c) and 7 (6.1d) for ``attitude``; Tables 11-13 (6.2a-c) for ``tracking``."""
 
 from __future__ import annotations
 
@@ -79,21 +80,43 @@ TABLES = [
 ]
 
 
-def reproduce_attitude(out, overrides=(), executor=None, progress=True, labels=None) -> Path:
-    """Run every section 6.1 scenario (with ``overrides``) into ``out/NAME``; write ``out/report.md``."""
-    out = Path(out)
-    available = shipped()
+def _run_family(names, out, overrides, executor, progress, labels):
+    """Load every scenario first (a bad override fails before any run, naming the scenario), then run
+    each into ``out/NAME``. Returns ``(scenarios, summaries, wall seconds)`` by name."""
     scenarios = {}
-    for name in (n for names in FAMILY.values() for n in names if n in available):
-        try:  # every scenario is checked before any runs
+    for name in names:
+        try:
             scenarios[name] = load(name, overrides, labels)
         except ScenarioError as e:
             raise ScenarioError(f"{name}: {e}") from None
     summaries, timing = {}, {}
     for name, sc in scenarios.items():
         t0 = time.perf_counter()
-        summaries[name] = run_scenario(sc, out / name, executor, progress=progress)
+        summaries[name] = run_scenario(sc, Path(out) / name, executor, progress=progress)
         timing[name] = time.perf_counter() - t0
+    return scenarios, summaries, timing
+
+
+def _write_report(out, lines) -> Path:
+    path = Path(out) / "report.md"
+    text = "\n".join(lines)
+    atomic_write(path, lambda f: f.write(text.encode()))
+    print(f"report: {path}")
+    return path
+
+
+def _overrides_line(overrides):
+    return (
+        ["Overrides applied to every scenario: " + ", ".join(f"`{o}`" for o in overrides), ""]
+        if overrides
+        else []
+    )
+
+
+def reproduce_attitude(out, overrides=(), executor=None, progress=True, labels=None) -> Path:
+    """Run every section 6.1 scenario (with ``overrides``) into ``out/NAME``; write ``out/report.md``."""
+    names = [n for names in FAMILY.values() for n in names if n in shipped()]
+    scenarios, summaries, timing = _run_family(names, out, overrides, executor, progress, labels)
     configs = {name: sc.config for name, sc in scenarios.items()}
     lines = [
         "# Reproduction of the paper's section 6.1 (attitude correction and localisation)",
@@ -103,9 +126,8 @@ def reproduce_attitude(out, overrides=(), executor=None, progress=True, labels=N
         "(excluded; listed under each table); the 3-D figure is the raw localisation. The tracking "
         "filter is the CV cubature information filter (see docs/attitude.md).",
         "",
+        *_overrides_line(overrides),
     ]
-    if overrides:
-        lines += ["Overrides applied to every scenario: " + ", ".join(f"`{o}`" for o in overrides), ""]
     for title, names, sweep in TABLES:
         names = [n for n in names if n in summaries]
         if not names:
@@ -123,8 +145,93 @@ def reproduce_attitude(out, overrides=(), executor=None, progress=True, labels=N
                 f"of {sm['duration_s']:g} s, {timing[n]:.0f} s wall time; figures in `{n}/figures/`"
             )
         lines.append("")
-    path = out / "report.md"
-    text = "\n".join(lines)
-    atomic_write(path, lambda f: f.write(text.encode()))
-    print(f"report: {path}")
-    return path
+    return _write_report(out, lines)
+
+
+TRACKING = {
+    "paper-6.2a": "Table 11 — 6.2(a), two UAVs, attitude errors 0.1°",
+    "paper-6.2b": "Table 12 — 6.2(b), two UAVs, attitude errors 0.2°",
+    "paper-6.2c": "Table 13 — 6.2(c), three UAVs, UAV3's attitude errors 0.2°",
+}
+
+
+def _tracking_table(summary):
+    """Rows: each UAV's navigation and corrected tracks, then the fused one."""
+    rows = []
+    for name, v in summary["metrics"].items():
+        method, _, uav = name.partition("/")
+        label = {
+            "navigation": "navigation",
+            "corrected": "attitude correction",
+            "fused": "fusion (all UAVs)",
+        }[method]
+        rows.append(
+            (
+                f"{label}{', ' + uav if uav else ''}",
+                f"{v['rmse_pos_m']:.1f}",
+                f"{v['rmse_pos_final_m']:.1f}",
+                f"{v['rmse_vel_mps']:.3f}",
+                f"{v['rmse_vel_final_mps']:.3f}",
+            )
+        )
+    header = (
+        "method",
+        "position RMSE (m)",
+        "at the final time (m)",
+        "velocity RMSE (m/s)",
+        "at the final time (m/s)",
+    )
+    return markdown_table(header, rows)
+
+
+def reproduce_tracking(out, overrides=(), executor=None, progress=True, labels=None) -> Path:
+    """Run the section 6.2 closed-loop scenarios into ``out/NAME``; write ``out/report.md``."""
+    names = [n for n in TRACKING if n in shipped()]
+    scenarios, summaries, timing = _run_family(names, out, overrides, executor, progress, labels)
+    lines = [
+        "# Reproduction of the paper's section 6.2 (the closed loop: planning, correction, fusion)",
+        "",
+        "Our numbers, in the layout of the paper's Tables 11-13. Position RMSE is the track's horizontal "
+        "position over all runs and the steps after the start-up transient; the final-time figures are "
+        "given beside. Navigation and attitude correction are each UAV's local IMM-CIF on its own "
+        "localisations; fusion is the central IMM-CIF on all UAVs' corrected localisations, the estimate "
+        "the planner uses.",
+        "",
+        *_overrides_line(overrides),
+    ]
+    for name, title in TRACKING.items():
+        if name not in summaries:
+            continue
+        s = summaries[name]
+        g, p = s["geometry"], s["planner"]
+        seps = ", ".join(
+            f"{pair}: {a:.0f}° at the start, {b:.0f}° at the end, {c:.0f}° on average"
+            for pair, a, b, c in zip(
+                g.get("pairs", []),
+                g.get("los_separation_initial_deg", []),
+                g.get("los_separation_final_deg", []),
+                g.get("los_separation_mean_deg", []),
+                strict=True,
+            )
+        )
+        segs = "; ".join(
+            f"{x['segment']} {x['start_s']:g}-{x['end_s']:g} s: {x['nees_mean']:.1f}"
+            for x in s["nees"]["segments"]
+            if x["nees_mean"] is not None
+        )
+        lines += [
+            f"## {title}",
+            "",
+            _tracking_table(s),
+            "",
+            f"- line-of-sight separation ({', '.join(g.get('pairs', []))}): {seps}",
+            f"- fused NEES (4 if consistent): {s['nees']['fused_mean']:.1f} overall; {segs}",
+            f"- planner `{p['solver']}`: {p['solve_ms_median']:.2f} ms median, {p['solve_ms_p95']:.2f} ms "
+            f"p95, {p['iterations_median']:g} iterations median, {p['failures']} failures and "
+            f"{p['fallbacks']} fallbacks in {p['steps']} steps; closest approach "
+            f"{g['min_range_m'] / 1e3:.1f} km",
+            f"- `{name}`: {s['runs']} runs, seed {s['seed']}, transient {s['transient_s']:g} s of "
+            f"{s['duration_s']:g} s, {timing[name] / 60:.1f} min wall time; figures in `{name}/figures/`",
+            "",
+        ]
+    return _write_report(out, lines)

@@ -263,6 +263,9 @@ def table_markdown(summary: dict, experiment) -> str:
 def write_outputs(out: Path, scenario: Scenario, summary: dict, results: list[dict]) -> None:
     """The figures, then ``summary.json`` (listing them) and ``table.md``; ``summary`` gains ``figures``."""
     summary["figures"] = [str(p.relative_to(out)) for p in draw_figures(out, scenario, summary, results)]
+    write_curves(
+        out / "curves.csv", scenario.config.time.times, scenario.experiment.curves(scenario.config, results)
+    )
     bad: list[str] = []
     clean = json_ready(summary, bad=bad)
     for b in bad:
@@ -271,6 +274,15 @@ def write_outputs(out: Path, scenario: Scenario, summary: dict, results: list[di
     atomic_write(out / "summary.json", lambda f: f.write(text.encode()))
     table = table_markdown(summary, scenario.experiment)
     atomic_write(out / "table.md", lambda f: f.write(table.encode()))
+
+
+def write_curves(path: Path, t, curves: dict) -> None:
+    """``curves.csv``: a column ``t (s)`` and one per curve (RMSE over the runs at each time)."""
+    names = ["t (s)", *curves]
+    data = np.column_stack([t, *curves.values()])
+    lines = [",".join(f'"{n}"' for n in names)] + [",".join(f"{v:.9g}" for v in row) for row in data]
+    text = "\n".join(lines) + "\n"
+    atomic_write(path, lambda f: f.write(text.encode()))
 
 
 def draw_figures(out: Path, scenario: Scenario, summary: dict, results: list[dict]) -> list[Path]:

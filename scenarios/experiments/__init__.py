@@ -9,6 +9,8 @@ runner (:mod:`scenarios.runner`) knows nothing else about it:
 * ``run_once(config, seed) -> {name: array}``: one seeded Monte-Carlo run;
 * ``summarise(config, results) -> dict``: the JSON-ready numbers of a list of runs, with a
   ``metrics`` entry;
+* ``curves(config, results) -> {name: (K,) array}``: per-time curves (RMSE over the runs), saved as
+  ``OUT/curves.csv``;
 * ``table(summary) -> str``: Markdown for ``table.md`` and the terminal;
 * ``figures(config, summary, results, folder) -> [paths]``: PNG figures.
 
@@ -23,7 +25,7 @@ from typing import Protocol
 import numpy as np
 
 from scenarios.config import ScenarioConfig
-from scenarios.experiments import attitude, tracking
+from scenarios.experiments import attitude, closed_loop, tracking
 
 
 class Experiment(Protocol):
@@ -35,9 +37,11 @@ class Experiment(Protocol):
 
     def summarise(self, config, results: list[dict]) -> dict: ...
 
+    def curves(self, config, results: list[dict]) -> dict[str, np.ndarray]: ...
+
     def table(self, summary: dict) -> str: ...
 
     def figures(self, config, summary: dict, results: list[dict], folder: Path) -> list[Path]: ...
 
 
-EXPERIMENTS: dict[str, Experiment] = {"attitude": attitude, "tracking": tracking}
+EXPERIMENTS: dict[str, Experiment] = {"attitude": attitude, "tracking": tracking, "closed-loop": closed_loop}

@@ -235,6 +235,20 @@ DEFINITIONS = {
 }
 
 
+def curves(cfg: AttitudeScenario, results: list[dict]) -> dict[str, np.ndarray]:
+    """Per-time RMSE over the runs of every UAV, method and error."""
+    units = {"track_pos2": "tracked pos (m)", "track_vel2": "tracked vel (m/s)", "loc_pos2": "loc pos (m)"}
+    units["loc_pos3d2"] = "loc pos 3-D (m)"
+    return {
+        f"{u.name}/{m} {units[k]}": np.sqrt(
+            np.mean(np.stack([r[f"{u.name}/{m}/{k}"] for r in results]), axis=0)
+        )
+        for u in cfg.uavs
+        for m in METHODS
+        for k in KEYS
+    }
+
+
 def summarise(cfg: AttitudeScenario, results: list[dict]) -> dict:
     """RMSE numbers per UAV and method (SPEC section 6); ``metrics`` is the first UAV's."""
     t = cfg.time.times

@@ -13,50 +13,36 @@ velocity, the mode probabilities, run-0-style trajectories, and with a planner i
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Annotated, Literal
 
 import numpy as np
 from pydantic import Field, model_validator
 
-from estimation._config import ANGLE, Config, PositiveFloat, Vec2
-from estimation.filters import ImmFilter, filter_config
+from estimation.filters import ImmFilter
 from estimation.measurement import Observation, RangeBearing, RangeBearingNoise
-from estimation.truth import TurnWindow, coordinated_turn_truth
 from nmpc import uav as uav_model
 from nmpc.controller import Controller
 from nmpc.solvers import PlannerSettings, make_solver
 from scenarios import plots
 from scenarios.config import Name, ScenarioConfig, unique_names
+from scenarios.experiments.common import (
+    ImmByDefault,
+    Target,
+    UavStart,
+    fill_planner,
+    initial_states,
+    segment_masks,
+)
 from scenarios.metrics import nees, rmse
 from scenarios.tables import markdown_table
 
-ImmByDefault = filter_config("imm")
 
-
-class Target(Config):
-    """The target: constant speed, heading rate piecewise constant in time."""
-
-    start: Vec2
-    """Position (x, y) at t = 0 (m)."""
-    velocity: Vec2
-    """Velocity (vx, vy) at t = 0 (m/s)."""
-    turns: list[TurnWindow] = []
-    """Turn windows (``[[target.turns]]`` with ``start``, ``end`` in s and ``rate_deg`` in deg/s)."""
-
-
-class Uav(Config):
+class Uav(UavStart):
     """A UAV at the planner's altitude: straight flight, or steered by the planner."""
 
     name: Name = "UAV"
     """UAV name."""
-    start: Vec2
-    """Position (x, y) at t = 0 (m)."""
-    heading: Annotated[float | None, ANGLE] = None
-    """Initial heading, counter-clockwise from east (rad); unset: towards the target's start."""
-    speed: PositiveFloat = 100.0
-    """Initial speed (m/s), kept when flying straight."""
     sensor: RangeBearingNoise = RangeBearingNoise()
     """Range/bearing noise of the UAV's measurement of the target."""
 
@@ -80,25 +66,10 @@ class TrackingScenario(ScenarioConfig):
     @model_validator(mode="after")
     def _consistent(self):
         unique_names(self.uavs, "uavs")
-        p = self.planner
-        if p is None:
-            return self
-        given = p.model_fields_set
-        sensor = self.uavs[0].sensor
-        derived = {
-            "n_uav": len(self.uavs),
-            "sigma_r": sensor.sigma_r,
-            "sigma_theta": sensor.sigma_theta,
-            "uav": p.uav if "T_s" in p.uav.model_fields_set else p.uav.replace(T_s=self.time.dt),
-        }
-        p = p.replace(**{k: v for k, v in derived.items() if k not in given or k == "uav"})
-        if p.n_uav != len(self.uavs):
-            raise ValueError(
-                f"planner.n_uav = {p.n_uav}: must equal the number of [[uavs]] ({len(self.uavs)})"
-            )
-        if not math.isclose(p.uav.T_s, self.time.dt, rel_tol=1e-12):
-            raise ValueError(f"planner.uav.T_s = {p.uav.T_s:g} s: must equal time.dt ({self.time.dt:g} s)")
-        object.__setattr__(self, "planner", p)  # the derived defaults filled in (once, at validation)
+        if self.planner is not None:
+            s = self.uavs[0].sensor
+            planner = fill_planner(self.planner, len(self.uavs), self.time.dt, s.sigma_r, s.sigma_theta)
+            object.__setattr__(self, "planner", planner)  # the derived defaults, filled in once
         return self
 
 
@@ -128,16 +99,6 @@ def outputs(cfg: TrackingScenario) -> dict[str, tuple[int, ...]]:
     return out
 
 
-def _initial_states(cfg: TrackingScenario) -> np.ndarray:
-    """``(n_uav, 5)``: start, heading (towards the target's start unless set), speed, no turn."""
-    tx, ty = cfg.target.start
-    rows = []
-    for u in cfg.uavs:
-        psi = math.atan2(ty - u.start[1], tx - u.start[0]) if u.heading is None else u.heading
-        rows.append([u.start[0], u.start[1], psi, u.speed, 0.0])
-    return np.array(rows)
-
-
 def run_once(cfg: TrackingScenario, seed: int, on_step=None) -> dict[str, np.ndarray]:
     """One seeded Monte-Carlo run (the arrays of :func:`outputs`). At step k the UAVs measure from
     their positions at t_k, the filter updates, and the planner chooses the controls held until t_k+1.
@@ -145,12 +106,12 @@ def run_once(cfg: TrackingScenario, seed: int, on_step=None) -> dict[str, np.nda
     planner (benchmarks record the planner's inputs with it)."""
     rng = np.random.default_rng(seed)
     T, K = cfg.time.dt, cfg.time.steps
-    _, X = coordinated_turn_truth(*cfg.target.start, *cfg.target.velocity, T, K, cfg.target.turns)
+    X = cfg.target.truth(cfg.time)
     n = len(cfg.uavs)
     R = [u.sensor.R for u in cfg.uavs]
     sd = np.array([[u.sensor.sigma_r, u.sensor.sigma_theta] for u in cfg.uavs])
     noise = rng.normal(size=(K + 1, n, 2)) * sd
-    states = _initial_states(cfg)
+    states = initial_states(cfg.uavs, cfg.target)
     planned = cfg.planner is not None
     if planned:
         controller = Controller(make_solver(cfg.planner), warm_start=cfg.planner.warm_start)
@@ -199,21 +160,12 @@ def run_once(cfg: TrackingScenario, seed: int, on_step=None) -> dict[str, np.nda
     return out
 
 
-def segments(cfg: TrackingScenario):
-    """``[(label, start, end)]``: the straight stretches and the turn windows, in time order."""
-    end = cfg.time.duration
-    out, t0 = [], 0.0
-    for w in sorted(cfg.target.turns, key=lambda w: w.start):
-        a, b = max(w.start, 0.0), min(w.end, end)
-        if a >= end or b <= t0:
-            continue
-        if a > t0:
-            out.append(("straight", t0, a))
-        out.append(("right turn" if w.rate < 0 else "left turn", max(a, t0), b))
-        t0 = b
-    if t0 < end:
-        out.append(("straight", t0, end))
-    return out
+def curves(cfg: TrackingScenario, results: list[dict]) -> dict[str, np.ndarray]:
+    """Per-time RMSE over the runs of the fused position and velocity."""
+    return {
+        "pos (m)": np.sqrt(np.mean(np.stack([r["pos2"] for r in results]), axis=0)),
+        "vel (m/s)": np.sqrt(np.mean(np.stack([r["vel2"] for r in results]), axis=0)),
+    }
 
 
 def summarise(cfg: TrackingScenario, results: list[dict]) -> dict:
@@ -225,10 +177,7 @@ def summarise(cfg: TrackingScenario, results: list[dict]) -> dict:
     nees_all = np.stack([r["nees"] for r in results])
     mu = np.stack([r["mu"] for r in results]).mean(axis=0)
     segs = []
-    for label, a, b in segments(cfg):
-        sel = (t >= a) & (t < b) if b < t[-1] else (t >= a)
-        if not sel.any():  # a window shorter than a step holds no sample
-            continue
+    for label, a, b, sel in segment_masks(cfg):
         segs.append(
             {
                 "segment": label,

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from nmpc import uav
-from scenarios.experiments import tracking
+from scenarios.experiments import common, tracking
 from scenarios.runner import run_scenario, run_seed
 from scenarios.scenario import load
 
@@ -32,7 +32,7 @@ def test_straight_flight_is_the_constant_velocity_line():
 
 def test_segments_follow_the_turn_windows():
     cfg = load("demo").config
-    assert tracking.segments(cfg) == [
+    assert common.segments(cfg) == [
         ("straight", 0.0, 350.0),
         ("right turn", 350.0, 650.0),
         ("straight", 650.0, 850.0),
@@ -40,7 +40,7 @@ def test_segments_follow_the_turn_windows():
         ("straight", 1150.0, 1500.0),
     ]
     short = load("demo", ["time.duration=500"]).config
-    assert tracking.segments(short) == [("straight", 0.0, 350.0), ("right turn", 350.0, 500.0)]
+    assert common.segments(short) == [("straight", 0.0, 350.0), ("right turn", 350.0, 500.0)]
 
 
 def test_a_turn_window_between_two_samples_adds_no_empty_segment(tmp_path, recwarn):
@@ -67,7 +67,7 @@ def test_a_planned_loop_applies_bounded_controls_through_the_uav_model(solver):
     u = out["controls"]
     assert np.all(u >= cfg.planner.uav.u_lower - 1e-12) and np.all(u <= cfg.planner.uav.u_upper + 1e-12)
     # the UAVs flew exactly the model's rollout of the applied controls
-    x0 = tracking._initial_states(cfg)
+    x0 = common.initial_states(cfg.uavs, cfg.target)
     states = uav.rollout(x0, u.transpose(1, 0, 2), cfg.planner.uav)
     np.testing.assert_allclose(out["uav_xy"].transpose(1, 0, 2), states[..., :2], rtol=0, atol=1e-9)
     assert np.all(np.isfinite(out["nees"])) and np.all(out["solve_ms"] > 0)

@@ -1,0 +1,456 @@
+"""The closed loop of the paper's section 6.2: several UAVs plan, observe, correct and fuse in one run.
+
+Every step ``t_k = k T_s``:
+
+1. truth: the target on its coordinated-turn path; each UAV's state ``[x, y, psi, v, omega]`` at the
+   planner's altitude, level with the heading of its velocity;
+2. each UAV observes the target and the cooperative platforms in its body frame through its true
+   attitude, with the systematic and random errors of its sensors; its RTK position and its
+   navigation attitude carry their errors (``estimation.sensors``);
+3. each UAV corrects its attitude from the platforms (``estimation.attitude``, one mapped call for
+   all UAVs) and localises the target twice, with the navigation and with the corrected attitude,
+   with first-order covariances turned into a range/bearing measurement from its RTK position;
+4. filters: per UAV a local IMM-CIF on its navigation localisation and one on its corrected
+   localisation (the single-UAV columns of the paper's tables), and one central IMM-CIF that fuses
+   all UAVs' corrected measurements model by model (``estimation.fusion.cif_update``);
+5. the planner (``nmpc.controller.Controller``) plans on the fused estimate and its covariance; each
+   UAV applies its first control through the UAV model (``nmpc.uav``, controls inside their box).
+
+The solver, the corrector and the CasADi functions are built once per run and reused every step.
+One run returns, per UAV and method, the squared horizontal position and velocity errors of the
+local track and the squared 3-D error of the raw localisation; for the fused track the same and its
+NEES and mode probabilities; the UAV states and the planner's controls, solve times, iterations,
+failures and fallbacks.
+"""
+
+from __future__ import annotations
+
+import time as _time
+from pathlib import Path
+from typing import Annotated, Literal
+
+import numpy as np
+from pydantic import Field, model_validator
+
+from estimation import sensors
+from estimation._config import Config, PositiveVec3, Vec3
+from estimation.attitude import (
+    AttitudeCorrector,
+    CorrectionConfig,
+    ErrorModel,
+    localise_with_covariance,
+    pack_params,
+)
+from estimation.filters import ImmFilter
+from estimation.measurement import Observation, RangeBearing
+from nmpc import uav as uav_model
+from nmpc.controller import Controller
+from nmpc.solvers import PlannerSettings, make_solver
+from scenarios import plots
+from scenarios.config import Name, ScenarioConfig, unique_names
+from scenarios.experiments.common import (
+    ImmByDefault,
+    Target,
+    UavStart,
+    fill_planner,
+    initial_states,
+    los_separation,
+    segment_masks,
+)
+from scenarios.metrics import nees, rmse
+from scenarios.tables import markdown_table
+
+LOCAL = ("navigation", "corrected")
+STAGES = ("sensing", "correction", "localisation", "local filters", "fused filter", "planner", "dynamics")
+
+
+class Platform(Config):
+    """A cooperative platform at a known, fixed position."""
+
+    position: Vec3
+    """Position (m, ENU)."""
+
+
+class Uav(UavStart):
+    """A UAV of the loop: where it starts, its RTK, its two sensors and its navigation attitude."""
+
+    name: Name = "uav"
+    """UAV name (``navigation/NAME`` and ``corrected/NAME`` in the summary)."""
+    rtk_std: PositiveVec3 = (1.0, 1.0, 1.0)
+    """RTK position noise std per axis (m)."""
+    target_sensor: sensors.SphericalErrors = sensors.SphericalErrors()
+    """Errors of the target observation."""
+    platform_sensor: sensors.SphericalErrors = sensors.SphericalErrors()
+    """Errors of the platform observations."""
+    attitude: sensors.AttitudeErrors = sensors.AttitudeErrors()
+    """Navigation-attitude error (constant offset plus white error)."""
+
+
+class ClosedLoopScenario(ScenarioConfig):
+    """Section 6.2: the planned UAVs observe, correct their attitude, localise and fuse."""
+
+    experiment: Literal["closed-loop"]
+    """``"closed-loop"``: the section 6.2 closed loop."""
+    target: Target
+    """The target's path."""
+    platforms: Annotated[list[Platform], Field(min_length=1)]
+    """Cooperative platforms (``[[platforms]]``, at least one)."""
+    uavs: Annotated[list[Uav], Field(min_length=1)]
+    """The UAVs (``[[uavs]]``, at least one)."""
+    correction: CorrectionConfig = CorrectionConfig()
+    """How each UAV's attitude is corrected (the fast Gauss-Newton path by default)."""
+    filter: ImmByDefault = ImmFilter()
+    """The local and fused tracking filters."""
+    planner: PlannerSettings
+    """The receding-horizon planner; ``n_uav``, ``uav.T_s``, ``sigma_r`` and ``sigma_theta`` default to
+    the number of UAVs, ``time.dt`` and the first UAV's target-sensor random errors. The UAVs fly at
+    ``planner.uav.altitude``."""
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        unique_names(self.uavs, "uavs")
+        s = self.uavs[0].target_sensor
+        planner = fill_planner(
+            self.planner, len(self.uavs), self.time.dt, s.range_random_std, s.angle_random_std[0]
+        )
+        object.__setattr__(self, "planner", planner)  # the derived defaults, filled in once
+        return self
+
+
+Config = ClosedLoopScenario
+
+
+def outputs(cfg: ClosedLoopScenario) -> dict[str, tuple[int, ...]]:
+    K1, n, M = cfg.time.steps + 1, len(cfg.uavs), len(cfg.filter.names)
+    out = {f"{m}/{u.name}/{k}": (K1,) for m in LOCAL for u in cfg.uavs for k in ("pos2", "vel2", "loc3d2")}
+    out.update({"fused/pos2": (K1,), "fused/vel2": (K1,), "fused/nees": (K1,), "fused/mu": (K1, M)})
+    out.update({"fused/xy": (K1, 2), "truth/xy": (K1, 2), "uav/states": (K1, n, 5)})
+    out.update({f"planner/{k}": (K1 - 1,) for k in ("solve_ms", "iterations", "failed", "fallback")})
+    out["planner/controls"] = (K1 - 1, n, 2)
+    return out
+
+
+def _errors(est, X):
+    """Squared horizontal position and velocity errors of ``est (..., 6)`` against ``X (..., 6)``."""
+    e = est - X
+    return e[..., 0] ** 2 + e[..., 3] ** 2, e[..., 1] ** 2 + e[..., 4] ** 2
+
+
+class _Clock:
+    """Seconds spent per stage of the loop (only when asked for)."""
+
+    def __init__(self, totals):
+        self.totals, self.t = totals, _time.perf_counter()
+
+    def lap(self, stage):
+        if self.totals is not None:
+            now = _time.perf_counter()
+            self.totals[stage] = self.totals.get(stage, 0.0) + now - self.t
+            self.t = now
+
+
+def run_once(cfg: ClosedLoopScenario, seed: int, timings: dict | None = None) -> dict[str, np.ndarray]:
+    """One seeded run: the arrays of :func:`outputs`. ``timings``, if given, accumulates the seconds
+    spent in each of :data:`STAGES` (the benchmark's breakdown)."""
+    rng = np.random.default_rng(seed)
+    K, T = cfg.time.steps, cfg.time.dt
+    X = cfg.target.truth(cfg.time)
+    uavs, n = cfg.uavs, len(cfg.uavs)
+    plats = np.array([p.position for p in cfg.platforms])  # (n_p, 3)
+    n_p = len(plats)
+    altitude = cfg.planner.uav.altitude
+    corrector = AttitudeCorrector(cfg.correction, n_platforms=n_p)
+    controller = Controller(make_solver(cfg.planner), warm_start=cfg.planner.warm_start)
+    models = [
+        ErrorModel.from_errors(u.rtk_std, u.target_sensor, [u.platform_sensor] * n_p, u.attitude)
+        for u in uavs
+    ]
+    var_target = np.stack([m.var_target for m in models])  # (n, 3)
+    # every UAV's errors as rows, so that one call draws for all UAVs
+    err_t = sensors.ErrorRows.of([u.target_sensor for u in uavs])
+    err_c = sensors.ErrorRows(
+        *(np.repeat(a, n_p, axis=0) for a in sensors.ErrorRows.of([u.platform_sensor for u in uavs]))
+    )
+    err_a = sensors.ErrorRows.of([u.attitude for u in uavs])
+    rtk_std = np.array([u.rtk_std for u in uavs])
+    plats_rows = np.tile(plats, (n, 1))  # (n n_p, 3): UAV 0's platforms, then UAV 1's, ...
+    rb = RangeBearing()
+    f = cfg.filter
+    out = {k: np.empty(shape) for k, shape in outputs(cfg).items()}
+    local = fused = None
+    states = initial_states(uavs, cfg.target)
+    clock = _Clock(timings)
+    for k in range(K + 1):
+        out["uav/states"][k] = states
+        pos = np.column_stack([states[:, :2], np.full(n, altitude)])
+        att = np.column_stack([states[:, 2], np.zeros((n, 2))])  # level, heading psi
+        target = np.array([[X[k, 0], X[k, 3], 0.0]])
+        z_t = sensors.observe(np.repeat(target, n, axis=0), pos, att, err_t, rng)
+        z_c = sensors.observe(
+            plats_rows, np.repeat(pos, n_p, axis=0), np.repeat(att, n_p, axis=0), err_c, rng
+        )
+        z_c = z_c.reshape(n, n_p, 3)
+        rtk = sensors.rtk_position(pos, rtk_std, rng)
+        att_nav = sensors.navigation_attitude(att, err_a, rng)
+        clock.lap("sensing")
+        P = np.hstack(
+            [
+                pack_params(
+                    rtk[i : i + 1],
+                    att_nav[i : i + 1],
+                    z_c[i : i + 1],
+                    plats[None],
+                    models[i],
+                    cfg.correction.prior_weight,
+                )
+                for i in range(n)
+            ]
+        )
+        att_cor = corrector.correct_many(P)
+        clock.lap("correction")
+        locs = {
+            "navigation": localise_with_covariance("navigation", att_nav, P, z_t, var_target, n_p),
+            "corrected": localise_with_covariance("corrected", att_cor, P, z_t, var_target, n_p),
+        }
+        clock.lap("localisation")
+        obs = {m: [Observation(locs[m].z[i], locs[m].R[i], rtk[i, :2], rb) for i in range(n)] for m in LOCAL}
+        if k == 0:
+            local = {
+                (m, i): f.build(T, *f.initial(o.z, o.sensor, o.R))
+                for m in LOCAL
+                for i, o in enumerate(obs[m])
+            }
+            first = obs["corrected"][0]
+            fused = f.build(T, *f.initial(first.z, first.sensor, first.R))
+        else:
+            for (m, i), filt in local.items():
+                filt.predict()
+                filt.update(obs[m][i])
+        for (m, i), filt in local.items():
+            pos2, vel2 = _errors(filt.x, X[k])
+            key = f"{m}/{uavs[i].name}"
+            out[f"{key}/pos2"][k], out[f"{key}/vel2"][k] = pos2, vel2
+            out[f"{key}/loc3d2"][k] = np.sum((locs[m].X[i] - target[0]) ** 2)
+        clock.lap("local filters")
+        if k > 0:
+            fused.predict()
+            fused.update(obs["corrected"])
+        x, Pf = fused.x, fused.P
+        out["fused/pos2"][k], out["fused/vel2"][k] = _errors(x, X[k])
+        ix = [0, 1, 3, 4]
+        out["fused/nees"][k] = nees(x[ix] - X[k, ix], Pf[np.ix_(ix, ix)])
+        out["fused/mu"][k] = fused.mu
+        out["fused/xy"][k] = x[[0, 3]]
+        out["truth/xy"][k] = X[k, [0, 3]]
+        clock.lap("fused filter")
+        if k == K:
+            break
+        u = controller.step(states, x, Pf)
+        rec = controller.history[-1]
+        out["planner/controls"][k] = u
+        out["planner/solve_ms"][k] = rec.wall_time * 1e3
+        out["planner/iterations"][k] = rec.iterations
+        out["planner/failed"][k] = rec.status == "failed"
+        out["planner/fallback"][k] = rec.fallback
+        clock.lap("planner")
+        states = uav_model.step(states, u, cfg.planner.uav)
+        clock.lap("dynamics")
+    return out
+
+
+# ---- summary ---------------------------------------------------------------------------------------
+def _tracks(cfg):
+    """``[(summary key, stored prefix)]``: every local track, then the fused one."""
+    return [(f"{m}/{u.name}", f"{m}/{u.name}") for m in LOCAL for u in cfg.uavs] + [("fused", "fused")]
+
+
+def _stack(results, key):
+    return np.stack([r[key] for r in results])
+
+
+def curves(cfg: ClosedLoopScenario, results: list[dict]) -> dict[str, np.ndarray]:
+    """Per-time RMSE over the runs: ``TRACK pos (m)`` and ``TRACK vel (m/s)`` for every track."""
+    out = {}
+    for name, prefix in _tracks(cfg):
+        out[f"{name} pos (m)"] = np.sqrt(np.mean(_stack(results, f"{prefix}/pos2"), axis=0))
+        out[f"{name} vel (m/s)"] = np.sqrt(np.mean(_stack(results, f"{prefix}/vel2"), axis=0))
+    return out
+
+
+def summarise(cfg: ClosedLoopScenario, results: list[dict]) -> dict:
+    """SPEC section 6's numbers for every track, the fused NEES per segment, planner and geometry."""
+    t, tr = cfg.time.times, cfg.metrics.transient_s
+    metrics = {}
+    for name, prefix in _tracks(cfg):
+        _, pos, pos_final = rmse(_stack(results, f"{prefix}/pos2"), t, tr)
+        _, vel, vel_final = rmse(_stack(results, f"{prefix}/vel2"), t, tr)
+        loc = f"{prefix}/loc3d2"
+        pos3d = rmse(_stack(results, loc), t, tr)[1] if prefix != "fused" else pos
+        metrics[name] = {
+            "rmse_pos_m": pos,
+            "rmse_vel_mps": vel,
+            "rmse_pos_final_m": pos_final,
+            "rmse_vel_final_mps": vel_final,
+            "rmse_pos_3d_m": pos3d,
+        }
+    nees_all = _stack(results, "fused/nees")
+    mu = _stack(results, "fused/mu").mean(axis=0)
+    segs = [
+        {
+            "segment": label,
+            "start_s": a,
+            "end_s": b,
+            "nees_mean": float(nees_all[:, sel & (t >= tr)].mean()) if (sel & (t >= tr)).any() else None,
+            "mode_probabilities": dict(zip(cfg.filter.names, mu[sel].mean(axis=0).tolist(), strict=True)),
+        }
+        for label, a, b, sel in segment_masks(cfg)
+    ]
+    ms = np.concatenate([r["planner/solve_ms"] for r in results])
+    its = np.concatenate([r["planner/iterations"] for r in results])
+    states = _stack(results, "uav/states")  # (runs, K1, n, 5)
+    truth = _stack(results, "truth/xy")  # (runs, K1, 2)
+    ranges = np.hypot(*(truth[:, :, None, :] - states[..., :2]).transpose(3, 0, 1, 2))
+    summary = {
+        "transient_s": tr,
+        "duration_s": float(t[-1]),
+        "uavs": [u.name for u in cfg.uavs],
+        "metrics": metrics,
+        "nees": {"fused_mean": float(nees_all[:, t >= tr].mean()), "segments": segs},
+        "planner": {
+            "solver": cfg.planner.solver,
+            "solve_ms_median": float(np.median(ms)),
+            "solve_ms_p95": float(np.percentile(ms, 95)),
+            "iterations_median": float(np.median(its)),
+            "failures": int(sum(r["planner/failed"].sum() for r in results)),
+            "fallbacks": int(sum(r["planner/fallback"].sum() for r in results)),
+            "steps": int(ms.size),
+        },
+        "geometry": {"min_range_m": float(ranges.min())},
+        "definitions": {
+            "rmse_pos_m": "horizontal position of the track, over runs and steps with t >= transient_s",
+            "rmse_vel_mps": "horizontal velocity of the track, t >= transient_s",
+            "rmse_pos_final_m": "horizontal position at the final time",
+            "rmse_pos_3d_m": "local tracks: the raw 3-D localisation, t >= transient_s; fused: its "
+            "horizontal position, the target's height (0, the sea surface) being known",
+            "nees": "fused track, (x, vx, y, vy), 4 degrees of freedom: 4 if consistent; t >= transient_s",
+            "los_separation_deg": "angle between two UAVs' lines of sight to the target, per UAV pair",
+            "min_range_m": "smallest horizontal UAV-target range over all runs, UAVs and steps",
+        },
+    }
+    if len(cfg.uavs) > 1:
+        sep = los_separation(states[..., :2], truth)  # (runs, K1, pairs)
+        names = [u.name for u in cfg.uavs]
+        summary["geometry"].update(
+            {
+                "pairs": [f"{a}-{b}" for i, a in enumerate(names) for b in names[i + 1 :]],
+                "los_separation_initial_deg": sep[:, 0].mean(axis=0).tolist(),
+                "los_separation_final_deg": sep[:, -1].mean(axis=0).tolist(),
+                "los_separation_mean_deg": sep[:, t >= tr].mean(axis=(0, 1)).tolist(),
+            }
+        )
+    return summary
+
+
+def table(summary: dict) -> str:
+    m, T, end = summary["metrics"], summary["transient_s"], summary["duration_s"]
+    rows = [
+        (
+            name.replace("/", " "),
+            f"{v['rmse_pos_m']:.1f}",
+            f"{v['rmse_pos_final_m']:.1f}",
+            f"{v['rmse_vel_mps']:.3f}",
+            f"{v['rmse_pos_3d_m']:.1f}",
+        )
+        for name, v in m.items()
+    ]
+    header = (
+        "track",
+        f"position RMSE, horizontal, t >= {T:g} s (m)",
+        f"at t = {end:g} s (m)",
+        "velocity RMSE (m/s)",
+        "localisation RMSE, 3-D (m)",
+    )
+    segs = summary["nees"]["segments"]
+    names = list(segs[0]["mode_probabilities"]) if segs else []
+    seg_rows = [
+        (
+            s["segment"],
+            f"{s['start_s']:g}-{s['end_s']:g} s",
+            "-" if s["nees_mean"] is None else f"{s['nees_mean']:.2f}",
+            *(f"{s['mode_probabilities'][n]:.3f}" for n in names),
+        )
+        for s in segs
+    ]
+    p, g = summary["planner"], summary["geometry"]
+    lines = [
+        markdown_table(header, rows),
+        "",
+        f"Fused NEES (4 if consistent) {summary['nees']['fused_mean']:.2f}; per segment, with the mean mode "
+        "probabilities:",
+        "",
+        markdown_table(("segment", "span", "NEES", *names), seg_rows),
+        "",
+        f"Planner ({p['solver']}), {p['steps']} solves: median {p['solve_ms_median']:.2f} ms, "
+        f"p95 {p['solve_ms_p95']:.2f} ms, {p['iterations_median']:g} iterations (median), "
+        f"{p['failures']} failures, {p['fallbacks']} fallbacks.",
+    ]
+    if "pairs" in g:
+        seps = ", ".join(
+            f"{pair} {a:.0f}° -> {b:.0f}° (mean {c:.0f}°)"
+            for pair, a, b, c in zip(
+                g["pairs"],
+                g["los_separation_initial_deg"],
+                g["los_separation_final_deg"],
+                g["los_separation_mean_deg"],
+                strict=True,
+            )
+        )
+        lines += ["", f"Line-of-sight separation, start -> end (mean after the transient): {seps}."]
+    lines += ["", f"Closest horizontal approach to the target: {g['min_range_m'] / 1e3:.1f} km."]
+    return "\n".join(lines) + "\n"
+
+
+def figures(cfg: ClosedLoopScenario, summary: dict, results: list[dict], folder: Path) -> list[Path]:
+    """Trajectories, line-of-sight separation, RMSE, controls, mode probabilities, solve times."""
+    t, n_runs, run0 = cfg.time.times, len(results), results[0]
+    names = [u.name for u in cfg.uavs]
+    c = curves(cfg, results)
+    paths = [
+        plots.trajectories_figure(
+            folder / "trajectories.png",
+            run0["uav/states"][..., :2],
+            run0["truth/xy"],
+            run0["fused/xy"],
+            np.array([p.position[:2] for p in cfg.platforms]),
+            names,
+            f"{cfg.name}: run 0",
+        ),
+        plots.rmse_tracks_figure(
+            folder / "rmse.png", t, c, names, summary["transient_s"], f"{cfg.name}", n_runs
+        ),
+        plots.controls_figure(
+            folder / "controls.png", t[:-1], run0["planner/controls"], names, cfg.planner.uav, cfg.name
+        ),
+        plots.modes_figure(
+            folder / "modes.png",
+            t,
+            _stack(results, "fused/mu").mean(axis=0),
+            run0["fused/mu"],
+            cfg.filter.names,
+            cfg.target.turns,
+            n_runs,
+        ),
+        plots.solve_time_figure(
+            folder / "solve-time.png",
+            t[:-1],
+            _stack(results, "planner/solve_ms"),
+            cfg.planner.solver,
+            cfg.name,
+        ),
+    ]
+    if len(names) > 1:
+        sep = los_separation(_stack(results, "uav/states")[..., :2], _stack(results, "truth/xy"))
+        paths.append(
+            plots.los_figure(folder / "los-separation.png", t, sep, summary["geometry"]["pairs"], cfg.name)
+        )
+    return paths

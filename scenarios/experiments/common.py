@@ -1,0 +1,108 @@
+"""What the tracking and closed-loop experiments share: the target's path and its segments, a UAV's
+start, the planner table's derived defaults, and per-segment means."""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated
+
+import numpy as np
+
+from estimation._config import ANGLE, Config, PositiveFloat, Vec2
+from estimation.filters import filter_config
+from estimation.truth import TurnWindow, coordinated_turn_truth
+
+ImmByDefault = filter_config("imm")
+
+
+class Target(Config):
+    """The target: constant speed, heading rate piecewise constant in time."""
+
+    start: Vec2
+    """Position (x, y) at t = 0 (m)."""
+    velocity: Vec2
+    """Velocity (vx, vy) at t = 0 (m/s)."""
+    turns: list[TurnWindow] = []
+    """Turn windows (``[[target.turns]]`` with ``start``, ``end`` in s and ``rate_deg`` in deg/s)."""
+
+    def truth(self, time) -> np.ndarray:
+        """The true states ``(steps + 1, 6)`` ``[x, vx, ax, y, vy, ay]`` at ``time.times``."""
+        return coordinated_turn_truth(*self.start, *self.velocity, time.dt, time.steps, self.turns)[1]
+
+
+class UavStart(Config):
+    """Where a UAV starts: position, heading (towards the target's start unless given) and speed."""
+
+    start: Vec2
+    """Position (x, y) at t = 0 (m)."""
+    heading: Annotated[float | None, ANGLE] = None
+    """Initial heading, counter-clockwise from east (rad); unset: towards the target's start."""
+    speed: PositiveFloat = 100.0
+    """Initial speed (m/s), kept when flying straight."""
+
+
+def initial_states(uavs, target: Target) -> np.ndarray:
+    """``(n_uav, 5)`` UAV states ``[x, y, psi, v, omega]`` at t = 0 (no turn)."""
+    tx, ty = target.start
+    rows = []
+    for u in uavs:
+        psi = math.atan2(ty - u.start[1], tx - u.start[0]) if u.heading is None else u.heading
+        rows.append([u.start[0], u.start[1], psi, u.speed, 0.0])
+    return np.array(rows)
+
+
+def fill_planner(planner, n_uav: int, dt: float, sigma_r: float, sigma_theta: float):
+    """The planner settings with what the scenario determines filled in unless given: ``n_uav``,
+    ``uav.T_s`` (the sample time) and the noise the Fisher information assumes; ValueError if a given
+    ``n_uav`` or ``T_s`` disagrees with the scenario."""
+    given = planner.model_fields_set
+    derived = {"n_uav": n_uav, "sigma_r": sigma_r, "sigma_theta": sigma_theta}
+    changes = {k: v for k, v in derived.items() if k not in given}
+    if "T_s" not in planner.uav.model_fields_set:
+        changes["uav"] = planner.uav.replace(T_s=dt)
+    p = planner.replace(**changes) if changes else planner
+    if p.n_uav != n_uav:
+        raise ValueError(f"planner.n_uav = {p.n_uav}: must equal the number of [[uavs]] ({n_uav})")
+    if not math.isclose(p.uav.T_s, dt, rel_tol=1e-12):
+        raise ValueError(f"planner.uav.T_s = {p.uav.T_s:g} s: must equal time.dt ({dt:g} s)")
+    return p
+
+
+def segments(cfg) -> list[tuple[str, float, float]]:
+    """``[(label, start, end)]``: the straight stretches and the turn windows, in time order."""
+    end = cfg.time.duration
+    out, t0 = [], 0.0
+    for w in sorted(cfg.target.turns, key=lambda w: w.start):
+        a, b = max(w.start, 0.0), min(w.end, end)
+        if a >= end or b <= t0:
+            continue
+        if a > t0:
+            out.append(("straight", t0, a))
+        out.append(("right turn" if w.rate < 0 else "left turn", max(a, t0), b))
+        t0 = b
+    if t0 < end:
+        out.append(("straight", t0, end))
+    return out
+
+
+def segment_masks(cfg):
+    """``[(label, start, end, mask over time.times)]`` for the segments that hold a sample."""
+    t = cfg.time.times
+    out = []
+    for label, a, b in segments(cfg):
+        sel = (t >= a) & (t < b) if b < t[-1] else (t >= a)
+        if sel.any():  # a window shorter than a step holds no sample
+            out.append((label, a, b, sel))
+    return out
+
+
+def los_separation(uav_xy, target_xy) -> np.ndarray:
+    """Angles (deg, in [0, 180]) between the UAVs' lines of sight to the target, per UAV pair:
+    ``uav_xy (..., n, 2)``, ``target_xy (..., 2)`` -> ``(..., n (n - 1) / 2)`` in the order (0, 1),
+    (0, 2), ..., (1, 2), ..."""
+    d = np.asarray(target_xy)[..., None, :] - np.asarray(uav_xy)
+    b = np.arctan2(d[..., 1], d[..., 0])
+    n = b.shape[-1]
+    pairs = [(i, j) for i in range(n) for j in range(i + 1, n)]
+    diff = np.stack([b[..., i] - b[..., j] for i, j in pairs], axis=-1)
+    return np.degrees(np.abs(np.angle(np.exp(1j * diff))))
