@@ -78,7 +78,7 @@ def _filterpy(cfg, Z, uav, R):
 
 
 def main(steps=2000):
-    cfg = load("demo").config  # the demo scenario file: its target, UAV, sensor and IMM settings
+    cfg = load("tracking-1uav").config  # the scenario file: its target, UAV, sensor and IMM settings
     R = cfg.uavs[0].sensor.R
     Z, uav = _data(cfg, steps)
     _ours(cfg, Z[:50], uav[:50], R)  # warm-up

@@ -7,6 +7,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import bench_attitude  # noqa: E402
+import bench_closed_loop  # noqa: E402
 import bench_imm  # noqa: E402
 import bench_nmpc  # noqa: E402
 
@@ -17,3 +18,5 @@ if __name__ == "__main__":
     bench_nmpc.main(jit=shutil.which("gcc") is not None or shutil.which("cc") is not None)
     print()
     bench_attitude.main()
+    print()
+    bench_closed_loop.main()

@@ -5,7 +5,7 @@
     cooptrack config SCENARIO [--set key=value ...]  the resolved configuration, as TOML
     cooptrack run SCENARIO [options]                 a scenario's Monte Carlo (resumes)
     cooptrack reproduce attitude|tracking [options]  every section 6.1 / 6.2 scenario and a report
-    cooptrack demo [options]                         the demo scenario
+    cooptrack demo [options]                         paper-6.2a, a few runs: the main job
     cooptrack plot DIR                               redraw the figures of a finished run folder
 
 options: --runs N, --seed S, --workers W, --out DIR, --set key=value (repeatable), --quiet.
@@ -92,8 +92,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _run_options(rep, "output folder (default out/reproduce-FAMILY)")
 
-    d = sub.add_parser("demo", help="the demo scenario: one UAV tracks the section 6.2 target (IMM-CIF)")
+    d = sub.add_parser(
+        "demo",
+        help=f"the main job: the section 6.2(a) closed loop ({DEMO_SCENARIO}), {DEMO_RUNS} runs on 2 workers",
+    )
     _run_options(d, "output folder (default out/demo)")
+    d.set_defaults(workers=2)
 
     pl = sub.add_parser("plot", help="redraw the figures of a finished run folder from its saved runs")
     pl.add_argument("folder", type=Path, help="a folder written by run, demo or reproduce")
@@ -103,6 +107,9 @@ def build_parser() -> argparse.ArgumentParser:
 def _error(msg: str, code: int = 2) -> int:
     print(f"cooptrack: error: {msg}", file=sys.stderr)
     return code
+
+
+DEMO_SCENARIO, DEMO_RUNS = "paper-6.2a", 6
 
 
 def _overrides(args) -> tuple[list[str], dict[str, str]]:
@@ -160,7 +167,9 @@ def main(argv=None) -> int:
         if args.command == "run":
             return _run(args.scenario, args)
         if args.command == "demo":
-            return _run("demo", args, Path("out/demo"))
+            if args.runs is None:
+                args.runs = DEMO_RUNS
+            return _run(DEMO_SCENARIO, args, Path("out/demo"))
         if args.command == "reproduce":
             from scenarios import report
             from scenarios.executors import make_executor

@@ -348,7 +348,37 @@ def summarise(cfg: ClosedLoopScenario, results: list[dict]) -> dict:
                 "los_separation_mean_deg": sep[:, t >= tr].mean(axis=(0, 1)).tolist(),
             }
         )
+    summary["platform_angle"] = _by_platform_angle(cfg, results, states, truth, t >= tr)
     return summary
+
+
+ANGLE_BINS = (0.0, 30.0, 60.0, 90.0, 120.0, 150.0, 180.0)
+
+
+def _by_platform_angle(cfg, results, states, truth, keep):
+    """Each UAV's local-track position RMSE (horizontal; navigation and corrected) by the angle at the
+    UAV between its lines of sight to the first platform and to the target, in :data:`ANGLE_BINS`
+    (after the transient). Rotations about the line of sight to the platform are not observable: the
+    nearer the target to that line, the less such a rotation moves the corrected target."""
+    plat = np.asarray(cfg.platforms[0].position)
+    h = cfg.planner.uav.altitude
+    out = {"bins_deg": list(ANGLE_BINS)}
+    for i, u in enumerate(cfg.uavs):
+        uav3 = np.concatenate([states[..., i, :2], np.full(states.shape[:2] + (1,), h)], axis=-1)
+        to_p = plat - uav3
+        to_t = np.concatenate([truth, np.zeros(truth.shape[:2] + (1,))], axis=-1) - uav3
+        cos = np.sum(to_p * to_t, axis=-1) / (np.linalg.norm(to_p, axis=-1) * np.linalg.norm(to_t, axis=-1))
+        angle = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))[:, keep]
+        which = np.digitize(angle, ANGLE_BINS[1:-1])
+        row = {"share": [float(np.mean(which == b)) for b in range(len(ANGLE_BINS) - 1)]}
+        for m in LOCAL:
+            sq = _stack(results, f"{m}/{u.name}/pos2")[:, keep]
+            row[f"{m}_rmse_pos_m"] = [
+                float(np.sqrt(sq[which == b].mean())) if np.any(which == b) else None
+                for b in range(len(ANGLE_BINS) - 1)
+            ]
+        out[u.name] = row
+    return out
 
 
 def table(summary: dict) -> str:
@@ -407,7 +437,26 @@ def table(summary: dict) -> str:
         )
         lines += ["", f"Line-of-sight separation, start -> end (mean after the transient): {seps}."]
     lines += ["", f"Closest horizontal approach to the target: {g['min_range_m'] / 1e3:.1f} km."]
+    lines += ["", platform_angle_table(summary)]
     return "\n".join(lines) + "\n"
+
+
+def platform_angle_table(summary: dict) -> str:
+    """Markdown: the local tracks' RMSE by the platform-UAV-target angle (see ``_by_platform_angle``)."""
+    pa = summary["platform_angle"]
+    edges = pa["bins_deg"]
+    header = ("UAV", "", *(f"{a:g}-{b:g}°" for a, b in zip(edges[:-1], edges[1:], strict=True)))
+    rows = []
+    for name in summary["uavs"]:
+        row = pa[name]
+        rows.append((name, "share of steps", *(f"{100 * s:.0f} %" for s in row["share"])))
+        for m in LOCAL:
+            vals = row[f"{m}_rmse_pos_m"]
+            rows.append(("", f"{m} track RMSE (m)", *("-" if v is None else f"{v:.0f}" for v in vals)))
+    return (
+        "Each UAV's local-track position RMSE by the angle at the UAV between its lines of sight to the "
+        "platform and to the target (after the transient):\n\n" + markdown_table(header, rows)
+    )
 
 
 def figures(cfg: ClosedLoopScenario, summary: dict, results: list[dict], folder: Path) -> list[Path]:

@@ -6,12 +6,13 @@ import pytest
 from scenarios.cli import build_parser, main
 
 
-def test_demo_writes_tables_and_figures(tmp_path, capsys):
+def test_demo_runs_the_closed_loop_and_says_where_its_figures_are(tmp_path, capsys):
     out = tmp_path / "demo"
-    assert main(["demo", "--runs", "1", "--out", str(out), "--quiet", "--set", "time.duration=400"]) == 0
+    argv = ["demo", "--runs", "1", "--workers", "1", "--out", str(out), "--quiet"]
+    assert main([*argv, "--set", "time.duration=40", "--set", "metrics.transient_s=10"]) == 0
     text = capsys.readouterr().out
-    assert "position RMSE (horizontal)" in text and "right turn" in text and str(out / "figures") in text
-    for name in ("tracking.png", "modes.png"):
+    assert text.startswith("# paper-6.2a: 1 runs") and "| fused" in text and str(out / "figures") in text
+    for name in ("trajectories.png", "rmse.png", "los-separation.png", "controls.png", "modes.png"):
         f = out / "figures" / name
         assert f.exists() and f.stat().st_size > 10_000
 

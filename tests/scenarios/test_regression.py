@@ -22,7 +22,7 @@ def test_section_6_1_summaries_are_unchanged(case, tmp_path):
 
 def test_the_demo_runs_are_unchanged():
     ref = FIXTURE["demo"]
-    cfg = load("demo", ref["overrides"]).config
+    cfg = load("tracking-1uav", ref["overrides"]).config
     for r, v in ref["runs"].items():
         res = tracking.run_once(cfg, run_seed(ref["base_seed"], int(r)))
         np.testing.assert_array_equal(res["est_xy"][-1], v["est_xy_final"])

@@ -28,7 +28,15 @@ def _write(tmp_path, text, name="s.toml"):
 
 def test_every_shipped_scenario_loads_and_converts_degrees():
     names = set(shipped())
-    expected = {"demo", "tracking-6.2a", "paper-6.1a", "paper-6.1c"}
+    expected = {
+        "tracking-1uav",
+        "tracking-6.2a",
+        "paper-6.1a",
+        "paper-6.1c",
+        "paper-6.2a",
+        "paper-6.2b",
+        "paper-6.2c",
+    }
     expected |= {f"paper-6.1b-{i}" for i in range(1, 5)} | {f"paper-6.1d-{i}" for i in range(1, 5)}
     assert expected <= names
     for name in names:
@@ -229,7 +237,7 @@ def test_the_file_format_reference_in_the_docs_is_generated_from_the_models():
 def test_list_prints_names_and_descriptions(capsys):
     assert main(["list"]) == 0
     out = capsys.readouterr().out
-    assert "paper-6.1a" in out and "6.1(d)" in out and "demo" in out
+    assert "paper-6.1a" in out and "6.1(d)" in out and "paper-6.2a" in out
 
 
 def test_run_writes_summary_table_figures_and_provenance(tmp_path, capsys):

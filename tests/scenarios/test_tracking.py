@@ -8,7 +8,7 @@ from scenarios.scenario import load
 
 
 def test_ct_mode_probability_rises_during_the_turns_of_the_paper_truth():
-    cfg = load("demo").config
+    cfg = load("tracking-1uav").config
     t = np.arange(cfg.time.steps + 1) * cfg.time.dt
     turn = ((t > 400) & (t < 650)) | ((t > 900) & (t < 1150))
     straight = ((t > 150) & (t < 350)) | ((t > 700) & (t < 850)) | (t > 1250)
@@ -22,7 +22,7 @@ def test_ct_mode_probability_rises_during_the_turns_of_the_paper_truth():
 
 
 def test_straight_flight_is_the_constant_velocity_line():
-    cfg = load("demo", ["time.duration=50", "metrics.transient_s=0"]).config
+    cfg = load("tracking-1uav", ["time.duration=50", "metrics.transient_s=0"]).config
     out = tracking.run_once(cfg, 1)
     t = np.arange(cfg.time.steps + 1) * cfg.time.dt
     np.testing.assert_array_equal(
@@ -31,7 +31,7 @@ def test_straight_flight_is_the_constant_velocity_line():
 
 
 def test_segments_follow_the_turn_windows():
-    cfg = load("demo").config
+    cfg = load("tracking-1uav").config
     assert common.segments(cfg) == [
         ("straight", 0.0, 350.0),
         ("right turn", 350.0, 650.0),
@@ -39,13 +39,13 @@ def test_segments_follow_the_turn_windows():
         ("left turn", 850.0, 1150.0),
         ("straight", 1150.0, 1500.0),
     ]
-    short = load("demo", ["time.duration=500"]).config
+    short = load("tracking-1uav", ["time.duration=500"]).config
     assert common.segments(short) == [("straight", 0.0, 350.0), ("right turn", 350.0, 500.0)]
 
 
 def test_a_turn_window_between_two_samples_adds_no_empty_segment(tmp_path, recwarn):
     sc = load(
-        "demo",
+        "tracking-1uav",
         [
             "time.duration=20",
             "time.dt=1",

@@ -1,0 +1,100 @@
+"""The section 6.2 closed loop: it runs with every solver, keeps the controls in their box, flies the
+UAV model's rollout, orders the estimates as the paper does, and is deterministic and resumable."""
+
+import numpy as np
+import pytest
+
+from nmpc import uav
+from nmpc.solvers import SOLVERS
+from scenarios.executors import ProcessExecutor, SerialExecutor
+from scenarios.experiments import closed_loop, common
+from scenarios.runner import run_scenario, run_seed
+from scenarios.scenario import load
+
+SHORT = ["time.duration=60", "metrics.transient_s=10"]
+
+
+def _numbers(summary):
+    return {k: v for k, v in summary.items() if k != "provenance"}
+
+
+@pytest.mark.parametrize("scenario", ["paper-6.2a", "paper-6.2c"])  # 2 and 3 UAVs
+@pytest.mark.parametrize("solver", sorted(SOLVERS))
+def test_the_loop_runs_with_every_solver_inside_the_bounds_on_the_model_rollout(scenario, solver):
+    extra = ["planner.options.max_iter=60"] if solver.startswith("gradient") else []  # a short test
+    cfg = load(scenario, [*SHORT, f'planner.solver="{solver}"', *extra]).config
+    out = closed_loop.run_once(cfg, run_seed(0, 0))
+    u = out["planner/controls"]
+    box = cfg.planner.uav
+    assert np.all(u >= box.u_lower - 1e-12) and np.all(u <= box.u_upper + 1e-12)
+    # the UAVs flew exactly the model's rollout of the applied controls
+    x0 = common.initial_states(cfg.uavs, cfg.target)
+    rollout = uav.rollout(x0, u.transpose(1, 0, 2), box)
+    np.testing.assert_allclose(out["uav/states"].transpose(1, 0, 2), rollout, rtol=0, atol=1e-9)
+    finite = [k for k in out if k != "planner/solve_ms"]
+    assert all(np.all(np.isfinite(out[k])) for k in finite)
+    # a failed solve never stops the loop: its step flew the fallback plan
+    assert np.all(out["planner/fallback"][out["planner/failed"] == 1] == 1)
+    if solver == "ipopt":
+        assert out["planner/fallback"].sum() == 0
+
+
+def test_fusion_beats_correction_beats_navigation():
+    sc = load("paper-6.2a", ["time.duration=300", "metrics.transient_s=50", "monte_carlo.runs=2"])
+    results = [closed_loop.run_once(sc.config, run_seed(sc.config.monte_carlo.seed, r)) for r in range(2)]
+    m = closed_loop.summarise(sc.config, results)["metrics"]
+    fused = m["fused"]["rmse_pos_m"]
+    for name in ("uav1", "uav2"):
+        corrected, navigation = m[f"corrected/{name}"]["rmse_pos_m"], m[f"navigation/{name}"]["rmse_pos_m"]
+        assert fused < 0.6 * corrected and corrected < 0.8 * navigation, (fused, corrected, navigation)
+
+
+def test_the_summary_has_every_track_planner_and_geometry(tmp_path):
+    s = run_scenario(load("paper-6.2c", [*SHORT, "monte_carlo.runs=1"]), tmp_path, progress=False)
+    keys = {f"{m}/uav{i}" for m in ("navigation", "corrected") for i in (1, 2, 3)} | {"fused"}
+    assert set(s["metrics"]) == keys
+    for v in s["metrics"].values():
+        assert set(v) >= {"rmse_pos_m", "rmse_vel_mps", "rmse_pos_final_m", "rmse_pos_3d_m"}
+    assert set(s["planner"]) >= {
+        "solve_ms_median",
+        "solve_ms_p95",
+        "iterations_median",
+        "failures",
+        "fallbacks",
+    }
+    g = s["geometry"]
+    assert g["pairs"] == ["uav1-uav2", "uav1-uav3", "uav2-uav3"] and len(g["los_separation_final_deg"]) == 3
+    assert 0 < g["min_range_m"] and [x["segment"] for x in s["nees"]["segments"]] == ["straight"]
+    header = (tmp_path / "curves.csv").read_text().splitlines()[0]
+    assert header.startswith('"t (s)","navigation/uav1 pos (m)"') and '"fused vel (m/s)"' in header
+
+
+def test_results_do_not_depend_on_the_workers_and_a_resume_gives_the_same_summary(tmp_path):
+    sc = load("paper-6.2a", ["time.duration=20", "metrics.transient_s=5", "monte_carlo.runs=3"])
+    one = run_scenario(sc, tmp_path / "w1", SerialExecutor(), progress=False)
+    two = run_scenario(sc, tmp_path / "w2", ProcessExecutor(2), progress=False)
+    for key in ("metrics", "nees", "geometry"):
+        assert one[key] == two[key]
+    for key in ("iterations_median", "failures", "fallbacks"):  # (solve times are measurements)
+        assert one["planner"][key] == two["planner"][key]
+    (tmp_path / "w1" / "runs" / "run-00001.npz").unlink()
+    again = run_scenario(sc, tmp_path / "w1", progress=False)
+    assert _numbers(again)["metrics"] == one["metrics"] and again["provenance"]["runs_resumed"] == 2
+
+
+def test_los_separation_is_the_angle_between_the_bearings():
+    uav_xy = np.array([[[0.0, 0.0], [10.0, 0.0], [0.0, 10.0]]])
+    sep = common.los_separation(uav_xy, np.array([[10.0, 10.0]]))
+    np.testing.assert_allclose(sep, [[45.0, 45.0, 90.0]])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario, expected", [("paper-6.2a", [90.0]), ("paper-6.2c", [60.0, 120.0, 60.0])])
+def test_the_lines_of_sight_spread_towards_the_optimal_angles(scenario, expected):
+    """Two UAVs' lines of sight settle near 90 deg apart, three UAVs' near 60/120 deg (SPEC section 5)."""
+    cfg = load(scenario).config
+    out = closed_loop.run_once(cfg, run_seed(cfg.monte_carlo.seed, 0))
+    sep = common.los_separation(out["uav/states"][..., :2], out["truth/xy"])
+    late = np.sort(sep[-200:].mean(axis=0))
+    np.testing.assert_allclose(late, np.sort(expected), atol=20.0)
+    assert np.all(sep[0] < 10.0)  # they start almost on one line
