@@ -178,32 +178,38 @@ def attitude_error_figure(path: Path, t, errs, title: str) -> Path:
 UAV_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink")
 
 
-def trajectories_figure(path: Path, uav_xy, truth_xy, est_xy, platforms_xy, names, title: str) -> Path:
-    """UAV and target trajectories of one run (km) with the platforms and the start points; an inset
-    zooms on the target so that the fused estimate is visible against the truth."""
-    fig, ax = plt.subplots(figsize=(9, 8), constrained_layout=True)
+def trajectories_figure(path: Path, t, uav_xy, truth_xy, est_xy, platforms_xy, names, title: str) -> Path:
+    """One run: the UAV and target trajectories (km) with the platforms and the start points; the
+    target alone with the fused estimate; and the fused estimate's position error over time (the
+    estimate hides under the truth at the scale of the scene)."""
+    fig = plt.figure(figsize=(15, 6.5), constrained_layout=True)
+    grid = fig.add_gridspec(2, 2, width_ratios=(1.25, 1))
+    ax = fig.add_subplot(grid[:, 0])
     for i, name in enumerate(names):
         c = UAV_COLOURS[i % len(UAV_COLOURS)]
         ax.plot(uav_xy[:, i, 0] / 1e3, uav_xy[:, i, 1] / 1e3, color=c, lw=1.2, label=f"{name}")
         ax.plot(uav_xy[0, i, 0] / 1e3, uav_xy[0, i, 1] / 1e3, "o", color=c, ms=6)
-    ax.plot(truth_xy[:, 0] / 1e3, truth_xy[:, 1] / 1e3, "k-", lw=2, label="target (truth)")
+    ax.plot(truth_xy[:, 0] / 1e3, truth_xy[:, 1] / 1e3, "k-", lw=2, label="target")
     ax.plot(truth_xy[0, 0] / 1e3, truth_xy[0, 1] / 1e3, "ko", ms=6)
     ax.plot(platforms_xy[:, 0] / 1e3, platforms_xy[:, 1] / 1e3, "k^", ms=9, label="cooperative platform")
     ax.plot([], [], "o", color="0.4", label="start points")
-    ax.set(xlabel="east x (km)", ylabel="north y (km)", title=title)
+    ax.set(xlabel="east x (km)", ylabel="north y (km)", title=f"{title}: UAVs and target")
     ax.set_aspect("equal", adjustable="datalim")
     ax.grid(alpha=0.3)
-    ax.legend(loc="upper left", fontsize=8)
-    inset = ax.inset_axes([0.55, 0.05, 0.42, 0.42])
-    inset.plot(truth_xy[:, 0] / 1e3, truth_xy[:, 1] / 1e3, "k-", lw=2, label="truth")
-    inset.plot(est_xy[:, 0] / 1e3, est_xy[:, 1] / 1e3, "-", color="tab:red", lw=0.8, label="fused estimate")
-    pad = 0.05 * max(np.ptp(truth_xy[:, 0]), np.ptp(truth_xy[:, 1]), 1.0) / 1e3
-    inset.set_xlim(truth_xy[:, 0].min() / 1e3 - pad, truth_xy[:, 0].max() / 1e3 + pad)
-    inset.set_ylim(truth_xy[:, 1].min() / 1e3 - pad, truth_xy[:, 1].max() / 1e3 + pad)
-    inset.set_title("target: truth and fused estimate (km)", fontsize=8)
-    inset.tick_params(labelsize=7)
-    inset.legend(fontsize=7, loc="lower right")
-    inset.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    zoom = fig.add_subplot(grid[0, 1])
+    zoom.plot(truth_xy[:, 0] / 1e3, truth_xy[:, 1] / 1e3, "k-", lw=2, label="truth")
+    zoom.plot(est_xy[:, 0] / 1e3, est_xy[:, 1] / 1e3, "-", color="tab:red", lw=0.8, label="fused estimate")
+    zoom.set(xlabel="east x (km)", ylabel="north y (km)", title="the target: truth and fused estimate")
+    zoom.set_aspect("equal", adjustable="datalim")
+    zoom.grid(alpha=0.3)
+    zoom.legend(fontsize=8)
+    err = fig.add_subplot(grid[1, 1])
+    err.semilogy(t, np.hypot(*(est_xy - truth_xy).T), color="tab:red", lw=0.8)
+    err.set(xlabel="time (s)", ylabel="position error (m)", title="fused estimate: horizontal position error")
+    err.yaxis.set_major_formatter(plt.FuncFormatter(lambda v, _: f"{v:g}"))
+    err.set_xlim(0, t[-1])
+    err.grid(alpha=0.3, which="both")
     return save_figure(fig, path)
 
 
@@ -255,14 +261,17 @@ def controls_figure(path: Path, t, controls, names, uav_cfg, title: str) -> Path
     fig, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True, constrained_layout=True)
     for i, name in enumerate(names):
         c = UAV_COLOURS[i % len(UAV_COLOURS)]
-        axes[0].plot(t, controls[:, i, 0], color=c, lw=0.9, label=name)
-        axes[1].plot(t, np.degrees(controls[:, i, 1]), color=c, lw=0.9, label=name)
+        ls = "-" if i == 0 else (0, (4, 2 * i))  # dashed after the first: lines on a bound stay visible
+        axes[0].plot(t, controls[:, i, 0], color=c, lw=1.2, ls=ls, label=name)
+        axes[1].plot(t, np.degrees(controls[:, i, 1]), color=c, lw=1.2, ls=ls, label=name)
     for ax, lo, hi in (
         (axes[0], uav_cfg.u_lower[0], uav_cfg.u_upper[0]),
         (axes[1], np.degrees(uav_cfg.u_lower[1]), np.degrees(uav_cfg.u_upper[1])),
     ):
         for b in (lo, hi):
-            ax.axhline(b, color="tab:red", lw=0.8, ls="--")
+            ax.axhline(b, color="tab:red", lw=0.8, ls="--", zorder=0)
+        pad = 0.08 * (hi - lo)
+        ax.set_ylim(lo - pad, hi + pad)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, loc="upper right")
     axes[0].set_ylabel("speed command u_v (m/s)")
@@ -281,6 +290,7 @@ def solve_time_figure(path: Path, t, solve_ms, solver: str, title: str) -> Path:
     ax.plot(t, np.percentile(solve_ms, 95, axis=0), color="tab:red", lw=1.0, label="95th percentile")
     ax.set_yscale("log")
     ax.yaxis.set_major_formatter(plt.FuncFormatter(lambda v, _: f"{v:g}"))
+    ax.yaxis.set_minor_formatter(plt.FuncFormatter(lambda v, _: f"{v:g}"))
     ax.set(xlabel="time (s)", ylabel=f"{solver} solve time (ms)", xlim=(0, t[-1] if len(t) else 1))
     ax.set_title(f"{title}: planner solve time per step")
     ax.legend(fontsize=8)

@@ -467,6 +467,7 @@ def figures(cfg: ClosedLoopScenario, summary: dict, results: list[dict], folder:
     paths = [
         plots.trajectories_figure(
             folder / "trajectories.png",
+            t,
             run0["uav/states"][..., :2],
             run0["truth/xy"],
             run0["fused/xy"],
