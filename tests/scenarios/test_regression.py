@@ -29,3 +29,19 @@ def test_the_demo_runs_are_unchanged():
         np.testing.assert_array_equal(res["est_xy"][200], v["est_xy_200"])
         np.testing.assert_array_equal(res["mu"][-1], v["mu_final"])
         np.testing.assert_array_equal(res["uav_xy"][-1, 0], v["uav_xy_final"])
+
+
+PIN = json.loads((Path(__file__).parent / "fixtures" / "closed_loop_pin.json").read_text())
+
+
+@pytest.mark.parametrize("case", sorted(PIN["cases"]))
+def test_the_closed_loop_is_unchanged(case):
+    from scenarios.experiments import closed_loop
+
+    ref = PIN["cases"][case]
+    out = closed_loop.run_once(load(ref["scenario"], ref["overrides"]).config, run_seed(0, ref["seed_run"]))
+    assert sorted(k for k in out if k != "planner/solve_ms") == sorted(ref["arrays"])
+    for key, want in ref["arrays"].items():
+        # the solvers' iterates may differ in the last bits if an expression graph is rebuilt in
+        # another order; anything more is a change of behaviour
+        np.testing.assert_allclose(out[key], want, rtol=1e-9, atol=1e-9, err_msg=key)
