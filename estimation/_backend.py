@@ -11,6 +11,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from estimation import linalg
+
 _SYMBOLIC = (ca.SX, ca.MX, ca.DM)
 
 
@@ -60,9 +62,7 @@ class _Numpy:
     def trace(a):
         return np.trace(a, axis1=-2, axis2=-1)
 
-    @staticmethod
-    def sym(a):
-        return 0.5 * (a + np.swapaxes(a, -1, -2))
+    sym = staticmethod(linalg.sym)
 
 
 class _Casadi:

@@ -32,20 +32,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from estimation.frames import wrap_angle
 from estimation.linalg import chol, gaussian_loglik, inv_small, inv_spd, sym
 
 NOISE_FORMS = ("effective", "nominal")
-
-
-def _wrap(v, mask):
-    """Wrap, in place, the components of ``v (..., m)`` selected by ``mask`` to (-pi, pi].
-
-    ``v`` must be a fresh float array (every caller passes the result of an arithmetic operation).
-    """
-    for k, is_angle in enumerate(mask):
-        if is_angle:  # pi - ((pi - a) mod 2 pi) lies in (-pi, pi]
-            v[..., k] = np.pi - np.remainder(np.pi - v[..., k], 2.0 * np.pi)
-    return v
 
 
 def _mv(A, x):
@@ -87,9 +77,9 @@ def measurement_moments(x, P, model, sensor, what="predicted covariance P"):
     w = 1.0 / Z.shape[-2]
     if any(mask):  # average angles as offsets from the first point, so +-pi is no edge
         ref = Z[..., :1, :]
-        dZ = _wrap(Z - ref, mask)
+        dZ = wrap_angle(Z - ref, mask)
         mean = dZ.sum(axis=-2, keepdims=True) * w
-        zbar = _wrap((ref + mean)[..., 0, :], mask)
+        zbar = wrap_angle((ref + mean)[..., 0, :], mask)
         dZ -= mean
     else:
         zbar = Z.sum(axis=-2) * w
@@ -103,7 +93,7 @@ def ckf_update(x, P, z, R, model, sensor=None):
     """CKF update. Returns ``(x+, P+, nu, S, loglik)`` with ``nu`` the wrapped innovation."""
     zbar, Pzz, Pxz = measurement_moments(x, P, model, sensor)
     S = Pzz + R
-    nu = _wrap(np.asarray(z, dtype=float) - zbar, model.angle_mask)
+    nu = wrap_angle(np.asarray(z, dtype=float) - zbar, model.angle_mask)
     K = np.swapaxes(np.linalg.solve(S, np.swapaxes(Pxz, -1, -2)), -1, -2)
     x = x + _mv(K, nu)
     P = sym(P - K @ S @ np.swapaxes(K, -1, -2))
@@ -121,7 +111,7 @@ def cif_contribution(x, P, Y, z, R, model, sensor=None, noise="effective", what=
     zbar, Pzz, Pxz = measurement_moments(x, P, model, sensor, what)
     R = np.asarray(R, dtype=float)
     S = Pzz + R
-    nu = _wrap(np.asarray(z, dtype=float) - zbar, model.angle_mask)
+    nu = wrap_angle(np.asarray(z, dtype=float) - zbar, model.angle_mask)
     Ht = Y @ Pxz  # H^T = Y Pxz, (..., n, m)
     H = Ht.swapaxes(-1, -2)
     Rt = S - H @ Pxz if noise == "effective" else R  # H P H^T = Pxz^T Y Pxz = H Pxz

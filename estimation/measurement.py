@@ -25,7 +25,12 @@ import numpy as np
 
 from estimation._backend import ops
 from estimation._config import ANGLE, Config, PositiveFloat
-from estimation.frames import cartesian_to_spherical, spherical_jacobian, spherical_to_cartesian
+from estimation.frames import (
+    cartesian_jacobian,
+    cartesian_to_spherical,
+    spherical_jacobian,
+    spherical_to_cartesian,
+)
 from estimation.models import POS_INDEX_6
 
 
@@ -94,7 +99,7 @@ class RangeAzimuthElevation:
         """Point and its first-order covariance from one spherical measurement ``z``."""
         z = np.asarray(z, dtype=float)
         p = np.asarray(sensor, dtype=float)[:3] + spherical_to_cartesian(z)
-        J = np.linalg.inv(spherical_jacobian(p - np.asarray(sensor, dtype=float)[:3]))
+        J = cartesian_jacobian(z)
         return p, J @ np.asarray(R, dtype=float) @ J.T
 
 

@@ -11,6 +11,11 @@ from __future__ import annotations
 import numpy as np
 
 
+def rmse_curve(sq) -> np.ndarray:
+    """RMSE over runs per time step, ``sqrt(mean_runs sq[:, k])``, from squared errors ``sq (runs, K)``."""
+    return np.sqrt(np.mean(np.asarray(sq, dtype=float), axis=0))
+
+
 def rmse(sq, t, transient_s: float):
     """``(curve (K,), after_transient, final)`` from squared errors ``sq (runs, K)`` at times ``t (K,)``.
 
@@ -21,7 +26,7 @@ def rmse(sq, t, transient_s: float):
     keep = np.asarray(t) >= transient_s
     if not keep.any():
         raise ValueError(f"transient_s = {transient_s} leaves no step (last time {t[-1]})")
-    curve = np.sqrt(np.mean(sq, axis=0))
+    curve = rmse_curve(sq)
     return curve, float(np.sqrt(np.mean(sq[:, keep]))), float(curve[-1])
 
 

@@ -34,7 +34,7 @@ from scenarios.experiments.common import (
     initial_states,
     segment_masks,
 )
-from scenarios.metrics import nees, rmse
+from scenarios.metrics import nees, rmse, rmse_curve
 from scenarios.tables import markdown_table
 
 
@@ -163,8 +163,8 @@ def run_once(cfg: TrackingScenario, seed: int, on_step=None) -> dict[str, np.nda
 def curves(cfg: TrackingScenario, results: list[dict]) -> dict[str, np.ndarray]:
     """Per-time RMSE over the runs of the fused position and velocity."""
     return {
-        "pos (m)": np.sqrt(np.mean(np.stack([r["pos2"] for r in results]), axis=0)),
-        "vel (m/s)": np.sqrt(np.mean(np.stack([r["vel2"] for r in results]), axis=0)),
+        "pos (m)": rmse_curve([r["pos2"] for r in results]),
+        "vel (m/s)": rmse_curve([r["vel2"] for r in results]),
     }
 
 
@@ -275,8 +275,8 @@ def table(summary: dict) -> str:
 def figures(cfg: TrackingScenario, summary: dict, results: list[dict], folder: Path) -> list[Path]:
     """``tracking.png`` (run 0 against the truth, RMSE over time) and, for the IMM, ``modes.png``."""
     t = cfg.time.times
-    pos = np.sqrt(np.mean(np.stack([r["pos2"] for r in results]), axis=0))
-    vel = np.sqrt(np.mean(np.stack([r["vel2"] for r in results]), axis=0))
+    pos = rmse_curve([r["pos2"] for r in results])
+    vel = rmse_curve([r["vel2"] for r in results])
     turns = cfg.target.turns
     paths = [plots.tracking_figure(folder / "tracking.png", results[0], t, pos, vel, turns, len(results))]
     if len(cfg.filter.names) > 1:

@@ -4,6 +4,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from estimation.frames import (
+    cartesian_jacobian,
     cartesian_to_spherical,
     rotation,
     spherical_jacobian,
@@ -92,3 +93,27 @@ def test_wrap_angle_range():
     w = wrap_angle(a)
     assert np.all(w > -np.pi) and np.all(w <= np.pi)
     np.testing.assert_allclose(np.cos(w), np.cos(a), atol=1e-12)
+
+
+def test_cartesian_jacobian_matches_central_differences_and_inverts_the_spherical_one():
+    z = np.array([1500.0, 0.7, -0.2])
+    h = np.array([1e-3, 1e-7, 1e-7])
+    fd = np.column_stack(
+        [(spherical_to_cartesian(z + d) - spherical_to_cartesian(z - d)) / (2 * d.sum()) for d in np.diag(h)]
+    )
+    np.testing.assert_allclose(cartesian_jacobian(z), fd, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(
+        cartesian_jacobian(z) @ spherical_jacobian(spherical_to_cartesian(z)), np.eye(3), atol=1e-12
+    )
+    # one definition for CasADi too
+    s = ca.SX.sym("z", 3)
+    J = ca.Function("J", [s], [cartesian_jacobian(s)])
+    np.testing.assert_allclose(np.array(J(z)), cartesian_jacobian(z), rtol=1e-15)
+
+
+def test_wrap_angle_with_a_mask_wraps_only_the_angles():
+    v = np.array([[7.0, 3 * np.pi / 2, -7.0]])
+    w = wrap_angle(v, (False, True, False))
+    np.testing.assert_array_equal(w[:, [0, 2]], v[:, [0, 2]])
+    assert w[0, 1] == wrap_angle(3 * np.pi / 2) and -np.pi < w[0, 1] <= np.pi
+    assert wrap_angle(-np.pi) == np.pi and wrap_angle(np.pi) == np.pi
