@@ -15,7 +15,7 @@
 Every draw comes from the ``numpy.random.Generator`` passed in. Functions are vectorised over a
 leading axis (time steps, or several UAVs at once): points and positions ``(K, 3)``, attitudes
 ``(K, 3)``; the errors' ``systematic`` and ``random_std`` may be ``(3,)`` or one row per point
-``(K, 3)`` (any object with those two attributes, e.g. :class:`ErrorRows`).
+``(K, 3)`` (a :class:`SensorErrors`, or :class:`ErrorRows` for several sensors at once).
 """
 
 from __future__ import annotations
@@ -29,7 +29,19 @@ from estimation._config import ANGLE, Config, NonNegativeVec3, PositiveFloat, Po
 from estimation.frames import cartesian_to_spherical, rotation
 
 
-class SphericalErrors(Config):
+class SensorErrors(Config):
+    """Systematic and random errors of a three-channel sensor: :attr:`systematic` (the constant
+    offset) and :attr:`random_std` (the white error's standard deviation), each ``(3,)``, and
+    :attr:`second_moment`, what the correction and the covariances assume of the total error.
+    Subclasses give the first two as fields or properties."""
+
+    @property
+    def second_moment(self) -> np.ndarray:
+        """(3,) ``random_std^2 + systematic^2`` per channel."""
+        return np.asarray(self.random_std) ** 2 + np.asarray(self.systematic) ** 2
+
+
+class SphericalErrors(SensorErrors):
     """Errors of a spherical (range, azimuth, elevation) sensor; :attr:`systematic` and
     :attr:`random_std` give them per channel ``(r, beta, eps)`` in m, rad, rad (defaults: the
     paper's section 6.1 target observation)."""
@@ -53,12 +65,8 @@ class SphericalErrors(Config):
         """(3,) standard deviation of the white error of (r, beta, eps)."""
         return np.array([self.range_random_std, *self.angle_random_std])
 
-    @property
-    def random_cov(self):
-        return np.diag(self.random_std**2)
 
-
-class AttitudeErrors(Config):
+class AttitudeErrors(SensorErrors):
     """Navigation-attitude error of the constant-offset model: offset plus white error,
     (yaw, pitch, roll) in rad (defaults: the paper's section 6.1(a), 0.05 deg each)."""
 
@@ -86,7 +94,7 @@ class ErrorRows(NamedTuple):
 
     @classmethod
     def of(cls, errors) -> ErrorRows:
-        """Stack a sequence of error objects (``SphericalErrors`` or ``AttitudeErrors``)."""
+        """Stack a sequence of error objects (:class:`SensorErrors`)."""
         return cls(
             np.stack([np.asarray(e.systematic, dtype=float) for e in errors]),
             np.stack([np.asarray(e.random_std, dtype=float) for e in errors]),

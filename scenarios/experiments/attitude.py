@@ -29,14 +29,7 @@ from pydantic import Field, Tag, model_validator
 
 from estimation import sensors
 from estimation._config import ANGLE, Config, PositiveVec2, PositiveVec3, Vec2, Vec3, model_tag
-from estimation.attitude import (
-    METHODS,
-    AttitudeCorrector,
-    CorrectionConfig,
-    ErrorModel,
-    localise_with_covariance,
-    pack_params,
-)
+from estimation.attitude import METHODS, CorrectionConfig, ErrorModel, pack_params
 from estimation.cubature import predict
 from estimation.filters import CvFilter, FilterConfig
 from estimation.fusion import cif_update
@@ -44,7 +37,8 @@ from estimation.imu import ImuAttitudeErrors
 from estimation.measurement import Observation, RangeBearing
 from scenarios import plots
 from scenarios.config import Name, ScenarioConfig, unique_names
-from scenarios.metrics import rmse
+from scenarios.experiments.common import correction_tools
+from scenarios.metrics import rmse, rmse_curve
 from scenarios.tables import markdown_table
 
 
@@ -139,14 +133,14 @@ def _nav_attitude(u: Uav, t, att, rng):
     a = u.attitude
     if a.model == "constant":
         return sensors.navigation_attitude(att, a, rng)
-    from estimation import imu
+    from estimation import flight, imu, marg
 
     rate = a.imu_rate_hz
     t_imu = np.arange(int(round(t[-1] * rate)) + 1) / rate
-    _, vel = imu.straight_line(t_imu, u.start, u.end, t[-1])
-    att_imu, acc_imu = imu.flight_attitude(t_imu, vel)
+    _, vel = flight.straight_line(t_imu, u.start, u.end, t[-1])
+    att_imu, acc_imu = flight.flight_attitude(t_imu, vel)
     series = imu.attitude_error_series(
-        t_imu, att_imu, acc_imu, imu.ImuSpec(rate_hz=rate), rng, a.madgwick_gain
+        t_imu, att_imu, acc_imu, marg.ImuSpec(rate_hz=rate), rng, a.madgwick_gain
     )
     return sensors.navigation_attitude(att, a, rng, series=imu.error_at(t_imu, series, t))
 
@@ -198,7 +192,7 @@ def run_once(cfg: AttitudeScenario, seed: int) -> dict[str, np.ndarray]:
     target_vel = (np.asarray(cfg.target.end) - np.asarray(cfg.target.start)) / t[-1]
     plats = np.stack([_track(t, p.start, p.end) for p in cfg.platforms], axis=1)  # (K, n_p, 3)
     n_p = plats.shape[1]
-    corrector = AttitudeCorrector(cfg.correction, n_platforms=n_p)
+    corrector, localiser = correction_tools(cfg.correction, n_p)
     out = {}
     for u in cfg.uavs:
         pos = _track(t, u.start, u.end)
@@ -212,7 +206,7 @@ def run_once(cfg: AttitudeScenario, seed: int) -> dict[str, np.ndarray]:
         em = ErrorModel.from_errors(u.rtk_std, u.target_sensor, [u.platform_sensor] * n_p, u.attitude)
         P = pack_params(pos_meas, att_nav, z_c, plats, em, cfg.correction.prior_weight)
         used = {"navigation": att_nav, "static": att, "corrected": corrector.correct_many(P)}
-        locs = [localise_with_covariance(m, used[m], P, z_t, em.var_target, n_p) for m in METHODS]
+        locs = [localiser.localise(m, used[m], P, z_t, em.var_target) for m in METHODS]
         ests = _track_all(cfg, locs, pos_meas, T)
         for method, L, est in zip(METHODS, locs, ests, strict=True):
             d_loc = L.X - target
@@ -318,7 +312,7 @@ def figures(cfg: AttitudeScenario, summary: dict, results: list[dict], folder: P
     for u in cfg.uavs:
         curves = {
             m: {
-                k: np.sqrt(np.mean(np.stack([res[f"{u.name}/{m}/{k}"] for res in results]), axis=0))
+                k: rmse_curve([res[f"{u.name}/{m}/{k}"] for res in results])
                 for k in ("track_pos2", "loc_pos3d2")
             }
             for m in METHODS

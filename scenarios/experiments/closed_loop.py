@@ -34,13 +34,7 @@ from pydantic import Field, model_validator
 
 from estimation import sensors
 from estimation._config import Config, PositiveVec3, Vec3
-from estimation.attitude import (
-    AttitudeCorrector,
-    CorrectionConfig,
-    ErrorModel,
-    localise_with_covariance,
-    pack_params,
-)
+from estimation.attitude import CorrectionConfig, ErrorModel, pack_params
 from estimation.filters import ImmFilter
 from estimation.measurement import Observation, RangeBearing
 from nmpc import uav as uav_model
@@ -52,12 +46,13 @@ from scenarios.experiments.common import (
     ImmByDefault,
     Target,
     UavStart,
+    correction_tools,
     fill_planner,
     initial_states,
     los_separation,
     segment_masks,
 )
-from scenarios.metrics import nees, rmse
+from scenarios.metrics import nees, rmse, rmse_curve
 from scenarios.tables import markdown_table
 
 LOCAL = ("navigation", "corrected")
@@ -159,7 +154,7 @@ def run_once(cfg: ClosedLoopScenario, seed: int, timings: dict | None = None) ->
     plats = np.array([p.position for p in cfg.platforms])  # (n_p, 3)
     n_p = len(plats)
     altitude = cfg.planner.uav.altitude
-    corrector = AttitudeCorrector(cfg.correction, n_platforms=n_p)
+    corrector, localiser = correction_tools(cfg.correction, n_p)
     controller = Controller(make_solver(cfg.planner), warm_start=cfg.planner.warm_start)
     models = [
         ErrorModel.from_errors(u.rtk_std, u.target_sensor, [u.platform_sensor] * n_p, u.attitude)
@@ -209,8 +204,8 @@ def run_once(cfg: ClosedLoopScenario, seed: int, timings: dict | None = None) ->
         att_cor = corrector.correct_many(P)
         clock.lap("correction")
         locs = {
-            "navigation": localise_with_covariance("navigation", att_nav, P, z_t, var_target, n_p),
-            "corrected": localise_with_covariance("corrected", att_cor, P, z_t, var_target, n_p),
+            "navigation": localiser.localise("navigation", att_nav, P, z_t, var_target),
+            "corrected": localiser.localise("corrected", att_cor, P, z_t, var_target),
         }
         clock.lap("localisation")
         obs = {m: [Observation(locs[m].z[i], locs[m].R[i], rtk[i, :2], rb) for i in range(n)] for m in LOCAL}
@@ -272,8 +267,8 @@ def curves(cfg: ClosedLoopScenario, results: list[dict]) -> dict[str, np.ndarray
     """Per-time RMSE over the runs: ``TRACK pos (m)`` and ``TRACK vel (m/s)`` for every track."""
     out = {}
     for name, prefix in _tracks(cfg):
-        out[f"{name} pos (m)"] = np.sqrt(np.mean(_stack(results, f"{prefix}/pos2"), axis=0))
-        out[f"{name} vel (m/s)"] = np.sqrt(np.mean(_stack(results, f"{prefix}/vel2"), axis=0))
+        out[f"{name} pos (m)"] = rmse_curve(_stack(results, f"{prefix}/pos2"))
+        out[f"{name} vel (m/s)"] = rmse_curve(_stack(results, f"{prefix}/vel2"))
     return out
 
 

@@ -1,18 +1,27 @@
-"""What the tracking and closed-loop experiments share: the target's path and its segments, a UAV's
-start, the planner table's derived defaults, and per-segment means."""
+"""What the experiments share: the target's path and its segments, a UAV's start, the planner
+table's derived defaults, per-segment means, and the attitude-correction tools of a process."""
 
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 from typing import Annotated
 
 import numpy as np
 
 from estimation._config import ANGLE, Config, PositiveFloat, Vec2
+from estimation.attitude import AttitudeCorrector, CorrectionConfig, Localiser
 from estimation.filters import filter_config
 from estimation.truth import TurnWindow, coordinated_turn_truth
 
 ImmByDefault = filter_config("imm")
+
+
+@lru_cache(maxsize=8)
+def correction_tools(config: CorrectionConfig, n_platforms: int) -> tuple[AttitudeCorrector, Localiser]:
+    """The corrector and the localiser of a run, built once per process and reused by its runs (they
+    keep no state between calls)."""
+    return AttitudeCorrector(config, n_platforms), Localiser(n_platforms)
 
 
 class Target(Config):

@@ -6,13 +6,13 @@ from estimation.attitude import (
     SOLVERS,
     AttitudeCorrector,
     CorrectionConfig,
+    CorrectionProblem,
     ErrorModel,
-    _problem,
+    Localiser,
     localise,
-    localise_with_covariance,
     pack_params,
 )
-from estimation.frames import rotation, spherical_to_cartesian
+from estimation.frames import attitude_from_rotation, rotation, spherical_to_cartesian
 
 D2R = np.pi / 180
 TRUE_ATT = np.array([np.pi / 2, 0.0, 0.0])  # level, heading north
@@ -40,11 +40,6 @@ def _wahba(body, ref):
     return U @ np.diag([1, 1, d]) @ Vt
 
 
-def _attitude_from_matrix(M):
-    """Inverse of frames.rotation: M = Rz(psi) Ry(-theta) Rx(phi)."""
-    return np.array([np.arctan2(M[1, 0], M[0, 0]), np.arcsin(M[2, 0]), np.arctan2(M[2, 1], M[2, 2])])
-
-
 @pytest.mark.parametrize("solver", ["gauss-newton", "ipopt", "sqp"])
 @pytest.mark.parametrize("n_p", [2, 3])
 def test_observable_case_recovers_the_true_attitude_from_a_large_error(solver, n_p):
@@ -56,7 +51,7 @@ def test_observable_case_recovers_the_true_attitude_from_a_large_error(solver, n
     # the independent closed form: Wahba's problem solved by SVD on the same vectors
     body = spherical_to_cartesian(sensors.true_spherical(platforms, UAV, np.tile(TRUE_ATT, (n_p, 1))))
     M = _wahba(body, platforms - UAV)
-    np.testing.assert_allclose(_attitude_from_matrix(M), r.attitude, atol=1e-9)
+    np.testing.assert_allclose(attitude_from_rotation(M), r.attitude, atol=1e-9)
     np.testing.assert_allclose(rotation(r.attitude), M, atol=1e-9)
 
 
@@ -69,7 +64,7 @@ def test_with_noise_the_correction_agrees_with_wahba_to_the_noise_level():
     th = AttitudeCorrector(cfg, n_platforms=n_p).correct(_params(att_nav, PLATFORMS, 0.0, z=z)).attitude
     M = _wahba(spherical_to_cartesian(z), PLATFORMS - UAV)
     # the two weight the residuals differently, so they agree to the noise level, not exactly
-    assert np.abs(_attitude_from_matrix(M) - th).max() < 0.05 * D2R
+    assert np.abs(attitude_from_rotation(M) - th).max() < 0.05 * D2R
     assert np.abs(th - TRUE_ATT).max() < 0.1 * D2R
 
 
@@ -77,9 +72,9 @@ def test_single_platform_rank_deficiency_and_minimum_prior_weighted_correction()
     platforms = PLATFORMS[:1]
     att_nav = TRUE_ATT + np.array([0.3, -0.2, 0.25]) * D2R
     p = _params(att_nav, platforms, 1e-6)
-    pr = _problem(1)
+    pr = CorrectionProblem(1)
     th = AttitudeCorrector(CorrectionConfig(iterations=8)).correct(p).attitude
-    r, J, _ = (np.array(v) for v in pr["residual"](th, p))
+    r, J, _ = (np.array(v) for v in pr.residual(th, p))
     # the corrected attitude reproduces the platform observation (residual ~ 0, in m) ...
     assert np.linalg.norm(r) < 1e-4
     # ... the residual's Jacobian has rank 2: a rotation about the line of sight is unobservable
@@ -92,13 +87,13 @@ def test_single_platform_rank_deficiency_and_minimum_prior_weighted_correction()
 
     def about_los(a):
         Ra = np.eye(3) + np.sin(a) * K + (1 - np.cos(a)) * K @ K
-        return _attitude_from_matrix(Ra @ rotation(th))
+        return attitude_from_rotation(Ra @ rotation(th))
 
     var = ErrorModel.from_errors(np.ones(3), ERR_T, [ERR_P], ERR_A).var_att
     dist = lambda t: np.sum((t - att_nav) ** 2 / var)  # noqa: E731
     for a in (-2e-3, -1e-4, 1e-4, 2e-3):
         other = about_los(a)
-        assert np.linalg.norm(np.array(pr["residual"](other, p)[0])) < 1e-3
+        assert np.linalg.norm(np.array(pr.residual(other, p)[0])) < 1e-3
         assert dist(other) > dist(th)
 
 
@@ -144,7 +139,7 @@ def test_first_order_covariance_matches_monte_carlo(method):
     em = ErrorModel.from_errors(np.ones(3), no_bias_t, [no_bias_p], no_bias_a)
     P = pack_params(um, an, zc[:, None], PLATFORMS[:1][None], em, 1e-6)
     used = {"static": att, "navigation": an, "corrected": AttitudeCorrector().correct_many(P)}[method]
-    L = localise_with_covariance(method, used, P, zt, em.var_target)
+    L = Localiser(1).localise(method, used, P, zt, em.var_target)
     np.testing.assert_allclose(L.X, localise(um, used, zt))
     e = L.X - TARGET
     S = np.cov(e.T)
@@ -196,6 +191,6 @@ def test_without_prior_the_covariance_stays_finite_and_matches_the_weak_prior():
     for w in (0.0, 1e-6):
         P = pack_params(uav, an, zc[:, None], PLATFORMS[:1][None], em, w)
         th = AttitudeCorrector(CorrectionConfig(prior_weight=w)).correct_many(P)
-        covs.append(localise_with_covariance("corrected", th, P, zt, em.var_target).cov)
+        covs.append(Localiser(1).localise("corrected", th, P, zt, em.var_target).cov)
     assert np.all(np.isfinite(covs[0]))
     np.testing.assert_allclose(covs[0], covs[1], rtol=1e-3, atol=1e-4 * np.abs(covs[1]).max())

@@ -1,0 +1,68 @@
+"""Target localisation from a UAV's observation, by each method's attitude (SPEC section 2).
+
+``X_t = X* + M(theta) s(z_t)`` with ``X*`` the RTK-measured UAV position, ``z_t`` the body-frame
+spherical observation of the target and ``theta`` the attitude the method uses: ``theta*`` the
+navigation attitude (navigation), the true attitude (static, a simulation-only reference) or
+``theta_hat`` from the correction (corrected).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from estimation.attitude.covariance import METHODS, covariance_functions
+from estimation.attitude.problem import CorrectionProblem
+from estimation.frames import rotation, spherical_to_cartesian
+
+
+def localise(uav_pos, attitude, z_target):
+    """``X_t = X* + M(theta) s(z_t)`` for ``(K, 3)`` arrays (any of the three methods)."""
+    M = rotation(np.asarray(attitude, dtype=float))
+    s = spherical_to_cartesian(np.asarray(z_target, dtype=float))
+    return np.asarray(uav_pos, dtype=float) + np.einsum("...ij,...j->...i", M, s)
+
+
+@dataclass(frozen=True)
+class Localisation:
+    """Localised target positions ``X (K, 3)`` and covariances ``cov (K, 3, 3)``, and the local
+    filter's measurement: range/bearing from the UAV's measured position ``z (K, 2)``, ``R (K, 2, 2)``."""
+
+    X: np.ndarray
+    cov: np.ndarray
+    z: np.ndarray
+    R: np.ndarray
+
+
+class Localiser:
+    """Localisation with first-order covariances (:mod:`estimation.attitude.covariance`) for a
+    number of platforms; its CasADi Functions are built once and mapped once per batch size."""
+
+    def __init__(self, n_platforms: int = 1):
+        self.n_platforms = n_platforms
+        self._functions = covariance_functions(CorrectionProblem(n_platforms))
+        self._mapped = {}  # (method, batch size) -> mapped Function
+
+    def localise(self, method, attitude_used, P, z_target, var_target) -> Localisation:
+        """Localise K observations with the attitude the method uses.
+
+        ``attitude_used`` (K, 3): theta* (navigation), the true attitude (static) or theta_hat
+        (corrected); ``P`` (n_par, K) from :func:`~estimation.attitude.problem.pack_params`;
+        ``z_target`` (K, 3); ``var_target`` (3,) or one row per call (K, 3).
+        """
+        if method not in METHODS:
+            raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+        z_target = np.asarray(z_target, dtype=float)
+        K = z_target.shape[0]
+        f = self._mapped.get((method, K))
+        if f is None:
+            f = self._mapped[(method, K)] = self._functions[method].map(K)
+        vt = np.asarray(var_target, dtype=float)
+        vt = np.broadcast_to(vt.T if vt.ndim == 2 else vt.reshape(3, 1), (3, K))
+        X, S, z, R = f(np.asarray(attitude_used, dtype=float).T, P, z_target.T, vt)
+        X = np.array(X).T
+        S = np.array(S).reshape(3, K, 3).transpose(1, 0, 2)
+        z = np.array(z).T
+        R = np.array(R).reshape(2, K, 2).transpose(1, 0, 2)
+        return Localisation(X, S, z, R)
