@@ -6,8 +6,8 @@
 * :mod:`nmpc.shooting` — the multiple-shooting transcription shared by ``ipopt`` and ``sqp``;
 * :mod:`nmpc.costate` — the costate recursion of the paper's gradient (corrected);
 * :mod:`nmpc.solvers` — ``ipopt``, ``gradient``, ``gradient-scaled``, ``sqp`` behind one protocol
-  (:mod:`nmpc.solution`), and :func:`~nmpc.solvers.make_solver`;
-* :mod:`nmpc.distributed` — each UAV in turn with the others' plans fixed;
+  (:mod:`nmpc.solution`), distributed mode (:mod:`nmpc.solvers.distributed`: each UAV in turn with
+  the others' plans fixed), and :func:`~nmpc.solvers.make_solver`;
 * :mod:`nmpc.controller` — receding-horizon stepping with warm start, shift and safe fallback;
 * :mod:`nmpc.jit` — optional compiled NLP functions cached on disk.
 

@@ -30,7 +30,7 @@ reduced ``[x, vx, y, vy]`` white-noise-acceleration model (``"cv4"``, :func:`est
 
 **Free and fixed UAVs.** A problem optimises the UAVs in ``free``; the others follow their latest
 plans, whose positions enter as parameters. Joint mode is one problem with every UAV free;
-distributed mode (the paper's J_i) is one problem per UAV (:mod:`nmpc.distributed`).
+distributed mode (the paper's J_i) is one problem per UAV (:mod:`nmpc.solvers.distributed`).
 
 **Parameters** (one flat vector ``p``, see :meth:`Problem.pack`): the free UAVs' states, the fixed
 UAVs' planned positions, the target mean and covariance in the planning model's layout, and a cost

@@ -5,7 +5,8 @@
 * ``gradient-scaled`` (:mod:`nmpc.solvers.gradient_scaled`): projected spectral gradient on the box;
 * ``sqp`` (:mod:`nmpc.solvers.sqp`): sqpmethod + qrqp with a Gauss-Newton-type Hessian.
 
-:func:`make_solver` builds one for a configuration (joint, or distributed per SPEC section 4).
+:func:`make_solver` builds one for a configuration: joint, or distributed per SPEC section 4
+(:class:`~nmpc.solvers.distributed.DistributedSolver` runs one of them per UAV in turn).
 :data:`PlannerSettings` is a whole planner — the problem (:class:`nmpc.problem.PlannerConfig`), the
 solver by name, its options and the warm-start switch — as one typed object, a discriminated union
 on ``solver`` so that the options are those of the chosen solver (a scenario's ``[planner]`` table).
@@ -18,8 +19,8 @@ from typing import Annotated, Literal
 from pydantic import Field, Tag, create_model
 
 from estimation._config import model_tag
-from nmpc.distributed import DistributedSolver
 from nmpc.problem import PlannerConfig, Problem
+from nmpc.solvers.distributed import DistributedSolver
 from nmpc.solvers.gradient import GradientOptions, GradientSolver
 from nmpc.solvers.gradient_scaled import ScaledGradientOptions, ScaledGradientSolver
 from nmpc.solvers.ipopt import IpoptOptions, IpoptSolver
