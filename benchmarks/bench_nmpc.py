@@ -22,6 +22,7 @@ import time
 import numpy as np
 
 from nmpc.problem import PlannerConfig, Snapshot
+from nmpc.single_shooting import SingleShooting
 from nmpc.solution import WarmStart
 from nmpc.solvers import IpoptOptions, make_solver
 from scenarios.experiments import tracking
@@ -77,7 +78,8 @@ def replay(solver, snaps):
 
 def summarise(results, snaps, problem):
     """Rows of the table: per solver the timing/iteration statistics and the cost-improvement share."""
-    J_straight = np.array([problem.cost(problem.straight_plan(), problem.pack(s)) for s in snaps])
+    single = SingleShooting(problem)
+    J_straight = np.array([single.cost(problem.straight_plan(), problem.pack(s)) for s in snaps])
     J_ipopt = np.array([sol.cost for _, sol in results["ipopt"]])
     gain = J_straight - J_ipopt
     valid = gain > 1e-9 * np.abs(J_straight)

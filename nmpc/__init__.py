@@ -3,7 +3,9 @@
 * :mod:`nmpc.uav` — the UAV model (CasADi and numpy from one definition, Euler or RK4);
 * :mod:`nmpc.problem` — :class:`~nmpc.problem.PlannerConfig`, :class:`~nmpc.problem.Snapshot` and the
   parametric :class:`~nmpc.problem.Problem` (cost from :mod:`estimation.fim`, never re-derived);
-* :mod:`nmpc.shooting` — the multiple-shooting transcription shared by ``ipopt`` and ``sqp``;
+* :mod:`nmpc.single_shooting` — the single-shooting transcription: the cost every solver reports,
+  minimised by ``gradient`` and ``gradient-scaled``;
+* :mod:`nmpc.shooting` — its sibling, the multiple-shooting transcription shared by ``ipopt`` and ``sqp``;
 * :mod:`nmpc.costate` — the costate recursion of the paper's gradient (corrected);
 * :mod:`nmpc.solvers` — ``ipopt``, ``gradient``, ``gradient-scaled``, ``sqp`` behind one protocol
   (:mod:`nmpc.solution`), distributed mode (:mod:`nmpc.solvers.distributed`: each UAV in turn with

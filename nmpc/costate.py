@@ -1,8 +1,8 @@
 """The costate (adjoint) recursion for dJ/du of the single-shooting cost (paper eq. 33-46, corrected).
 
 With the discrete dynamics ``x_{k+1} = f(x_k, u_k)`` (:func:`nmpc.uav.step`) and the cost
-``J(U) = Phi(p_1 .. p_N) + E(U)`` (``p_m`` the planned positions, ``Phi`` the information criterion
-plus soft terms of :meth:`nmpc.problem.Problem.objective`, ``E`` the effort terms), define the
+``J(U) = Phi(p_1 .. p_N) + E(U)`` of :mod:`nmpc.single_shooting` (``p_m`` the planned positions,
+``Phi`` the information criterion plus soft hinges, ``E`` the effort terms), define the
 Hamiltonian ``H_k = L_k(x_k) + E_k(u_k) + lambda_{k+1}^T f(x_k, u_k)``. Then
 
     lambda_N = dL_N/dx_N,
@@ -24,12 +24,13 @@ from __future__ import annotations
 import casadi as ca
 
 from nmpc import uav
-from nmpc.problem import Problem
+from nmpc.single_shooting import SingleShooting
 from nmpc.uav import NU, NX
 
 
-def costate_gradient_function(problem: Problem) -> ca.Function:
+def costate_gradient_function(single: SingleShooting) -> ca.Function:
     """``(U, p) -> (J, dJ/dU)`` by the costate recursion; ``U`` the flattened ``(n_free, N, 2)``."""
+    problem = single.problem
     N = problem.N
     cfg = problem.uav
     x = ca.SX.sym("x", NX)
@@ -43,8 +44,8 @@ def costate_gradient_function(problem: Problem) -> ca.Function:
         controls.append(Uj)
         rollouts.append(uav.rollout(problem.p_x_init[j], Uj, cfg))
     xy = ca.horzcat(*[ca.horzcat(*[ca.vertcat(s[0], s[1]) for s in xs[1:]]).T for xs in rollouts])
-    J_pos, dPhi = problem.position_cost_gradient(xy, problem.p)  # dPhi: N x 2 n_free
-    J_eff, dE = problem.effort_gradient(U, problem.p)
+    J_pos, dPhi = single.position_cost_gradient(xy, problem.p)  # dPhi: N x 2 n_free
+    J_eff, dE = single.effort_gradient(U, problem.p)
     grads = []
     for j, xs in enumerate(rollouts):
         Uj = controls[j]

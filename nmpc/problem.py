@@ -44,7 +44,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import cached_property
 from typing import Annotated, Literal
 
 import casadi as ca
@@ -158,10 +157,9 @@ class _Layout:
 class Problem:
     """The planning problem for the UAVs in ``free`` (default: all), built once per configuration.
 
-    Holds the CasADi parameter vector, the symbolic objective (:meth:`objective`), and numeric
-    single-shooting functions of the controls shared by every solver: :attr:`cost_function`
-    ``(U, p) -> J`` and :attr:`cost_gradient` ``(U, p) -> (J, dJ/dU)``, with ``U`` the free UAVs'
-    physical controls flattened from ``(n_free, N_p, 2)``.
+    Holds the CasADi parameter vector and the symbolic objective (:meth:`objective`) that the two
+    transcriptions, :class:`nmpc.single_shooting.SingleShooting` and
+    :class:`nmpc.shooting.MultipleShooting`, are built from, and turns snapshots into parameters.
     """
 
     def __init__(self, config: PlannerConfig, free=None):
@@ -263,7 +261,7 @@ class Problem:
         uav_xy = self.uav_xy(positions)
         increments = self.information_increments(uav_xy)
         J_info = self.information_cost([A for _, A in increments])
-        J_effort = self._effort(controls)
+        J_effort = self.effort(controls)
         rows = []
         pi, pj = self.model.pos_index
         for m, (xm, _) in enumerate(increments):
@@ -281,7 +279,7 @@ class Problem:
         soft = ca.vertcat(*rows) if rows else ca.SX(self.N, 0)
         return J_info, J_effort, soft
 
-    def _effort(self, controls):
+    def effort(self, controls):
         """Effort and rate terms of per-UAV N x 2 physical control matrices (0.0 when unweighted)."""
         c = self.config
         J = 0.0
@@ -296,69 +294,7 @@ class Problem:
                 J = J + c.rate_weight * ca.sumsqr(dU)
         return J
 
-    @cached_property
-    def _single_shooting(self):
-        """Symbolic single-shooting rollout: U (n_free*N*2) -> positions, states, cost terms."""
-        U = ca.SX.sym("U", self.n_free * self.N * NU)
-        controls, positions, states = [], [], []
-        for j in range(self.n_free):
-            Uj = ca.reshape(U[j * self.N * NU : (j + 1) * self.N * NU], NU, self.N).T  # N x 2, row k = u_k
-            xs = uav.rollout(self.p_x_init[j], Uj, self.uav)
-            controls.append(Uj)
-            states.append(xs)
-            positions.append(ca.horzcat(*[ca.vertcat(x[0], x[1]) for x in xs[1:]]).T)
-        return U, controls, positions, states
-
-    @cached_property
-    def cost_function(self) -> ca.Function:
-        """``(U, p) -> J``: the problem cost of a control sequence (hinge form of the soft terms)."""
-        U, controls, positions, _ = self._single_shooting
-        J = self._total_cost(positions, controls)
-        return ca.Function("plan_cost", [U, self.p], [J], ["U", "p"], ["J"])
-
-    @cached_property
-    def cost_gradient(self) -> ca.Function:
-        """``(U, p) -> (J, dJ/dU)`` by CasADi reverse AD."""
-        U, controls, positions, _ = self._single_shooting
-        J = self._total_cost(positions, controls)
-        return ca.Function("plan_cost_grad", [U, self.p], [J, ca.gradient(J, U)], ["U", "p"], ["J", "g"])
-
-    @cached_property
-    def position_cost_gradient(self) -> ca.Function:
-        """``(xy (N x 2 n_free), p) -> (J_pos, dJ_pos/dxy)`` for the position-dependent terms.
-
-        ``J_pos`` = information criterion + soft hinges as a function of the free UAVs' planned
-        positions alone (the "stage" derivatives that drive the costate recursion).
-        """
-        xy = ca.SX.sym("xy", self.N, 2 * self.n_free)
-        positions = [xy[:, 2 * j : 2 * j + 2] for j in range(self.n_free)]
-        J_info, _, soft = self.objective(positions, [])
-        J = J_info + self._hinge(soft)
-        return ca.Function("position_cost", [xy, self.p], [J, ca.gradient(J, xy)], ["xy", "p"], ["J", "g"])
-
-    def _hinge(self, soft):
-        if soft.numel() == 0:
-            return 0.0
-        return self.config.soft_weight * ca.sum1(ca.sum2(ca.fmax(0.0, -soft)))
-
-    def _total_cost(self, positions, controls):
-        J_info, J_effort, soft = self.objective(positions, controls)
-        return J_info + J_effort + self._hinge(soft)
-
-    @cached_property
-    def effort_gradient(self) -> ca.Function:
-        """``(U, p) -> (J_effort, dJ_effort/dU)`` (zero when both weights are zero)."""
-        U, controls, _, _ = self._single_shooting
-        J = ca.SX(self._effort(controls))
-        return ca.Function("effort", [U, self.p], [J, ca.gradient(J, U)], ["U", "p"], ["J", "g"])
-
     # -- numeric helpers ---------------------------------------------------------------------
-    def build_numeric(self) -> Problem:
-        """Build the shared numeric functions now (solvers call this at construction, so that no
-        CasADi function is ever built inside a solve)."""
-        _ = (self.cost_function, self.cost_gradient, self.rollout_function)
-        return self
-
     def check_snapshot(self, snap: Snapshot) -> Snapshot:
         """Validate shapes and values; returns a Snapshot of float arrays (ValueError names the field)."""
         c = self.config
@@ -431,32 +367,3 @@ class Problem:
     def free_plan(self, snap: Snapshot) -> np.ndarray:
         """The snapshot's plan restricted to the free UAVs ``(n_free, N, 2)``."""
         return self.full_plan(snap)[list(self.free)]
-
-    def cost(self, plan, p) -> float:
-        """Problem cost of a free-UAV plan ``(n_free, N, 2)`` (NaN if not finite)."""
-        J = float(self.cost_function(np.asarray(plan, dtype=float).ravel(), p))
-        return J if np.isfinite(J) else float("nan")
-
-    @cached_property
-    def rollout_function(self) -> ca.Function:
-        """``(U, p) -> X``: the free UAVs' states ``x_0..x_N`` as a ``5 x n_free (N + 1)`` matrix."""
-        U, _, _, states = self._single_shooting
-        X = ca.horzcat(*[ca.horzcat(*xs) for xs in states])
-        return ca.Function("plan_rollout", [U, self.p], [X], ["U", "p"], ["X"])
-
-    def states(self, plan, p) -> np.ndarray:
-        """Rollout ``(n_free, N + 1, 5)`` of a free-UAV plan from the current states."""
-        X = np.asarray(self.rollout_function(np.asarray(plan, dtype=float).ravel(), p))
-        return X.T.reshape(self.n_free, self.N + 1, NX)
-
-    def scaling(self, plan, p, floor=1e-12):
-        """``(J, scale)`` at a plan: its cost and ``1 / |dJ/du~|_inf`` (gradient w.r.t. the controls in
-        units of their bounds), so that the scaled objective ``scale * (J - J(plan))`` changes by
-        O(1) over the box. ``floor`` guards a vanishing gradient."""
-        J, g = self.cost_gradient(np.asarray(plan, dtype=float).ravel(), p)
-        J = float(J)
-        g = np.asarray(g).reshape(self.n_free, self.N, NU) * self.uav.u_halfwidth
-        gmax = float(np.max(np.abs(g))) if g.size else 0.0
-        if not (np.isfinite(J) and np.isfinite(gmax)):
-            return J, 1.0
-        return J, 1.0 / max(gmax, floor * max(1.0, abs(J)))

@@ -1,4 +1,6 @@
-"""Multiple-shooting transcription of the planning problem, shared by the ``ipopt`` and ``sqp`` solvers.
+"""Multiple-shooting transcription of the planning problem, the sibling of :mod:`nmpc.single_shooting`.
+
+Shared by the ``ipopt`` and ``sqp`` solvers, started from the single-shooting rollout of a plan.
 
 Decision vector ``w``, per free UAV j and stage k = 0..N-1, ``[u~_{j,k} (2), x~_{j,k+1} (5)]``, then the
 slacks ``s (N, n_soft)`` of the soft constraints. Everything is scaled to O(1):
@@ -88,14 +90,12 @@ class MultipleShooting:
         grad_lag = ca.gradient(self.nlp["f"] + ca.dot(lam_g, g), w)
         self.lagrangian_gradient = ca.Function("grad_lag", [w, problem.p, lam_g], [grad_lag])
 
-    def initial_guess(self, plan, p) -> np.ndarray:
-        """``w`` for a free-UAV plan ``(n_free, N, 2)``: its rollout from the current states, and
-        the smallest feasible slacks."""
-        pb = self.problem
-        cfg = pb.uav
-        plan = uav.clip_controls(plan, cfg)
-        x0 = pb.initial_states(p)
-        xs = pb.states(plan, p)[:, 1:, :]  # (n_free, N, 5)
+    def initial_guess(self, plan, states, p) -> np.ndarray:
+        """``w`` for a free-UAV plan ``(n_free, N, 2)`` in the box and its rollout ``states``
+        ``(n_free, N + 1, 5)`` from the current states (:meth:`nmpc.single_shooting.SingleShooting.states`),
+        with the smallest feasible slacks."""
+        cfg = self.problem.uav
+        x0, xs = states[:, 0, :], states[:, 1:, :]
         ref = np.column_stack([x0[:, 0], x0[:, 1], x0[:, 2], np.full(len(x0), cfg.v0), np.zeros(len(x0))])
         w = np.zeros(self.nw)
         w[self.iu] = (plan - cfg.u_center) / cfg.u_halfwidth

@@ -5,7 +5,7 @@ A solver is built once for a :class:`nmpc.problem.Problem` and then called every
     solver.solve(snapshot, warm_start) -> Solution
 
 ``Solution.cost`` is the problem cost J of the returned plan evaluated by the one shared function
-:attr:`nmpc.problem.Problem.cost_function` (never a solver's internal, scaled or penalised
+:attr:`nmpc.single_shooting.SingleShooting.cost_function` (never a solver's internal, scaled or penalised
 objective), so costs of different solvers are directly comparable. The returned plan always lies in
 the input box (projected) and ``states`` is its rollout through the UAV model, so a plan is
 dynamically consistent whatever the solver did internally.

@@ -8,11 +8,12 @@ import numpy as np
 
 from nmpc import uav
 from nmpc.problem import Problem
+from nmpc.single_shooting import SingleShooting
 from nmpc.solution import Solution
 
 
 def finish(
-    problem: Problem,
+    single: SingleShooting,
     plan,
     p,
     *,
@@ -27,13 +28,14 @@ def finish(
 ) -> Solution:
     """Project ``plan`` onto the box, roll it out, evaluate the shared cost; a non-finite plan or
     cost turns the result into a failure (the plan is then replaced by straight flight)."""
+    problem = single.problem
     plan = np.asarray(plan, dtype=float)
     if not np.all(np.isfinite(plan)):
         plan = problem.straight_plan()
         status, success, message = "failed", False, (message + "; non-finite plan").lstrip("; ")
     plan = uav.clip_controls(plan, problem.uav)
-    states = problem.states(plan, p)
-    cost = problem.cost(plan, p)
+    states = single.states(plan, p)
+    cost = single.cost(plan, p)
     if not np.isfinite(cost) and success:
         status, success, message = "failed", False, (message + "; non-finite cost").lstrip("; ")
     return Solution(
@@ -52,11 +54,11 @@ def finish(
     )
 
 
-def evaluation_failure(problem: Problem, plan, p, t0: float, solver: str, error: Exception) -> Solution:
+def evaluation_failure(single: SingleShooting, plan, p, t0: float, solver: str, error: Exception) -> Solution:
     """The failed Solution of an NLP call that raised (e.g. NaN in a model evaluation): the starting
     plan, projected and rolled out, with the error's first line as the message."""
     return finish(
-        problem,
+        single,
         plan,
         p,
         t0=t0,

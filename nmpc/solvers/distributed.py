@@ -15,6 +15,7 @@ import time
 import numpy as np
 
 from nmpc.problem import PlannerConfig, Problem, Snapshot
+from nmpc.single_shooting import SingleShooting
 from nmpc.solution import Solution, WarmStart
 
 _ORDER = {"converged": 0, "max_iter": 1, "failed": 2}
@@ -28,6 +29,7 @@ class DistributedSolver:
 
     def __init__(self, config: PlannerConfig, make):
         self.problem = Problem(config)  # the joint problem: validation, cost and rollout of the result
+        self.ss = SingleShooting(self.problem)
         self.solvers = [make(Problem(config, free=(i,))) for i in range(config.n_uav)]
         self.name = f"distributed-{self.solvers[0].name}"
 
@@ -62,8 +64,8 @@ class DistributedSolver:
         return Solution(
             u0=plan[:, 0, :].copy(),
             plan=plan,
-            states=pb.states(plan, p),
-            cost=pb.cost(plan, p),
+            states=self.ss.states(plan, p),
+            cost=self.ss.cost(plan, p),
             iterations=iterations,
             wall_time=time.perf_counter() - t0,
             status=worst,

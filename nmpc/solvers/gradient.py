@@ -30,6 +30,7 @@ from pydantic import Field
 from estimation._config import Config, PositiveFloat
 from nmpc.costate import costate_gradient_function
 from nmpc.problem import Problem
+from nmpc.single_shooting import SingleShooting
 from nmpc.solution import Solution, WarmStart
 from nmpc.solvers._common import bound_violation, finish, start_plan
 
@@ -61,8 +62,8 @@ class GradientSolver:
     def __init__(self, problem: Problem, options: GradientOptions | None = None):
         self.problem = problem
         self.options = options or GradientOptions()
-        self.gradient = costate_gradient_function(problem)
-        problem.build_numeric()
+        self.ss = SingleShooting(problem)
+        self.gradient = costate_gradient_function(self.ss)
         self._lo = np.broadcast_to(problem.uav.u_lower, (problem.n_free, problem.N, 2)).ravel()
         self._hi = np.broadcast_to(problem.uav.u_upper, (problem.n_free, problem.N, 2)).ravel()
         mu = np.array([self.options.mu_v, self.options.mu_omega])
@@ -93,7 +94,7 @@ class GradientSolver:
         status = "converged" if delta < o.eps else "max_iter"
         ok = bool(np.isfinite(J))
         return finish(
-            pb,
+            self.ss,
             U.reshape(pb.n_free, pb.N, 2),
             p,
             t0=t0,

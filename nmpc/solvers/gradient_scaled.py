@@ -4,7 +4,7 @@ The same single-shooting cost and costate gradient as ``gradient`` (:mod:`nmpc.c
 
 * controls in units of their bounds, ``z = (u - [v0, 0]) / [dv_max, omega_max] in [-1, 1]``, and the
   cost normalised per solve, ``f(z) = scale (J(u(z)) - J(start))`` with ``scale = 1/|df/dz|_inf`` at the
-  start (:meth:`nmpc.problem.Problem.scaling`), so one step size fits both controls;
+  start (:meth:`nmpc.single_shooting.SingleShooting.scaling`), so one step size fits both controls;
 * the bounds handled by projection ``z+ = Pi(z - t grad f)`` instead of penalties;
 * the step ``t`` from the Barzilai-Borwein rule ``t = s's / s'y`` (clipped), reduced by backtracking
   until the Armijo condition ``f(z+) <= f(z) + c grad f'(z+ - z)`` holds (spectral projected gradient,
@@ -24,6 +24,7 @@ from pydantic import Field
 from estimation._config import Config, PositiveFloat
 from nmpc.costate import costate_gradient_function
 from nmpc.problem import Problem
+from nmpc.single_shooting import SingleShooting
 from nmpc.solution import Solution, WarmStart
 from nmpc.solvers._common import finish, start_plan
 
@@ -57,8 +58,8 @@ class ScaledGradientSolver:
     def __init__(self, problem: Problem, options: ScaledGradientOptions | None = None):
         self.problem = problem
         self.options = options or ScaledGradientOptions()
-        self.gradient = costate_gradient_function(problem)
-        problem.build_numeric()
+        self.ss = SingleShooting(problem)
+        self.gradient = costate_gradient_function(self.ss)
         shape = (problem.n_free, problem.N, 2)
         self._c = np.broadcast_to(problem.uav.u_center, shape).ravel()
         self._h = np.broadcast_to(problem.uav.u_halfwidth, shape).ravel()
@@ -69,7 +70,7 @@ class ScaledGradientSolver:
         snap = pb.check_snapshot(snapshot)
         p = pb.pack(snap, checked=True)
         plan0 = start_plan(pb, snap, warm_start) if o.warm else pb.straight_plan()
-        J0, scale = pb.scaling(plan0, p)
+        J0, scale = self.ss.scaling(plan0, p)
         c, h = self._c, self._h
 
         def f(z):
@@ -104,7 +105,7 @@ class ScaledGradientSolver:
             if status == "max_iter" and np.max(np.abs(np.clip(z - gz, -1.0, 1.0) - z)) < o.tol:
                 status = "converged"
         return finish(
-            pb,
+            self.ss,
             (c + h * z).reshape(pb.n_free, pb.N, 2),
             p,
             t0=t0,

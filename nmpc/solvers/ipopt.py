@@ -7,8 +7,8 @@ default barrier start) and a warm one (``warm_start_init_point``, ``mu_init = 1e
 1e-9) used whenever the previous solve's multipliers are at hand.
 
 * **Cost scaling** per solve: ``scale * (J - J(start))`` with ``scale = 1 / |dJ/du~|_inf`` at the start
-  (:meth:`nmpc.problem.Problem.scaling`); the part of J the controls can change is only 1e-6..1e-2 of
-  its value, and IPOPT's tolerances now act on that part.
+  (:meth:`nmpc.single_shooting.SingleShooting.scaling`); the part of J the controls can change is
+  only 1e-6..1e-2 of its value, and IPOPT's tolerances now act on that part.
 * **Warm start**: the primal start is the previous plan shifted by one step and re-simulated from
   the current state (dynamically consistent). The multipliers are passed *unshifted*, rescaled by
   the ratio of the cost scales: the costates of this horizon-sum objective depend on the distance to
@@ -33,6 +33,7 @@ from estimation._config import Config, PositiveFloat
 from nmpc.jit import compile_nlp, compiled_nlpsol
 from nmpc.problem import Problem
 from nmpc.shooting import MultipleShooting
+from nmpc.single_shooting import SingleShooting
 from nmpc.solution import Solution, WarmStart
 from nmpc.solvers._common import evaluation_failure, finish, start_plan
 
@@ -79,8 +80,8 @@ class IpoptSolver:
     def __init__(self, problem: Problem, options: IpoptOptions | None = None):
         self.problem = problem
         self.options = options or IpoptOptions()
+        self.ss = SingleShooting(problem)
         self.ms = MultipleShooting(problem)
-        problem.build_numeric()
         o = self.options
         base = {
             "print_level": int(o.print_level),
@@ -115,9 +116,9 @@ class IpoptSolver:
         plan0 = start_plan(pb, snap, warm_start)
         p = pb.pack(snap, checked=True)
         if self.options.scale_cost:
-            J0, scale = pb.scaling(plan0, p)
+            J0, scale = self.ss.scaling(plan0, p)
             p[pb.layout.scale], p[pb.layout.offset] = scale, J0 if np.isfinite(J0) else 0.0
-        w0 = ms.initial_guess(plan0, p)
+        w0 = ms.initial_guess(plan0, self.ss.states(plan0, p), p)
         args = dict(x0=w0, p=p, lbx=ms.lbx, ubx=ms.ubx, lbg=ms.lbg, ubg=ms.ubg)
         duals = None if warm_start is None else warm_start.duals
         solver = self._cold
@@ -133,7 +134,7 @@ class IpoptSolver:
             res = solver(**args)
             stats = solver.stats()
         except RuntimeError as e:  # evaluation errors (NaN in the model) surface here
-            return evaluation_failure(pb, plan0, p, t0, self.name, e)
+            return evaluation_failure(self.ss, plan0, p, t0, self.name, e)
         ret = stats.get("return_status", "unknown")
         status = _SUCCESS.get(ret, "max_iter" if ret == "Maximum_Iterations_Exceeded" else "failed")
         w = np.asarray(res["x"]).ravel()
@@ -147,7 +148,7 @@ class IpoptSolver:
         ):
             status, new_duals = "failed", None
         return finish(
-            pb,
+            self.ss,
             ms.plan_from(w) if status != "failed" else plan0,
             p,
             t0=t0,

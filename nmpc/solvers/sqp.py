@@ -40,6 +40,7 @@ from pydantic import Field
 from estimation._config import Config, NonNegativeFloat, PositiveFloat
 from nmpc.problem import Problem
 from nmpc.shooting import MultipleShooting
+from nmpc.single_shooting import SingleShooting
 from nmpc.solution import Solution, WarmStart
 from nmpc.solvers._common import evaluation_failure, finish, start_plan
 
@@ -116,8 +117,8 @@ class SqpSolver:
         self.problem = problem
         self.options = options or SqpOptions()
         o = self.options
+        self.ss = SingleShooting(problem)
         self.ms = MultipleShooting(problem)
-        problem.build_numeric()
         opts = {
             "qpsol": "qrqp",
             "qpsol_options": {
@@ -156,9 +157,10 @@ class SqpSolver:
         snap = pb.check_snapshot(snapshot)
         plan0 = start_plan(pb, snap, warm_start if self.options.warm else None)
         p = pb.pack(snap, checked=True)
-        J0, scale = pb.scaling(plan0, p)
+        J0, scale = self.ss.scaling(plan0, p)
         p[pb.layout.scale], p[pb.layout.offset] = scale, J0 if np.isfinite(J0) else 0.0
-        args = dict(x0=ms.initial_guess(plan0, p), p=p, lbx=ms.lbx, ubx=ms.ubx, lbg=ms.lbg, ubg=ms.ubg)
+        w0 = ms.initial_guess(plan0, self.ss.states(plan0, p), p)
+        args = dict(x0=w0, p=p, lbx=ms.lbx, ubx=ms.ubx, lbg=ms.lbg, ubg=ms.ubg)
         duals = None if (warm_start is None or not self.options.warm) else warm_start.duals
         if duals is not None:  # unshifted: the multipliers depend on the distance to the horizon end
             ratio = scale / duals["scale"]
@@ -167,7 +169,7 @@ class SqpSolver:
             res = self._solver(**args)
             stats = self._solver.stats()
         except RuntimeError as e:
-            return evaluation_failure(pb, plan0, p, t0, self.name, e)
+            return evaluation_failure(self.ss, plan0, p, t0, self.name, e)
         ret = stats.get("return_status", "unknown")
         w = np.asarray(res["x"]).ravel()
         if ret in _SUCCESS:
@@ -186,7 +188,7 @@ class SqpSolver:
         if not np.all(np.isfinite(w)):
             status = "failed"
         return finish(
-            pb,
+            self.ss,
             ms.plan_from(w) if status != "failed" else plan0,
             p,
             t0=t0,

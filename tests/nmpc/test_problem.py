@@ -5,6 +5,7 @@ from pydantic import ValidationError
 from estimation import fim, models
 from nmpc import uav
 from nmpc.problem import PlannerConfig, Problem, Snapshot, shift_plan
+from nmpc.single_shooting import SingleShooting
 
 from .conftest import small_config
 
@@ -28,28 +29,28 @@ def test_plan_cost_equals_the_fim_horizon_cost_of_the_rolled_out_positions(snaps
         x, P = models.reduce_to_cv4(x, P)
     M = pb.model
     expected = fim.horizon_cost(x, P, uav_xy, M.F, M.Q, pb.config.R, M.pos_index, kind)
-    assert pb.cost(plan, p) == pytest.approx(expected, rel=1e-12, abs=1e-10)
+    assert SingleShooting(pb).cost(plan, p) == pytest.approx(expected, rel=1e-12, abs=1e-10)
 
 
 def test_effort_rate_and_soft_terms_add_to_the_cost(snapshot2):
     plan = _random_plan(Problem(small_config()), 1)
     base = Problem(small_config())
     p = base.pack(snapshot2)
-    J0 = base.cost(plan, p)
+    J0 = SingleShooting(base).cost(plan, p)
     z = (plan - base.uav.u_center) / base.uav.u_halfwidth
     eff = Problem(small_config(effort_weight=0.3))
-    assert eff.cost(plan, p) - J0 == pytest.approx(0.3 * np.sum(z**2), rel=1e-9)
+    assert SingleShooting(eff).cost(plan, p) - J0 == pytest.approx(0.3 * np.sum(z**2), rel=1e-9)
     rate = Problem(small_config(rate_weight=0.2))
     prev = (snapshot2.uav_states[:, 3:] - base.uav.u_center) / base.uav.u_halfwidth
     dz = np.diff(np.concatenate([prev[:, None, :], z], axis=1), axis=1)
-    assert rate.cost(plan, p) - J0 == pytest.approx(0.2 * np.sum(dz**2), rel=1e-9)
+    assert SingleShooting(rate).cost(plan, p) - J0 == pytest.approx(0.2 * np.sum(dz**2), rel=1e-9)
     # a stand-off far beyond the current range is violated at every step: rho (1 - r^2 / r_min^2)
     r_min = 2e5
     soft = Problem(small_config(standoff=r_min, soft_weight=5.0))
     xs = uav.rollout(snapshot2.uav_states, plan, base.uav)
     tgt = np.array([np.linalg.matrix_power(base.model.F, m) @ snapshot2.target_mean for m in range(1, 7)])
     r2 = np.sum((xs[:, 1:, :2] - tgt[None, :, [0, 3]]) ** 2, axis=-1)
-    assert soft.cost(plan, p) - J0 == pytest.approx(5.0 * np.sum(1 - r2 / r_min**2), rel=1e-9)
+    assert SingleShooting(soft).cost(plan, p) - J0 == pytest.approx(5.0 * np.sum(1 - r2 / r_min**2), rel=1e-9)
 
 
 def test_pack_reads_back_the_free_uav_states_and_the_fixed_uav_trajectories(snapshot2):
@@ -63,7 +64,8 @@ def test_pack_reads_back_the_free_uav_states_and_the_fixed_uav_trajectories(snap
     np.testing.assert_allclose(fixed, uav.rollout(snap.uav_states[0], plan[0], cfg.uav)[1:, :2])
     # the sub-problem's cost of UAV 1's plan equals the joint cost of both plans
     joint = Problem(cfg)
-    assert sub.cost(plan[[1]], p) == pytest.approx(joint.cost(plan, joint.pack(snap)), rel=1e-12)
+    J_joint = SingleShooting(joint).cost(plan, joint.pack(snap))
+    assert SingleShooting(sub).cost(plan[[1]], p) == pytest.approx(J_joint, rel=1e-12)
 
 
 def test_shift_plan_drops_the_first_control_and_repeats_the_last():

@@ -4,6 +4,7 @@ from pydantic import TypeAdapter, ValidationError
 
 from nmpc import uav
 from nmpc.problem import PlannerConfig, Problem, Snapshot
+from nmpc.single_shooting import SingleShooting
 from nmpc.solution import Solver, WarmStart
 from nmpc.solvers import (
     SOLVERS,
@@ -33,6 +34,11 @@ def solvers(problem2):
 
 
 @pytest.fixture(scope="module")
+def single2(problem2):
+    return SingleShooting(problem2)
+
+
+@pytest.fixture(scope="module")
 def solutions(solvers, snapshot2, turned_snapshot2):
     return {
         key: {name: s.solve(snap) for name, s in solvers.items()}
@@ -43,7 +49,7 @@ def solutions(solvers, snapshot2, turned_snapshot2):
 @pytest.mark.parametrize("name", NAMES)
 @pytest.mark.parametrize("key", ["initial", "turned"])
 def test_every_solvers_plan_satisfies_the_bounds_and_the_dynamics(
-    solutions, problem2, snapshot2, turned_snapshot2, key, name
+    solutions, problem2, single2, snapshot2, turned_snapshot2, key, name
 ):
     snap = snapshot2 if key == "initial" else turned_snapshot2
     sol = solutions[key][name]
@@ -52,7 +58,7 @@ def test_every_solvers_plan_satisfies_the_bounds_and_the_dynamics(
     assert np.all(sol.plan >= cfg.u_lower - 1e-9) and np.all(sol.plan <= cfg.u_upper + 1e-9)
     np.testing.assert_allclose(sol.states, uav.rollout(snap.uav_states, sol.plan, cfg), rtol=0, atol=1e-9)
     np.testing.assert_array_equal(sol.u0, sol.plan[:, 0])
-    assert sol.cost == pytest.approx(problem2.cost(sol.plan, problem2.pack(snap)), rel=1e-14)
+    assert sol.cost == pytest.approx(single2.cost(sol.plan, problem2.pack(snap)), rel=1e-14)
     if name in ("ipopt", "sqp"):  # the solver's own multiple-shooting trajectory met the dynamics
         assert sol.status == "converged" and sol.violation < 1e-6
     assert sol.success and sol.wall_time > 0 and sol.iterations >= 1
@@ -60,11 +66,11 @@ def test_every_solvers_plan_satisfies_the_bounds_and_the_dynamics(
 
 @pytest.mark.parametrize("key", ["initial", "turned"])
 def test_ipopt_cost_is_no_worse_than_any_other_solvers_cost(
-    solutions, problem2, snapshot2, turned_snapshot2, key
+    solutions, problem2, single2, snapshot2, turned_snapshot2, key
 ):
     snap = snapshot2 if key == "initial" else turned_snapshot2
     sols = solutions[key]
-    J_straight = problem2.cost(problem2.straight_plan(), problem2.pack(snap))
+    J_straight = single2.cost(problem2.straight_plan(), problem2.pack(snap))
     gain = J_straight - sols["ipopt"].cost
     assert gain > 0  # IPOPT improves on straight flight
     for name, sol in sols.items():
@@ -115,7 +121,7 @@ def test_distributed_mode_improves_on_straight_flight_but_not_on_the_joint_optim
     joint = make_solver(PlannerConfig(horizon=6), "ipopt")
     assert isinstance(dist, Solver) and dist.name == "distributed-ipopt"
     pb = joint.problem
-    J_straight = pb.cost(pb.straight_plan(), pb.pack(snapshot2))
+    J_straight = SingleShooting(pb).cost(pb.straight_plan(), pb.pack(snapshot2))
     d, j = dist.solve(snapshot2), joint.solve(snapshot2)
     assert d.success and d.plan.shape == (2, 6, 2)
     assert j.cost - 1e-9 <= d.cost < J_straight
