@@ -32,9 +32,10 @@ reduced ``[x, vx, y, vy]`` white-noise-acceleration model (``"cv4"``, :func:`est
 plans, whose positions enter as parameters. Joint mode is one problem with every UAV free;
 distributed mode (the paper's J_i) is one problem per UAV (:mod:`nmpc.solvers.distributed`).
 
-**Parameters** (one flat vector ``p``, see :meth:`Problem.pack`): the free UAVs' states, the fixed
-UAVs' planned positions, the target mean and covariance in the planning model's layout, and a cost
-scale and offset that constrained solvers use to normalise the objective per solve.
+**Parameters** (one flat vector ``p``, laid out by :class:`nmpc.parameters.ParameterLayout`, packed
+from a snapshot by :meth:`Problem.pack`): the free UAVs' states, the fixed UAVs' planned positions,
+the target mean and covariance in the planning model's layout, and a cost scale and offset that
+constrained solvers use to normalise the objective per solve.
 
 Shapes: ``uav_states (n_uav, 5)``, ``plan (n_uav, N_p, 2)`` controls, ``target_mean (6,)`` (or
 ``(4,)`` with ``cv4``), ``target_cov (n, n)``. SI units throughout.
@@ -54,6 +55,7 @@ from estimation import fim, models
 from estimation._config import ANGLE, Config, NonNegativeFloat, PositiveFloat
 from estimation.measurement import range_bearing_noise
 from nmpc import uav
+from nmpc.parameters import ParameterLayout
 from nmpc.uav import NU, NX, UavConfig
 
 CRITERIA = fim.CRITERIA
@@ -141,19 +143,6 @@ def shift_plan(plan, steps=1) -> np.ndarray:
     return plan[..., idx, :]
 
 
-@dataclass(frozen=True)
-class _Layout:
-    """Where each parameter block sits in the flat parameter vector."""
-
-    x_init: slice
-    fixed_xy: slice
-    target_mean: slice
-    target_cov: slice
-    scale: int
-    offset: int
-    size: int
-
-
 class Problem:
     """The planning problem for the UAVs in ``free`` (default: all), built once per configuration.
 
@@ -177,25 +166,14 @@ class Problem:
         self.uav = config.uav
         self.model = config.motion_model()
         nt = self.model.n
-        sizes = [NX * self.n_free, self.N * 2 * len(self.fixed), nt, nt * nt, 1, 1]
-        edges = np.cumsum([0] + sizes)
-        self.layout = _Layout(
-            slice(edges[0], edges[1]),
-            slice(edges[1], edges[2]),
-            slice(edges[2], edges[3]),
-            slice(edges[3], edges[4]),
-            int(edges[4]),
-            int(edges[5]),
-            int(edges[6]),
-        )
-        self.p = ca.SX.sym("p", self.layout.size)
-        lay = self.layout
-        self.p_x_init = [self.p[lay.x_init][NX * j : NX * (j + 1)] for j in range(self.n_free)]
-        self.p_fixed_xy = ca.reshape(self.p[lay.fixed_xy], self.N, 2 * len(self.fixed))
-        self.p_target_mean = self.p[lay.target_mean]
-        self.p_target_cov = ca.reshape(self.p[lay.target_cov], nt, nt)
-        self.p_scale = self.p[lay.scale]
-        self.p_offset = self.p[lay.offset]
+        self.layout = lay = ParameterLayout.of(self.n_free, len(self.fixed), self.N, nt)
+        self.p = ca.SX.sym("p", lay.size)
+        self.p_x_init = [self.p[lay.x_init.slice][NX * j : NX * (j + 1)] for j in range(self.n_free)]
+        self.p_fixed_xy = ca.reshape(self.p[lay.fixed_xy.slice], self.N, 2 * len(self.fixed))
+        self.p_target_mean = self.p[lay.target_mean.slice]
+        self.p_target_cov = ca.reshape(self.p[lay.target_cov.slice], nt, nt)
+        self.p_cost_scale = self.p[lay.cost_scale.slice]
+        self.p_cost_offset = self.p[lay.cost_offset.slice]
         self.n_soft_per_step = self._n_soft_per_step()
 
     # -- symbolic pieces ---------------------------------------------------------------------
@@ -338,27 +316,23 @@ class Problem:
             return uav.clip_controls(snap.plan, self.uav)
         return np.tile(self.uav.u_nominal, (self.config.n_uav, self.N, 1))
 
-    def pack(self, snap: Snapshot, scale=1.0, offset=0.0, checked=False) -> np.ndarray:
-        """The flat parameter vector for a (validated) snapshot."""
+    def pack(self, snap: Snapshot, checked=False) -> np.ndarray:
+        """The parameter vector (:attr:`layout`) of a (validated) snapshot, cost scale 1 and offset 0."""
         if not checked:
             snap = self.check_snapshot(snap)
-        lay = self.layout
-        p = np.empty(lay.size)
-        p[lay.x_init] = snap.uav_states[list(self.free)].ravel()
+        fixed_xy = np.zeros((self.N, 0))
         if self.fixed:
             plan = self.full_plan(snap)
             xs = uav.rollout(snap.uav_states[list(self.fixed)], plan[list(self.fixed)], self.uav)
-            xy = np.concatenate([xs[j, 1:, :2] for j in range(len(self.fixed))], axis=1)  # (N, 2 n_fixed)
-            p[lay.fixed_xy] = xy.ravel(order="F")
-        p[lay.target_mean] = snap.target_mean
-        p[lay.target_cov] = snap.target_cov.ravel(order="F")
-        p[lay.scale] = scale
-        p[lay.offset] = offset
-        return p
-
-    def initial_states(self, p) -> np.ndarray:
-        """The free UAVs' current states ``(n_free, 5)`` read back from a parameter vector."""
-        return np.asarray(p[self.layout.x_init]).reshape(self.n_free, NX)
+            fixed_xy = np.concatenate([xs[j, 1:, :2] for j in range(len(self.fixed))], axis=1)
+        return self.layout.pack(
+            x_init=snap.uav_states[list(self.free)].T,
+            fixed_xy=fixed_xy,
+            target_mean=snap.target_mean,
+            target_cov=snap.target_cov,
+            cost_scale=1.0,
+            cost_offset=0.0,
+        )
 
     def straight_plan(self) -> np.ndarray:
         """``[v0, 0]`` for every free UAV and step ``(n_free, N, 2)`` (the paper's U0)."""

@@ -75,7 +75,7 @@ class MultipleShooting:
         self.nw, self.ng = w.shape[0], g.shape[0]
         self.w, self.g = w, g
         self.J = J
-        self.nlp = {"x": w, "p": problem.p, "f": problem.p_scale * (J - problem.p_offset), "g": g}
+        self.nlp = {"x": w, "p": problem.p, "f": problem.p_cost_scale * (J - problem.p_cost_offset), "g": g}
         self.lbx = np.full(self.nw, -np.inf)
         self.ubx = np.full(self.nw, np.inf)
         self.lbx[self.iu.ravel()] = -1.0

@@ -117,7 +117,8 @@ class IpoptSolver:
         p = pb.pack(snap, checked=True)
         if self.options.scale_cost:
             J0, scale = self.ss.scaling(plan0, p)
-            p[pb.layout.scale], p[pb.layout.offset] = scale, J0 if np.isfinite(J0) else 0.0
+            p[pb.layout.cost_scale.slice] = scale
+            p[pb.layout.cost_offset.slice] = J0 if np.isfinite(J0) else 0.0
         w0 = ms.initial_guess(plan0, self.ss.states(plan0, p), p)
         args = dict(x0=w0, p=p, lbx=ms.lbx, ubx=ms.ubx, lbg=ms.lbg, ubg=ms.ubg)
         duals = None if warm_start is None else warm_start.duals
@@ -126,7 +127,7 @@ class IpoptSolver:
             lam_x, lam_g = ms.shift(
                 duals["lam_x"], duals["lam_g"], warm_start.shift if self.options.shift_duals else 0
             )
-            ratio = p[pb.layout.scale] / duals["scale"]  # multipliers scale with the objective
+            ratio = p[pb.layout.cost_scale.offset] / duals["scale"]  # multipliers scale with the objective
             lam_x, lam_g = lam_x * ratio, lam_g * ratio
             args.update(lam_x0=lam_x, lam_g0=lam_g)
             solver = self._warm
@@ -141,7 +142,7 @@ class IpoptSolver:
         new_duals = {
             "lam_x": np.asarray(res["lam_x"]).ravel(),
             "lam_g": np.asarray(res["lam_g"]).ravel(),
-            "scale": float(p[pb.layout.scale]),
+            "scale": float(p[pb.layout.cost_scale.offset]),
         }
         if not (
             np.all(np.isfinite(w)) and all(np.all(np.isfinite(new_duals[k])) for k in ("lam_x", "lam_g"))

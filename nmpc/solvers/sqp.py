@@ -99,7 +99,7 @@ def gauss_newton_hessian(
     H_con = ca.hessian(ca.dot(lam_g[dyn], ms.g[dyn]), ms.w)[0]
     if convexify:
         H_con = positive_diagonal(H_con)
-    H = lam_f * problem.p_scale * H_cost + H_con + regularization * ca.SX.eye(ms.nw)
+    H = lam_f * problem.p_cost_scale * H_cost + H_con + regularization * ca.SX.eye(ms.nw)
     return ca.Function(
         "nlp_hess_l", [ms.w, problem.p, lam_f, lam_g], [H], ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"]
     )
@@ -158,7 +158,8 @@ class SqpSolver:
         plan0 = start_plan(pb, snap, warm_start if self.options.warm else None)
         p = pb.pack(snap, checked=True)
         J0, scale = self.ss.scaling(plan0, p)
-        p[pb.layout.scale], p[pb.layout.offset] = scale, J0 if np.isfinite(J0) else 0.0
+        p[pb.layout.cost_scale.slice] = scale
+        p[pb.layout.cost_offset.slice] = J0 if np.isfinite(J0) else 0.0
         w0 = ms.initial_guess(plan0, self.ss.states(plan0, p), p)
         args = dict(x0=w0, p=p, lbx=ms.lbx, ubx=ms.ubx, lbg=ms.lbg, ubg=ms.ubg)
         duals = None if (warm_start is None or not self.options.warm) else warm_start.duals

@@ -59,9 +59,9 @@ def test_pack_reads_back_the_free_uav_states_and_the_fixed_uav_trajectories(snap
     snap = Snapshot(snapshot2.uav_states, snapshot2.target_mean, snapshot2.target_cov, plan)
     sub = Problem(cfg, free=(1,))
     p = sub.pack(snap)
-    np.testing.assert_array_equal(sub.initial_states(p), snap.uav_states[[1]])
-    fixed = p[sub.layout.fixed_xy].reshape(2, cfg.horizon).T
-    np.testing.assert_allclose(fixed, uav.rollout(snap.uav_states[0], plan[0], cfg.uav)[1:, :2])
+    blocks = sub.layout.unpack(p)
+    np.testing.assert_array_equal(blocks["x_init"], snap.uav_states[[1]].T)
+    np.testing.assert_allclose(blocks["fixed_xy"], uav.rollout(snap.uav_states[0], plan[0], cfg.uav)[1:, :2])
     # the sub-problem's cost of UAV 1's plan equals the joint cost of both plans
     joint = Problem(cfg)
     J_joint = SingleShooting(joint).cost(plan, joint.pack(snap))
