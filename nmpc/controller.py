@@ -20,7 +20,7 @@ import numpy as np
 
 from nmpc import uav
 from nmpc.problem import Snapshot, shift_plan
-from nmpc.solution import Solution, WarmStart
+from nmpc.solution import Solution, Status, WarmStart
 from nmpc.uav import NX
 
 
@@ -30,7 +30,7 @@ class StepRecord:
     plan was applied, the cost of the applied plan, iterations and solver wall time (s)."""
 
     step: int
-    status: str
+    status: Status
     success: bool
     fallback: bool
     cost: float

@@ -14,13 +14,15 @@ dynamically consistent whatever the solver did internally.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import Literal, Protocol, get_args, runtime_checkable
 
 import numpy as np
 
 #: ``converged``: the solver's own stopping test was met; ``max_iter``: its iteration cap was hit;
 #: ``failed``: an error, non-finite values, or a solver-reported failure.
-STATUSES = ("converged", "max_iter", "failed")
+Status = Literal["converged", "max_iter", "failed"]
+#: The statuses, best first.
+STATUSES: tuple[Status, ...] = get_args(Status)
 
 
 @dataclass(frozen=True, eq=False)
@@ -30,7 +32,7 @@ class Solution:
     ``u0 (n_free, 2)``: the first control of each free UAV; ``plan (n_free, N, 2)``: the whole
     control sequence; ``states (n_free, N + 1, 5)``: its rollout from the current states; ``cost``:
     the problem cost J of ``plan``; ``iterations``; ``wall_time`` (s, the whole call);
-    ``status`` (one of :data:`STATUSES`); ``success``: the plan may be applied; ``solver``: name;
+    ``status`` (:data:`Status`, checked); ``success``: the plan may be applied; ``solver``: name;
     ``message``: the solver's own status text; ``violation``: the largest constraint violation
     of the solver's own final iterate before projection — input bounds in units of their
     half-width and, for multiple shooting, dynamics defects in scaled units (km, rad, bound units);
@@ -43,12 +45,16 @@ class Solution:
     cost: float
     iterations: int
     wall_time: float
-    status: str
+    status: Status
     success: bool
     solver: str
     message: str = ""
     violation: float = 0.0
     duals: object = None
+
+    def __post_init__(self):
+        if self.status not in STATUSES:
+            raise ValueError(f"status must be one of {STATUSES}, got {self.status!r}")
 
 
 @dataclass(frozen=True, eq=False)

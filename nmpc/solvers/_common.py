@@ -9,7 +9,7 @@ import numpy as np
 from nmpc import uav
 from nmpc.problem import Problem
 from nmpc.single_shooting import SingleShooting
-from nmpc.solution import Solution
+from nmpc.solution import Solution, Status
 
 
 def finish(
@@ -19,7 +19,7 @@ def finish(
     *,
     t0: float,
     iterations: int,
-    status: str,
+    status: Status,
     success: bool,
     solver: str,
     message: str = "",

@@ -16,9 +16,7 @@ import numpy as np
 
 from nmpc.problem import PlannerConfig, Problem, Snapshot
 from nmpc.single_shooting import SingleShooting
-from nmpc.solution import Solution, WarmStart
-
-_ORDER = {"converged": 0, "max_iter": 1, "failed": 2}
+from nmpc.solution import STATUSES, Solution, WarmStart
 
 
 class DistributedSolver:
@@ -54,8 +52,7 @@ class DistributedSolver:
             sub = Snapshot(snap.uav_states, snap.target_mean, snap.target_cov, plan.copy())
             sol = solver.solve(sub, WarmStart(plan[i : i + 1], duals[i], shift))
             iterations += sol.iterations
-            if _ORDER[sol.status] > _ORDER[worst]:
-                worst = sol.status
+            worst = max(worst, sol.status, key=STATUSES.index)
             if sol.success:
                 plan[i] = sol.plan[0]
             duals[i] = sol.duals

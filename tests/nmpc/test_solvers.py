@@ -5,7 +5,7 @@ from pydantic import TypeAdapter, ValidationError
 from nmpc import uav
 from nmpc.problem import PlannerConfig, Problem, Snapshot
 from nmpc.single_shooting import SingleShooting
-from nmpc.solution import Solver, WarmStart
+from nmpc.solution import Solution, Solver, WarmStart
 from nmpc.solvers import (
     SOLVERS,
     GradientOptions,
@@ -95,6 +95,13 @@ def test_paper_gradient_runs_to_its_cap_when_every_small_step_still_decreases_j(
     sol = solutions["turned"]["gradient"]
     assert sol.status == "max_iter" and sol.iterations == GradientOptions().max_iter
     assert np.abs(sol.plan[..., 0] - 100.0).max() < 0.1  # the speed command moves < 1 % towards 110 m/s
+
+
+def test_a_solution_rejects_an_unknown_status():
+    plan = np.zeros((1, 2, 2))
+    allowed = r"\('converged', 'max_iter', 'failed'\)"
+    with pytest.raises(ValueError, match=rf"status must be one of {allowed}, got 'done'"):
+        Solution(plan[:, 0], plan, np.zeros((1, 3, 5)), 0.0, 0, 0.0, "done", False, "test")
 
 
 def test_a_zero_iteration_cap_returns_the_start(problem2, snapshot2):
