@@ -36,7 +36,8 @@ class Solution:
     ``message``: the solver's own status text; ``violation``: the largest constraint violation
     of the solver's own final iterate before projection — input bounds in units of their
     half-width and, for multiple shooting, dynamics defects in scaled units (km, rad, bound units);
-    ``duals``: solver-private data for a warm start.
+    ``duals``: what a warm start of the same solver reuses (:class:`Duals` for multiple shooting,
+    one entry per UAV in distributed mode, ``None`` for the gradient solvers).
     """
 
     u0: np.ndarray
@@ -50,11 +51,22 @@ class Solution:
     solver: str
     message: str = ""
     violation: float = 0.0
-    duals: object = None
+    duals: Duals | tuple[Duals | None, ...] | None = None
 
     def __post_init__(self):
         if self.status not in STATUSES:
             raise ValueError(f"status must be one of {STATUSES}, got {self.status!r}")
+
+
+@dataclass(frozen=True, eq=False)
+class Duals:
+    """The multipliers of a multiple-shooting solve, for the next warm start: ``lam_x (nw,)`` of the
+    variable bounds and ``lam_g (ng,)`` of the constraints of the scaled NLP, and the cost ``scale``
+    that NLP had (multipliers scale with the objective)."""
+
+    lam_x: np.ndarray
+    lam_g: np.ndarray
+    scale: float
 
 
 @dataclass(frozen=True, eq=False)
@@ -63,7 +75,7 @@ class WarmStart:
     ``duals`` of a previous solve by the same solver, still to be shifted by ``shift`` steps."""
 
     plan: np.ndarray
-    duals: object = None
+    duals: Duals | tuple[Duals | None, ...] | None = None
     shift: int = 0
 
     @classmethod

@@ -1,15 +1,19 @@
-"""Helpers shared by the solvers: turning a plan into a :class:`nmpc.solution.Solution`."""
+"""Helpers shared by the solvers: turning a plan into a :class:`nmpc.solution.Solution`, and the
+one solve of the multiple-shooting NLP that ``ipopt`` and ``sqp`` share."""
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
+import casadi as ca
 import numpy as np
 
 from nmpc import uav
 from nmpc.problem import Problem
+from nmpc.shooting import MultipleShooting
 from nmpc.single_shooting import SingleShooting
-from nmpc.solution import Solution, Status
+from nmpc.solution import Duals, Solution, Status, WarmStart
 
 
 def finish(
@@ -88,3 +92,73 @@ def start_plan(problem: Problem, snap, warm_start) -> np.ndarray:
         if np.all(np.isfinite(plan)):
             return uav.clip_controls(plan, problem.uav)
     return problem.free_plan(snap)
+
+
+def solve_multiple_shooting(
+    ss: SingleShooting,
+    ms: MultipleShooting,
+    snapshot,
+    warm_start: WarmStart | None,
+    *,
+    name: str,
+    cold: ca.Function,
+    warm: ca.Function,
+    classify: Callable[[str, dict, np.ndarray], tuple[Status, str]],
+    scale_cost: bool = True,
+    shift_duals: bool = False,
+) -> Solution:
+    """One solve of the multiple-shooting NLP ``ms`` by a CasADi ``nlpsol``.
+
+    Starts from :func:`start_plan` and its rollout; with ``scale_cost`` the objective is
+    ``scale * (J - J(start))`` with ``scale`` from :meth:`SingleShooting.scaling`. With the
+    :class:`~nmpc.solution.Duals` of a warm start the ``warm`` instance is called (else ``cold``) from
+    those multipliers rescaled by the ratio of the cost scales, shifted with the plan if
+    ``shift_duals``. ``classify(return_status, result, p) -> (status, message)`` maps the plugin's
+    return status; non-finite iterates or multipliers fail. A converged solve's multipliers are the
+    solution's ``duals``.
+    """
+    t0 = time.perf_counter()
+    pb = ss.problem
+    snap = pb.check_snapshot(snapshot)
+    plan0 = start_plan(pb, snap, warm_start)
+    p = pb.pack(snap, checked=True)
+    scale, offset = 1.0, 0.0
+    if scale_cost:
+        J0, scale = ss.scaling(plan0, p)
+        offset = J0 if np.isfinite(J0) else 0.0
+    p[pb.layout.cost_scale.slice], p[pb.layout.cost_offset.slice] = scale, offset
+    w0 = ms.initial_guess(plan0, ss.states(plan0, p), p)
+    args = dict(x0=w0, p=p, lbx=ms.lbx, ubx=ms.ubx, lbg=ms.lbg, ubg=ms.ubg)
+    duals = None if warm_start is None else warm_start.duals
+    solver = cold
+    if duals is not None:
+        lam_x, lam_g = duals.lam_x, duals.lam_g
+        if shift_duals:
+            lam_x, lam_g = ms.shift(lam_x, lam_g, warm_start.shift)
+        ratio = scale / duals.scale  # multipliers scale with the objective
+        args.update(lam_x0=lam_x * ratio, lam_g0=lam_g * ratio)
+        solver = warm
+    try:
+        res = solver(**args)
+        stats = solver.stats()
+    except RuntimeError as e:  # evaluation errors (NaN in the model) surface here
+        return evaluation_failure(ss, plan0, p, t0, name, e)
+    status, message = classify(stats.get("return_status", "unknown"), res, p)
+    w = np.asarray(res["x"]).ravel()
+    new = Duals(np.asarray(res["lam_x"]).ravel(), np.asarray(res["lam_g"]).ravel(), scale)
+    if not all(np.all(np.isfinite(v)) for v in (w, new.lam_x, new.lam_g)):
+        status = "failed"
+    failed = status == "failed"
+    return finish(
+        ss,
+        plan0 if failed else ms.plan_from(w),
+        p,
+        t0=t0,
+        iterations=stats.get("iter_count", 0),
+        status=status,
+        success=status == "converged",
+        solver=name,
+        message=message,
+        violation=0.0 if failed else ms.violation(w, p),
+        duals=new if status == "converged" else None,
+    )

@@ -22,11 +22,9 @@ default barrier start) and a warm one (``warm_start_init_point``, ``mu_init = 1e
 
 from __future__ import annotations
 
-import time
 from typing import Annotated, Literal
 
 import casadi as ca
-import numpy as np
 from pydantic import Field
 
 from estimation._config import Config, PositiveFloat
@@ -34,8 +32,8 @@ from nmpc.jit import compile_nlp, compiled_nlpsol
 from nmpc.problem import Problem
 from nmpc.shooting import MultipleShooting
 from nmpc.single_shooting import SingleShooting
-from nmpc.solution import Solution, WarmStart
-from nmpc.solvers._common import evaluation_failure, finish, start_plan
+from nmpc.solution import Solution, Status, WarmStart
+from nmpc.solvers._common import solve_multiple_shooting
 
 HESSIANS = ("exact", "limited-memory")
 
@@ -69,7 +67,16 @@ class IpoptOptions(Config):
     """Compiler flags of the JIT."""
 
 
-_SUCCESS = {"Solve_Succeeded": "converged", "Solved_To_Acceptable_Level": "converged"}
+_STATUS = {
+    "Solve_Succeeded": "converged",
+    "Solved_To_Acceptable_Level": "converged",
+    "Maximum_Iterations_Exceeded": "max_iter",
+}
+
+
+def _classify(ret: str, res, p) -> tuple[Status, str]:
+    """IPOPT's return status as a status and a message."""
+    return _STATUS.get(ret, "failed"), ret
 
 
 class IpoptSolver:
@@ -110,54 +117,16 @@ class IpoptSolver:
             self._warm = ca.nlpsol("ipopt_warm", "ipopt", self.ms.nlp, dict(common, ipopt=warm))
 
     def solve(self, snapshot, warm_start: WarmStart | None = None) -> Solution:
-        t0 = time.perf_counter()
-        pb, ms = self.problem, self.ms
-        snap = pb.check_snapshot(snapshot)
-        plan0 = start_plan(pb, snap, warm_start)
-        p = pb.pack(snap, checked=True)
-        if self.options.scale_cost:
-            J0, scale = self.ss.scaling(plan0, p)
-            p[pb.layout.cost_scale.slice] = scale
-            p[pb.layout.cost_offset.slice] = J0 if np.isfinite(J0) else 0.0
-        w0 = ms.initial_guess(plan0, self.ss.states(plan0, p), p)
-        args = dict(x0=w0, p=p, lbx=ms.lbx, ubx=ms.ubx, lbg=ms.lbg, ubg=ms.ubg)
-        duals = None if warm_start is None else warm_start.duals
-        solver = self._cold
-        if duals is not None:
-            lam_x, lam_g = ms.shift(
-                duals["lam_x"], duals["lam_g"], warm_start.shift if self.options.shift_duals else 0
-            )
-            ratio = p[pb.layout.cost_scale.offset] / duals["scale"]  # multipliers scale with the objective
-            lam_x, lam_g = lam_x * ratio, lam_g * ratio
-            args.update(lam_x0=lam_x, lam_g0=lam_g)
-            solver = self._warm
-        try:
-            res = solver(**args)
-            stats = solver.stats()
-        except RuntimeError as e:  # evaluation errors (NaN in the model) surface here
-            return evaluation_failure(self.ss, plan0, p, t0, self.name, e)
-        ret = stats.get("return_status", "unknown")
-        status = _SUCCESS.get(ret, "max_iter" if ret == "Maximum_Iterations_Exceeded" else "failed")
-        w = np.asarray(res["x"]).ravel()
-        new_duals = {
-            "lam_x": np.asarray(res["lam_x"]).ravel(),
-            "lam_g": np.asarray(res["lam_g"]).ravel(),
-            "scale": float(p[pb.layout.cost_scale.offset]),
-        }
-        if not (
-            np.all(np.isfinite(w)) and all(np.all(np.isfinite(new_duals[k])) for k in ("lam_x", "lam_g"))
-        ):
-            status, new_duals = "failed", None
-        return finish(
+        o = self.options
+        return solve_multiple_shooting(
             self.ss,
-            ms.plan_from(w) if status != "failed" else plan0,
-            p,
-            t0=t0,
-            iterations=stats.get("iter_count", 0),
-            status=status,
-            success=status == "converged",
-            solver=self.name,
-            message=ret,
-            violation=ms.violation(w, p) if status != "failed" else 0.0,
-            duals=new_duals if status == "converged" else None,
+            self.ms,
+            snapshot,
+            warm_start,
+            name=self.name,
+            cold=self._cold,
+            warm=self._warm,
+            classify=_classify,
+            scale_cost=o.scale_cost,
+            shift_duals=o.shift_duals,
         )

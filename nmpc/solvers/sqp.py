@@ -30,7 +30,6 @@ The matrix is positive semidefinite by construction, so every QP is convex.
 
 from __future__ import annotations
 
-import time
 from typing import Annotated, Literal
 
 import casadi as ca
@@ -41,8 +40,8 @@ from estimation._config import Config, NonNegativeFloat, PositiveFloat
 from nmpc.problem import Problem
 from nmpc.shooting import MultipleShooting
 from nmpc.single_shooting import SingleShooting
-from nmpc.solution import Solution, WarmStart
-from nmpc.solvers._common import evaluation_failure, finish, start_plan
+from nmpc.solution import Solution, Status, WarmStart
+from nmpc.solvers._common import solve_multiple_shooting
 
 HESSIANS = ("gauss-newton", "limited-memory", "exact")
 
@@ -105,9 +104,6 @@ def gauss_newton_hessian(
     )
 
 
-_SUCCESS = ("Solve_Succeeded",)
-
-
 class SqpSolver:
     """sqpmethod + qrqp on the multiple-shooting NLP with a Gauss-Newton-type Hessian."""
 
@@ -143,6 +139,16 @@ class SqpSolver:
             opts["hessian_approximation"] = "limited-memory"
         self._solver = ca.nlpsol("sqp", "sqpmethod", self.ms.nlp, opts)
 
+    def _classify(self, ret: str, res, p) -> tuple[Status, str]:
+        """sqpmethod's return status as a status and a message."""
+        if ret == "Solve_Succeeded":
+            return "converged", ret
+        if ret == "Maximum_Iterations_Exceeded":
+            return "max_iter", ret
+        if ret == "Search_Direction_Becomes_Too_Small" and self._acceptable(res, p):
+            return "converged", ret + " (acceptable KKT point)"
+        return "failed", ret
+
     def _acceptable(self, res, p) -> bool:
         """A vanishing SQP step at a point that is (nearly) a KKT point."""
         w = np.asarray(res["x"]).ravel()
@@ -152,52 +158,13 @@ class SqpSolver:
         return du <= self.options.acceptable_du and self.ms.violation(w, p) <= 1e-6
 
     def solve(self, snapshot, warm_start: WarmStart | None = None) -> Solution:
-        t0 = time.perf_counter()
-        pb, ms = self.problem, self.ms
-        snap = pb.check_snapshot(snapshot)
-        plan0 = start_plan(pb, snap, warm_start if self.options.warm else None)
-        p = pb.pack(snap, checked=True)
-        J0, scale = self.ss.scaling(plan0, p)
-        p[pb.layout.cost_scale.slice] = scale
-        p[pb.layout.cost_offset.slice] = J0 if np.isfinite(J0) else 0.0
-        w0 = ms.initial_guess(plan0, self.ss.states(plan0, p), p)
-        args = dict(x0=w0, p=p, lbx=ms.lbx, ubx=ms.ubx, lbg=ms.lbg, ubg=ms.ubg)
-        duals = None if (warm_start is None or not self.options.warm) else warm_start.duals
-        if duals is not None:  # unshifted: the multipliers depend on the distance to the horizon end
-            ratio = scale / duals["scale"]
-            args.update(lam_x0=duals["lam_x"] * ratio, lam_g0=duals["lam_g"] * ratio)
-        try:
-            res = self._solver(**args)
-            stats = self._solver.stats()
-        except RuntimeError as e:
-            return evaluation_failure(self.ss, plan0, p, t0, self.name, e)
-        ret = stats.get("return_status", "unknown")
-        w = np.asarray(res["x"]).ravel()
-        if ret in _SUCCESS:
-            status = "converged"
-        elif ret == "Maximum_Iterations_Exceeded":
-            status = "max_iter"
-        elif ret == "Search_Direction_Becomes_Too_Small" and self._acceptable(res, p):
-            status, ret = "converged", ret + " (acceptable KKT point)"
-        else:
-            status = "failed"
-        new = {
-            "lam_x": np.asarray(res["lam_x"]).ravel(),
-            "lam_g": np.asarray(res["lam_g"]).ravel(),
-            "scale": scale,
-        }
-        if not np.all(np.isfinite(w)):
-            status = "failed"
-        return finish(
+        return solve_multiple_shooting(
             self.ss,
-            ms.plan_from(w) if status != "failed" else plan0,
-            p,
-            t0=t0,
-            iterations=stats.get("iter_count", 0),
-            status=status,
-            success=status == "converged",
-            solver=self.name,
-            message=ret,
-            violation=ms.violation(w, p) if status != "failed" else 0.0,
-            duals=new if status == "converged" else None,
+            self.ms,
+            snapshot,
+            warm_start if self.options.warm else None,
+            name=self.name,
+            cold=self._solver,
+            warm=self._solver,
+            classify=self._classify,
         )
