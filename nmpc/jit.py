@@ -5,9 +5,7 @@ CasADi generates the C code of every function an NLP solver evaluates (``nlp_f``
 into a shared library named by the SHA-256 of its source and the compiler flags, and the solver is
 rebuilt on the library (``nlpsol(name, plugin, "lib.so")``). A library already in the cache is
 reused, so the compiler runs once per problem configuration and machine — at construction, never in
-a solve. The SX expression of the Hessian is large (about 250 000 operations for 2 UAVs, N_p = 9);
-``-O1`` keeps the compilation to under a minute, ``-O2`` takes several minutes for a 3x faster
-Hessian.
+a solve. Compilation times and the gain per flag: docs/nmpc.md.
 """
 
 from __future__ import annotations

@@ -10,8 +10,8 @@ slacks ``s (N, n_soft)`` of the soft constraints. Everything is scaled to O(1):
   ``S = diag(1 km, 1 km, 1 rad, dv_max, omega_max)``;
 * dynamics defects ``S^-1 (x_{k+1} - f(x_k, u_k)) = 0`` (equalities);
 * soft constraints ``h + s >= 0``, ``s >= 0`` with ``rho sum s`` in the cost;
-* objective ``scale * (J - offset)`` with ``scale`` and ``offset`` parameters set per solve (the part
-  of J the controls can change is only 1e-6..1e-2 of its value).
+* objective ``cost_scale * (J - cost_offset)`` with both parameters set per solve (the part of J the
+  controls can change is a small fraction of its value; docs/nmpc.md).
 """
 
 from __future__ import annotations

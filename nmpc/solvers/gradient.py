@@ -12,11 +12,10 @@ Faithfully, with the paper's settings as defaults:
    reduce ``Delta <- alpha Delta`` (``alpha = 0.9``);
 5. stop when ``Delta < epsilon = 0.001`` (or at the iteration cap, which the paper does not state).
 
-The step is applied to the *physical* controls (m/s and rad/s) and the unscaled cost: ``dJ/du_omega``
-is ~1e-2 per rad/s and ``dJ/du_v`` ~1e-7 per m/s, so the method moves the turn rate slowly and the
-speed practically not at all. The returned plan is projected onto the box. Every iterate is a
-dynamically consistent plan no worse than the start, so reaching the cap is a normal stop here
-(``status = "max_iter"``, ``success = True``).
+The step is applied to the *physical* controls (m/s and rad/s) and the unscaled cost, as in the
+paper (what that does to the two controls: docs/solvers.md). The returned plan is projected onto
+the box. Every iterate is a dynamically consistent plan no worse than the start, so reaching the cap
+is a normal stop here (``status = "max_iter"``, ``success = True``).
 """
 
 from __future__ import annotations

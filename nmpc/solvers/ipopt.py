@@ -1,23 +1,18 @@
 """``ipopt``: interior point on the multiple-shooting transcription (SPEC section 4).
 
-The NLP of :mod:`nmpc.shooting` (scaled controls, scaled states relative to the current state,
-dynamics as equality constraints, soft constraints with L1 slacks) is passed to IPOPT through
-``casadi.nlpsol`` with SX and ``expand=True``. Two instances are built once: a cold one (IPOPT's
-default barrier start) and a warm one (``warm_start_init_point``, ``mu_init = 1e-8``, bound pushes
-1e-9) used whenever the previous solve's multipliers are at hand.
+IPOPT (``casadi.nlpsol``, SX, ``expand=True``) solves the scaled NLP of :mod:`nmpc.shooting`,
 
-* **Cost scaling** per solve: ``scale * (J - J(start))`` with ``scale = 1 / |dJ/du~|_inf`` at the start
-  (:meth:`nmpc.single_shooting.SingleShooting.scaling`); the part of J the controls can change is
-  only 1e-6..1e-2 of its value, and IPOPT's tolerances now act on that part.
-* **Warm start**: the primal start is the previous plan shifted by one step and re-simulated from
-  the current state (dynamically consistent). The multipliers are passed *unshifted*, rescaled by
-  the ratio of the cost scales: the costates of this horizon-sum objective depend on the distance to
-  the end of the horizon (the position multiplier of stage k sums the information gradients of
-  stages k..N), not on absolute time, so shifting them by one stage is wrong by one stage —
-  measured: shifted duals start with a dual infeasibility of ~9 (scaled) and need 4-5 iterations,
-  unshifted ones ~1e-3 and 2 (``shift_duals`` restores the textbook shift).
-* Optional **JIT** (``jit=True``): the NLP functions are generated as C, compiled once into a shared
-  library cached on disk (:mod:`nmpc.jit`) and loaded at construction, never inside a solve.
+    min_w  scale (J(w) - J(start))   s.t.  dynamics defects = 0,  h + s >= 0,  s >= 0,  |u~| <= 1,
+
+with ``scale = 1 / |dJ/du~|_inf`` at the start (:meth:`nmpc.single_shooting.SingleShooting.scaling`;
+``scale_cost=False``: no scaling), by :func:`nmpc.solvers._common.solve_multiple_shooting`. The start
+is the warm start's plan (else the snapshot's, else straight flight) re-simulated from the current
+state. Two instances are built once: a cold one (IPOPT's default barrier start) and a warm one
+(``warm_start_init_point``, ``mu_init_warm``, bound pushes ``warm_bound_push``), called whenever the
+previous solve's multipliers are at hand; they are passed rescaled by the ratio of the cost scales
+and *unshifted* (``shift_duals`` shifts them with the plan; why unshifted, and what it measures:
+docs/nmpc.md). With ``jit=True`` the NLP functions are compiled once (:mod:`nmpc.jit`) and loaded at
+construction, never inside a solve.
 """
 
 from __future__ import annotations

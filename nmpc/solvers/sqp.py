@@ -1,31 +1,22 @@
 """``sqp``: CasADi ``sqpmethod`` with the code-generable active-set QP solver ``qrqp``.
 
-Same multiple-shooting NLP as ``ipopt`` (:mod:`nmpc.shooting`). The exact Lagrangian Hessian is
-indefinite here and ``qrqp`` needs convex QPs, so the Hessian is replaced by a Gauss-Newton-type
-matrix. The information cost is a composition ``phi(a(w))`` of
-
-* ``a``: the 3 N_p entries of the per-step position information ``A_m`` (the nonlinear part:
-  bearings, ranges), and
-* ``phi``: the criterion of the covariance recursion driven by the ``A_m``. ``phi`` is *convex*:
-  ``Y_m`` is a matrix-concave, increasing function of the ``A``'s (a sum of the concave map
-  ``Y -> (F Y^-1 F' + Q)^-1`` and ``E' A E``) and every criterion (``-log det Y``, ``trace Y^-1`` and
-  their position-marginal forms, ``-log det`` of a Schur complement) is convex and decreasing in ``Y``.
-
-The Hessian used is
+The same multiple-shooting NLP and solve as ``ipopt`` (:mod:`nmpc.shooting`,
+:func:`nmpc.solvers._common.solve_multiple_shooting`). ``qrqp`` needs convex QPs, so the (indefinite)
+Lagrangian Hessian is replaced by
 
     H = lam_f scale (J_a' (d2 phi/da2) J_a + d2 E/dw2) + diag+(sum_{dynamics} lam_g,i d2 g_i/dw2) + delta I
 
-with ``diag+(M) = diag(max(0, M_ii))``. The first term is the generalised Gauss-Newton matrix of the
-cost (Schraudolph 2002), positive semidefinite. The second keeps the useful part of the dynamics
-curvature: the position multipliers are large (the cost keeps pulling the UAVs across the lines of
-sight) and the curvature of ``v cos psi`` they weight is what makes a turn away from the best heading
-expensive — without it the SQP cycles. Its ``(psi, v)`` coupling makes every per-step block
-``[[a, b], [b, 0]]`` indefinite (determinant ``-b^2``), so only the non-negative diagonal is kept
-(measured: a diagonally dominant majorant that keeps the coupling converges 10x slower, because it
-adds artificial curvature to the speed). The soft stand-off and separation constraints are only
-linearised (their curvature, weighted by their multipliers, is negative definite: they keep the
-UAVs *outside* discs). ``delta`` regularises directions the cost does not see (last controls, slacks).
-The matrix is positive semidefinite by construction, so every QP is convex.
+with the information cost written as ``phi(a(w))``: ``a`` the 3 N_p entries of the per-step position
+information ``A_m`` (the nonlinear part: bearings, ranges) and ``phi`` the criterion of the
+covariance recursion driven by them, which is *convex* in ``a`` (``Y_m`` is a matrix-concave,
+increasing function of the ``A``'s and every criterion is convex and decreasing in ``Y``); ``E`` the
+effort terms; ``diag+(M) = diag(max(0, M_ii))``; ``delta`` regularises directions the cost does not
+see (last controls, slacks). The first term is the generalised Gauss-Newton matrix of the cost; of
+the dynamics curvature only the non-negative diagonal is kept, and the soft constraints are only
+linearised. ``H`` is positive semidefinite by construction, so every QP is convex. A vanishing step
+(``Search_Direction_Becomes_Too_Small``) at a point with dual infeasibility at most ``acceptable_du``
+and violation at most 1e-6 counts as converged. Why this matrix, and what the alternatives do:
+docs/nmpc.md and docs/solvers.md.
 """
 
 from __future__ import annotations
