@@ -5,7 +5,7 @@ A solver is built once for a :class:`nmpc.problem.Problem` and then called every
     solver.solve(snapshot, warm_start) -> Solution
 
 ``Solution.cost`` is the problem cost J of the returned plan evaluated by the one shared function
-:attr:`nmpc.problem.Problem.cost_function` (never a solver's internal, scaled or penalised
+:attr:`nmpc.single_shooting.SingleShooting.cost_function` (never a solver's internal, scaled or penalised
 objective), so costs of different solvers are directly comparable. The returned plan always lies in
 the input box (projected) and ``states`` is its rollout through the UAV model, so a plan is
 dynamically consistent whatever the solver did internally.
@@ -14,13 +14,15 @@ dynamically consistent whatever the solver did internally.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import Literal, Protocol, get_args, runtime_checkable
 
 import numpy as np
 
 #: ``converged``: the solver's own stopping test was met; ``max_iter``: its iteration cap was hit;
 #: ``failed``: an error, non-finite values, or a solver-reported failure.
-STATUSES = ("converged", "max_iter", "failed")
+Status = Literal["converged", "max_iter", "failed"]
+#: The statuses, best first.
+STATUSES: tuple[Status, ...] = get_args(Status)
 
 
 @dataclass(frozen=True, eq=False)
@@ -30,11 +32,12 @@ class Solution:
     ``u0 (n_free, 2)``: the first control of each free UAV; ``plan (n_free, N, 2)``: the whole
     control sequence; ``states (n_free, N + 1, 5)``: its rollout from the current states; ``cost``:
     the problem cost J of ``plan``; ``iterations``; ``wall_time`` (s, the whole call);
-    ``status`` (one of :data:`STATUSES`); ``success``: the plan may be applied; ``solver``: name;
+    ``status`` (:data:`Status`, checked); ``success``: the plan may be applied; ``solver``: name;
     ``message``: the solver's own status text; ``violation``: the largest constraint violation
     of the solver's own final iterate before projection — input bounds in units of their
     half-width and, for multiple shooting, dynamics defects in scaled units (km, rad, bound units);
-    ``duals``: solver-private data for a warm start.
+    ``duals``: what a warm start of the same solver reuses (:class:`Duals` for multiple shooting,
+    one entry per UAV in distributed mode, ``None`` for the gradient solvers).
     """
 
     u0: np.ndarray
@@ -43,12 +46,27 @@ class Solution:
     cost: float
     iterations: int
     wall_time: float
-    status: str
+    status: Status
     success: bool
     solver: str
     message: str = ""
     violation: float = 0.0
-    duals: object = None
+    duals: Duals | tuple[Duals | None, ...] | None = None
+
+    def __post_init__(self):
+        if self.status not in STATUSES:
+            raise ValueError(f"status must be one of {STATUSES}, got {self.status!r}")
+
+
+@dataclass(frozen=True, eq=False)
+class Duals:
+    """The multipliers of a multiple-shooting solve, for the next warm start: ``lam_x (nw,)`` of the
+    variable bounds and ``lam_g (ng,)`` of the constraints of the scaled NLP, and the cost ``scale``
+    that NLP had (multipliers scale with the objective)."""
+
+    lam_x: np.ndarray
+    lam_g: np.ndarray
+    scale: float
 
 
 @dataclass(frozen=True, eq=False)
@@ -57,7 +75,7 @@ class WarmStart:
     ``duals`` of a previous solve by the same solver, still to be shifted by ``shift`` steps."""
 
     plan: np.ndarray
-    duals: object = None
+    duals: Duals | tuple[Duals | None, ...] | None = None
     shift: int = 0
 
     @classmethod

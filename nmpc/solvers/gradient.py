@@ -12,11 +12,10 @@ Faithfully, with the paper's settings as defaults:
    reduce ``Delta <- alpha Delta`` (``alpha = 0.9``);
 5. stop when ``Delta < epsilon = 0.001`` (or at the iteration cap, which the paper does not state).
 
-The step is applied to the *physical* controls (m/s and rad/s) and the unscaled cost: ``dJ/du_omega``
-is ~1e-2 per rad/s and ``dJ/du_v`` ~1e-7 per m/s, so the method moves the turn rate slowly and the
-speed practically not at all. The returned plan is projected onto the box. Every iterate is a
-dynamically consistent plan no worse than the start, so reaching the cap is a normal stop here
-(``status = "max_iter"``, ``success = True``).
+The step is applied to the *physical* controls (m/s and rad/s) and the unscaled cost, as in the
+paper (what that does to the two controls: docs/solvers.md). The returned plan is projected onto
+the box. Every iterate is a dynamically consistent plan no worse than the start, so reaching the cap
+is a normal stop here (``status = "max_iter"``, ``success = True``).
 """
 
 from __future__ import annotations
@@ -30,6 +29,7 @@ from pydantic import Field
 from estimation._config import Config, PositiveFloat
 from nmpc.costate import costate_gradient_function
 from nmpc.problem import Problem
+from nmpc.single_shooting import SingleShooting
 from nmpc.solution import Solution, WarmStart
 from nmpc.solvers._common import bound_violation, finish, start_plan
 
@@ -61,8 +61,8 @@ class GradientSolver:
     def __init__(self, problem: Problem, options: GradientOptions | None = None):
         self.problem = problem
         self.options = options or GradientOptions()
-        self.gradient = costate_gradient_function(problem)
-        problem.build_numeric()
+        self.ss = SingleShooting(problem)
+        self.gradient = costate_gradient_function(self.ss)
         self._lo = np.broadcast_to(problem.uav.u_lower, (problem.n_free, problem.N, 2)).ravel()
         self._hi = np.broadcast_to(problem.uav.u_upper, (problem.n_free, problem.N, 2)).ravel()
         mu = np.array([self.options.mu_v, self.options.mu_omega])
@@ -93,7 +93,7 @@ class GradientSolver:
         status = "converged" if delta < o.eps else "max_iter"
         ok = bool(np.isfinite(J))
         return finish(
-            pb,
+            self.ss,
             U.reshape(pb.n_free, pb.N, 2),
             p,
             t0=t0,

@@ -1,40 +1,34 @@
 """``ipopt``: interior point on the multiple-shooting transcription (SPEC section 4).
 
-The NLP of :mod:`nmpc.shooting` (scaled controls, scaled states relative to the current state,
-dynamics as equality constraints, soft constraints with L1 slacks) is passed to IPOPT through
-``casadi.nlpsol`` with SX and ``expand=True``. Two instances are built once: a cold one (IPOPT's
-default barrier start) and a warm one (``warm_start_init_point``, ``mu_init = 1e-8``, bound pushes
-1e-9) used whenever the previous solve's multipliers are at hand.
+IPOPT (``casadi.nlpsol``, SX, ``expand=True``) solves the scaled NLP of :mod:`nmpc.shooting`,
 
-* **Cost scaling** per solve: ``scale * (J - J(start))`` with ``scale = 1 / |dJ/du~|_inf`` at the start
-  (:meth:`nmpc.problem.Problem.scaling`); the part of J the controls can change is only 1e-6..1e-2 of
-  its value, and IPOPT's tolerances now act on that part.
-* **Warm start**: the primal start is the previous plan shifted by one step and re-simulated from
-  the current state (dynamically consistent). The multipliers are passed *unshifted*, rescaled by
-  the ratio of the cost scales: the costates of this horizon-sum objective depend on the distance to
-  the end of the horizon (the position multiplier of stage k sums the information gradients of
-  stages k..N), not on absolute time, so shifting them by one stage is wrong by one stage —
-  measured: shifted duals start with a dual infeasibility of ~9 (scaled) and need 4-5 iterations,
-  unshifted ones ~1e-3 and 2 (``shift_duals`` restores the textbook shift).
-* Optional **JIT** (``jit=True``): the NLP functions are generated as C, compiled once into a shared
-  library cached on disk (:mod:`nmpc.jit`) and loaded at construction, never inside a solve.
+    min_w  scale (J(w) - J(start))   s.t.  dynamics defects = 0,  h + s >= 0,  s >= 0,  |u~| <= 1,
+
+with ``scale = 1 / |dJ/du~|_inf`` at the start (:meth:`nmpc.single_shooting.SingleShooting.scaling`;
+``scale_cost=False``: no scaling), by :func:`nmpc.solvers._common.solve_multiple_shooting`. The start
+is the warm start's plan (else the snapshot's, else straight flight) re-simulated from the current
+state. Two instances are built once: a cold one (IPOPT's default barrier start) and a warm one
+(``warm_start_init_point``, ``mu_init_warm``, bound pushes ``warm_bound_push``), called whenever the
+previous solve's multipliers are at hand; they are passed rescaled by the ratio of the cost scales
+and *unshifted* (``shift_duals`` shifts them with the plan; why unshifted, and what it measures:
+docs/nmpc.md). With ``jit=True`` the NLP functions are compiled once (:mod:`nmpc.jit`) and loaded at
+construction, never inside a solve.
 """
 
 from __future__ import annotations
 
-import time
 from typing import Annotated, Literal
 
 import casadi as ca
-import numpy as np
 from pydantic import Field
 
 from estimation._config import Config, PositiveFloat
 from nmpc.jit import compile_nlp, compiled_nlpsol
 from nmpc.problem import Problem
 from nmpc.shooting import MultipleShooting
-from nmpc.solution import Solution, WarmStart
-from nmpc.solvers._common import evaluation_failure, finish, start_plan
+from nmpc.single_shooting import SingleShooting
+from nmpc.solution import Solution, Status, WarmStart
+from nmpc.solvers._common import solve_multiple_shooting
 
 HESSIANS = ("exact", "limited-memory")
 
@@ -68,7 +62,16 @@ class IpoptOptions(Config):
     """Compiler flags of the JIT."""
 
 
-_SUCCESS = {"Solve_Succeeded": "converged", "Solved_To_Acceptable_Level": "converged"}
+_STATUS = {
+    "Solve_Succeeded": "converged",
+    "Solved_To_Acceptable_Level": "converged",
+    "Maximum_Iterations_Exceeded": "max_iter",
+}
+
+
+def _classify(ret: str, res, p) -> tuple[Status, str]:
+    """IPOPT's return status as a status and a message."""
+    return _STATUS.get(ret, "failed"), ret
 
 
 class IpoptSolver:
@@ -79,8 +82,8 @@ class IpoptSolver:
     def __init__(self, problem: Problem, options: IpoptOptions | None = None):
         self.problem = problem
         self.options = options or IpoptOptions()
+        self.ss = SingleShooting(problem)
         self.ms = MultipleShooting(problem)
-        problem.build_numeric()
         o = self.options
         base = {
             "print_level": int(o.print_level),
@@ -109,53 +112,16 @@ class IpoptSolver:
             self._warm = ca.nlpsol("ipopt_warm", "ipopt", self.ms.nlp, dict(common, ipopt=warm))
 
     def solve(self, snapshot, warm_start: WarmStart | None = None) -> Solution:
-        t0 = time.perf_counter()
-        pb, ms = self.problem, self.ms
-        snap = pb.check_snapshot(snapshot)
-        plan0 = start_plan(pb, snap, warm_start)
-        p = pb.pack(snap, checked=True)
-        if self.options.scale_cost:
-            J0, scale = pb.scaling(plan0, p)
-            p[pb.layout.scale], p[pb.layout.offset] = scale, J0 if np.isfinite(J0) else 0.0
-        w0 = ms.initial_guess(plan0, p)
-        args = dict(x0=w0, p=p, lbx=ms.lbx, ubx=ms.ubx, lbg=ms.lbg, ubg=ms.ubg)
-        duals = None if warm_start is None else warm_start.duals
-        solver = self._cold
-        if duals is not None:
-            lam_x, lam_g = ms.shift(
-                duals["lam_x"], duals["lam_g"], warm_start.shift if self.options.shift_duals else 0
-            )
-            ratio = p[pb.layout.scale] / duals["scale"]  # multipliers scale with the objective
-            lam_x, lam_g = lam_x * ratio, lam_g * ratio
-            args.update(lam_x0=lam_x, lam_g0=lam_g)
-            solver = self._warm
-        try:
-            res = solver(**args)
-            stats = solver.stats()
-        except RuntimeError as e:  # evaluation errors (NaN in the model) surface here
-            return evaluation_failure(pb, plan0, p, t0, self.name, e)
-        ret = stats.get("return_status", "unknown")
-        status = _SUCCESS.get(ret, "max_iter" if ret == "Maximum_Iterations_Exceeded" else "failed")
-        w = np.asarray(res["x"]).ravel()
-        new_duals = {
-            "lam_x": np.asarray(res["lam_x"]).ravel(),
-            "lam_g": np.asarray(res["lam_g"]).ravel(),
-            "scale": float(p[pb.layout.scale]),
-        }
-        if not (
-            np.all(np.isfinite(w)) and all(np.all(np.isfinite(new_duals[k])) for k in ("lam_x", "lam_g"))
-        ):
-            status, new_duals = "failed", None
-        return finish(
-            pb,
-            ms.plan_from(w) if status != "failed" else plan0,
-            p,
-            t0=t0,
-            iterations=stats.get("iter_count", 0),
-            status=status,
-            success=status == "converged",
-            solver=self.name,
-            message=ret,
-            violation=ms.violation(w, p) if status != "failed" else 0.0,
-            duals=new_duals if status == "converged" else None,
+        o = self.options
+        return solve_multiple_shooting(
+            self.ss,
+            self.ms,
+            snapshot,
+            warm_start,
+            name=self.name,
+            cold=self._cold,
+            warm=self._warm,
+            classify=_classify,
+            scale_cost=o.scale_cost,
+            shift_duals=o.shift_duals,
         )

@@ -1,36 +1,26 @@
 """``sqp``: CasADi ``sqpmethod`` with the code-generable active-set QP solver ``qrqp``.
 
-Same multiple-shooting NLP as ``ipopt`` (:mod:`nmpc.shooting`). The exact Lagrangian Hessian is
-indefinite here and ``qrqp`` needs convex QPs, so the Hessian is replaced by a Gauss-Newton-type
-matrix. The information cost is a composition ``phi(a(w))`` of
-
-* ``a``: the 3 N_p entries of the per-step position information ``A_m`` (the nonlinear part:
-  bearings, ranges), and
-* ``phi``: the criterion of the covariance recursion driven by the ``A_m``. ``phi`` is *convex*:
-  ``Y_m`` is a matrix-concave, increasing function of the ``A``'s (a sum of the concave map
-  ``Y -> (F Y^-1 F' + Q)^-1`` and ``E' A E``) and every criterion (``-log det Y``, ``trace Y^-1`` and
-  their position-marginal forms, ``-log det`` of a Schur complement) is convex and decreasing in ``Y``.
-
-The Hessian used is
+The same multiple-shooting NLP and solve as ``ipopt`` (:mod:`nmpc.shooting`,
+:func:`nmpc.solvers._common.solve_multiple_shooting`). ``qrqp`` needs convex QPs, so the (indefinite)
+Lagrangian Hessian is replaced by
 
     H = lam_f scale (J_a' (d2 phi/da2) J_a + d2 E/dw2) + diag+(sum_{dynamics} lam_g,i d2 g_i/dw2) + delta I
 
-with ``diag+(M) = diag(max(0, M_ii))``. The first term is the generalised Gauss-Newton matrix of the
-cost (Schraudolph 2002), positive semidefinite. The second keeps the useful part of the dynamics
-curvature: the position multipliers are large (the cost keeps pulling the UAVs across the lines of
-sight) and the curvature of ``v cos psi`` they weight is what makes a turn away from the best heading
-expensive — without it the SQP cycles. Its ``(psi, v)`` coupling makes every per-step block
-``[[a, b], [b, 0]]`` indefinite (determinant ``-b^2``), so only the non-negative diagonal is kept
-(measured: a diagonally dominant majorant that keeps the coupling converges 10x slower, because it
-adds artificial curvature to the speed). The soft stand-off and separation constraints are only
-linearised (their curvature, weighted by their multipliers, is negative definite: they keep the
-UAVs *outside* discs). ``delta`` regularises directions the cost does not see (last controls, slacks).
-The matrix is positive semidefinite by construction, so every QP is convex.
+with the information cost written as ``phi(a(w))``: ``a`` the 3 N_p entries of the per-step position
+information ``A_m`` (the nonlinear part: bearings, ranges) and ``phi`` the criterion of the
+covariance recursion driven by them, which is *convex* in ``a`` (``Y_m`` is a matrix-concave,
+increasing function of the ``A``'s and every criterion is convex and decreasing in ``Y``); ``E`` the
+effort terms; ``diag+(M) = diag(max(0, M_ii))``; ``delta`` regularises directions the cost does not
+see (last controls, slacks). The first term is the generalised Gauss-Newton matrix of the cost; of
+the dynamics curvature only the non-negative diagonal is kept, and the soft constraints are only
+linearised. ``H`` is positive semidefinite by construction, so every QP is convex. A vanishing step
+(``Search_Direction_Becomes_Too_Small``) at a point with dual infeasibility at most ``acceptable_du``
+and violation at most 1e-6 counts as converged. Why this matrix, and what the alternatives do:
+docs/nmpc.md and docs/solvers.md.
 """
 
 from __future__ import annotations
 
-import time
 from typing import Annotated, Literal
 
 import casadi as ca
@@ -40,8 +30,9 @@ from pydantic import Field
 from estimation._config import Config, NonNegativeFloat, PositiveFloat
 from nmpc.problem import Problem
 from nmpc.shooting import MultipleShooting
-from nmpc.solution import Solution, WarmStart
-from nmpc.solvers._common import evaluation_failure, finish, start_plan
+from nmpc.single_shooting import SingleShooting
+from nmpc.solution import Solution, Status, WarmStart
+from nmpc.solvers._common import solve_multiple_shooting
 
 HESSIANS = ("gauss-newton", "limited-memory", "exact")
 
@@ -98,13 +89,10 @@ def gauss_newton_hessian(
     H_con = ca.hessian(ca.dot(lam_g[dyn], ms.g[dyn]), ms.w)[0]
     if convexify:
         H_con = positive_diagonal(H_con)
-    H = lam_f * problem.p_scale * H_cost + H_con + regularization * ca.SX.eye(ms.nw)
+    H = lam_f * problem.p_cost_scale * H_cost + H_con + regularization * ca.SX.eye(ms.nw)
     return ca.Function(
         "nlp_hess_l", [ms.w, problem.p, lam_f, lam_g], [H], ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"]
     )
-
-
-_SUCCESS = ("Solve_Succeeded",)
 
 
 class SqpSolver:
@@ -116,8 +104,8 @@ class SqpSolver:
         self.problem = problem
         self.options = options or SqpOptions()
         o = self.options
+        self.ss = SingleShooting(problem)
         self.ms = MultipleShooting(problem)
-        problem.build_numeric()
         opts = {
             "qpsol": "qrqp",
             "qpsol_options": {
@@ -142,6 +130,16 @@ class SqpSolver:
             opts["hessian_approximation"] = "limited-memory"
         self._solver = ca.nlpsol("sqp", "sqpmethod", self.ms.nlp, opts)
 
+    def _classify(self, ret: str, res, p) -> tuple[Status, str]:
+        """sqpmethod's return status as a status and a message."""
+        if ret == "Solve_Succeeded":
+            return "converged", ret
+        if ret == "Maximum_Iterations_Exceeded":
+            return "max_iter", ret
+        if ret == "Search_Direction_Becomes_Too_Small" and self._acceptable(res, p):
+            return "converged", ret + " (acceptable KKT point)"
+        return "failed", ret
+
     def _acceptable(self, res, p) -> bool:
         """A vanishing SQP step at a point that is (nearly) a KKT point."""
         w = np.asarray(res["x"]).ravel()
@@ -151,50 +149,13 @@ class SqpSolver:
         return du <= self.options.acceptable_du and self.ms.violation(w, p) <= 1e-6
 
     def solve(self, snapshot, warm_start: WarmStart | None = None) -> Solution:
-        t0 = time.perf_counter()
-        pb, ms = self.problem, self.ms
-        snap = pb.check_snapshot(snapshot)
-        plan0 = start_plan(pb, snap, warm_start if self.options.warm else None)
-        p = pb.pack(snap, checked=True)
-        J0, scale = pb.scaling(plan0, p)
-        p[pb.layout.scale], p[pb.layout.offset] = scale, J0 if np.isfinite(J0) else 0.0
-        args = dict(x0=ms.initial_guess(plan0, p), p=p, lbx=ms.lbx, ubx=ms.ubx, lbg=ms.lbg, ubg=ms.ubg)
-        duals = None if (warm_start is None or not self.options.warm) else warm_start.duals
-        if duals is not None:  # unshifted: the multipliers depend on the distance to the horizon end
-            ratio = scale / duals["scale"]
-            args.update(lam_x0=duals["lam_x"] * ratio, lam_g0=duals["lam_g"] * ratio)
-        try:
-            res = self._solver(**args)
-            stats = self._solver.stats()
-        except RuntimeError as e:
-            return evaluation_failure(pb, plan0, p, t0, self.name, e)
-        ret = stats.get("return_status", "unknown")
-        w = np.asarray(res["x"]).ravel()
-        if ret in _SUCCESS:
-            status = "converged"
-        elif ret == "Maximum_Iterations_Exceeded":
-            status = "max_iter"
-        elif ret == "Search_Direction_Becomes_Too_Small" and self._acceptable(res, p):
-            status, ret = "converged", ret + " (acceptable KKT point)"
-        else:
-            status = "failed"
-        new = {
-            "lam_x": np.asarray(res["lam_x"]).ravel(),
-            "lam_g": np.asarray(res["lam_g"]).ravel(),
-            "scale": scale,
-        }
-        if not np.all(np.isfinite(w)):
-            status = "failed"
-        return finish(
-            pb,
-            ms.plan_from(w) if status != "failed" else plan0,
-            p,
-            t0=t0,
-            iterations=stats.get("iter_count", 0),
-            status=status,
-            success=status == "converged",
-            solver=self.name,
-            message=ret,
-            violation=ms.violation(w, p) if status != "failed" else 0.0,
-            duals=new if status == "converged" else None,
+        return solve_multiple_shooting(
+            self.ss,
+            self.ms,
+            snapshot,
+            warm_start if self.options.warm else None,
+            name=self.name,
+            cold=self._solver,
+            warm=self._solver,
+            classify=self._classify,
         )

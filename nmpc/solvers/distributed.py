@@ -15,9 +15,8 @@ import time
 import numpy as np
 
 from nmpc.problem import PlannerConfig, Problem, Snapshot
-from nmpc.solution import Solution, WarmStart
-
-_ORDER = {"converged": 0, "max_iter": 1, "failed": 2}
+from nmpc.single_shooting import SingleShooting
+from nmpc.solution import STATUSES, Solution, WarmStart
 
 
 class DistributedSolver:
@@ -28,6 +27,7 @@ class DistributedSolver:
 
     def __init__(self, config: PlannerConfig, make):
         self.problem = Problem(config)  # the joint problem: validation, cost and rollout of the result
+        self.ss = SingleShooting(self.problem)
         self.solvers = [make(Problem(config, free=(i,))) for i in range(config.n_uav)]
         self.name = f"distributed-{self.solvers[0].name}"
 
@@ -52,8 +52,7 @@ class DistributedSolver:
             sub = Snapshot(snap.uav_states, snap.target_mean, snap.target_cov, plan.copy())
             sol = solver.solve(sub, WarmStart(plan[i : i + 1], duals[i], shift))
             iterations += sol.iterations
-            if _ORDER[sol.status] > _ORDER[worst]:
-                worst = sol.status
+            worst = max(worst, sol.status, key=STATUSES.index)
             if sol.success:
                 plan[i] = sol.plan[0]
             duals[i] = sol.duals
@@ -62,8 +61,8 @@ class DistributedSolver:
         return Solution(
             u0=plan[:, 0, :].copy(),
             plan=plan,
-            states=pb.states(plan, p),
-            cost=pb.cost(plan, p),
+            states=self.ss.states(plan, p),
+            cost=self.ss.cost(plan, p),
             iterations=iterations,
             wall_time=time.perf_counter() - t0,
             status=worst,
