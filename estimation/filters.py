@@ -18,7 +18,7 @@ import numpy as np
 from pydantic import BeforeValidator, Field, Tag, model_validator
 
 from estimation import models
-from estimation._config import ANGLE, Config, PositiveFloat, as_tuple, model_tag
+from estimation.config import ANGLE, Config, PositiveFloat, as_tuple, model_tag
 from estimation.imm import IMM
 from estimation.measurement import RangeBearing
 

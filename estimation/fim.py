@@ -2,7 +2,7 @@
 
 The single source of the planner's information model: ``nmpc`` builds its cost from these functions
 and never re-derives them. Every function is written once and evaluates with numpy arrays or builds
-CasADi symbols (``estimation._backend``), so the optimiser differentiates exactly what the
+CasADi symbols (``estimation.backend``), so the optimiser differentiates exactly what the
 simulator and the tests evaluate.
 
 For m = k+1 ... k+N_p, with the target predicted by the planning model ``(F, Q)``:
@@ -44,7 +44,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from estimation._backend import ops
+from estimation.backend import ops
 from estimation.measurement import range_bearing_jacobian_xy
 
 CRITERIA = ("D", "A", "D-pos", "A-pos")

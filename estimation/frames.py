@@ -27,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from estimation._backend import ops
+from estimation.backend import ops
 
 FLU_FRD = np.diag([1.0, -1.0, -1.0])
 """Body forward-left-up <-> forward-right-down (its own inverse)."""

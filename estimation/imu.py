@@ -19,7 +19,7 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import Field
 
-from estimation._config import ANGLE, PositiveVec3
+from estimation.config import ANGLE, PositiveVec3
 from estimation.frames import (
     ENU_NED,
     FLU_FRD,

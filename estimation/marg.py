@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from estimation._config import Config, NonNegativeFloat, PositiveFloat
+from estimation.config import Config, NonNegativeFloat, PositiveFloat
 from estimation.flight import STANDARD_GRAVITY, body_rates, specific_force_body
 from estimation.frames import ENU_NED, FLU_FRD, rotation
 

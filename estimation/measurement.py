@@ -23,8 +23,8 @@ from typing import Annotated
 
 import numpy as np
 
-from estimation._backend import ops
-from estimation._config import ANGLE, Config, PositiveFloat
+from estimation.backend import ops
+from estimation.config import ANGLE, Config, PositiveFloat
 from estimation.frames import (
     cartesian_jacobian,
     cartesian_to_spherical,

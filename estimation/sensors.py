@@ -25,7 +25,7 @@ from typing import Annotated, Literal, NamedTuple
 
 import numpy as np
 
-from estimation._config import ANGLE, Config, NonNegativeVec3, PositiveFloat, PositiveVec2, Vec2, Vec3
+from estimation.config import ANGLE, Config, NonNegativeVec3, PositiveFloat, PositiveVec2, Vec2, Vec3
 from estimation.frames import cartesian_to_spherical, rotation
 
 

@@ -17,7 +17,7 @@ from typing import Annotated
 import numpy as np
 from pydantic import model_validator
 
-from estimation._config import ANGLE, Config
+from estimation.config import ANGLE, Config
 
 
 class TurnWindow(Config):

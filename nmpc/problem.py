@@ -52,7 +52,7 @@ import numpy as np
 from pydantic import Field
 
 from estimation import fim, models
-from estimation._config import ANGLE, Config, NonNegativeFloat, PositiveFloat
+from estimation.config import ANGLE, Config, NonNegativeFloat, PositiveFloat
 from estimation.measurement import range_bearing_noise
 from nmpc import uav
 from nmpc.parameters import ParameterLayout

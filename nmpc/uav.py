@@ -9,7 +9,7 @@ Bounds ``|u_v - v0| <= dv_max`` and ``|u_omega| <= omega_max``. The discrete mod
 ``x+ = x + T_s f(x, u)`` (the paper's choice) or classical RK4 (option). The UAV flies at a fixed
 altitude ``h``; the planner only uses the horizontal position.
 
-One definition serves both worlds (``estimation._backend``): called with numpy arrays the functions
+One definition serves both worlds (``estimation.backend``): called with numpy arrays the functions
 are vectorised over leading axes (``x (..., 5)``, ``u (..., 2)``); called with CasADi symbols (5x1,
 2x1) they build the expression the optimisers differentiate.
 """
@@ -22,8 +22,8 @@ import casadi as ca
 import numpy as np
 from pydantic import model_validator
 
-from estimation._backend import is_symbolic, ops
-from estimation._config import ANGLE, Config, PositiveFloat
+from estimation.backend import is_symbolic, ops
+from estimation.config import ANGLE, Config, PositiveFloat
 
 NX = 5
 NU = 2

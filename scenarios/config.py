@@ -19,7 +19,7 @@ from typing import Annotated, get_args, get_origin
 import numpy as np
 from pydantic import AfterValidator, BaseModel, Discriminator, Field, Tag, ValidationError, model_validator
 
-from estimation._config import Config, NonNegativeFloat, PositiveFloat
+from estimation.config import Config, NonNegativeFloat, PositiveFloat
 
 #: Longest run (time steps per run) and most runs a scenario may ask for; the file and the CLI share them.
 MAX_STEPS = 1_000_000

@@ -17,7 +17,7 @@ from typing import Annotated, Literal, get_args, get_origin
 
 from pydantic import BaseModel
 
-from estimation._config import Config
+from estimation.config import Config
 from scenarios.config import discriminator_key, tables_of
 
 # ---- TOML ----------------------------------------------------------------------------------------

@@ -27,8 +27,8 @@ import casadi as ca
 import numpy as np
 from pydantic import Field
 
-from estimation._config import Config, PositiveFloat
 from estimation.attitude.problem import CorrectionProblem
+from estimation.config import Config, PositiveFloat
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,7 @@ from typing import Annotated, Literal
 
 from pydantic import Field, Tag, create_model
 
-from estimation._config import model_tag
+from estimation.config import model_tag
 from nmpc.problem import PlannerConfig, Problem
 from nmpc.solvers.distributed import DistributedSolver
 from nmpc.solvers.gradient import GradientOptions, GradientSolver

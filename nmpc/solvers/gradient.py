@@ -26,7 +26,7 @@ from typing import Annotated
 import numpy as np
 from pydantic import Field
 
-from estimation._config import Config, PositiveFloat
+from estimation.config import Config, PositiveFloat
 from nmpc.costate import costate_gradient_function
 from nmpc.problem import Problem
 from nmpc.single_shooting import SingleShooting

@@ -22,7 +22,7 @@ from typing import Annotated, Literal
 import casadi as ca
 from pydantic import Field
 
-from estimation._config import Config, PositiveFloat
+from estimation.config import Config, PositiveFloat
 from nmpc.jit import compile_nlp, compiled_nlpsol
 from nmpc.problem import Problem
 from nmpc.shooting import MultipleShooting

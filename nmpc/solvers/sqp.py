@@ -27,7 +27,7 @@ import casadi as ca
 import numpy as np
 from pydantic import Field
 
-from estimation._config import Config, NonNegativeFloat, PositiveFloat
+from estimation.config import Config, NonNegativeFloat, PositiveFloat
 from nmpc.problem import Problem
 from nmpc.shooting import MultipleShooting
 from nmpc.single_shooting import SingleShooting

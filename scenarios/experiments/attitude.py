@@ -28,8 +28,8 @@ import numpy as np
 from pydantic import Field, Tag, model_validator
 
 from estimation import sensors
-from estimation._config import ANGLE, Config, PositiveVec2, PositiveVec3, Vec2, Vec3, model_tag
 from estimation.attitude import METHODS, CorrectionConfig, ErrorModel, pack_params
+from estimation.config import ANGLE, Config, PositiveVec2, PositiveVec3, Vec2, Vec3, model_tag
 from estimation.cubature import predict
 from estimation.filters import CvFilter, FilterConfig
 from estimation.fusion import cif_update

@@ -33,8 +33,8 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from estimation import sensors
-from estimation._config import Config, PositiveVec3, Vec3
 from estimation.attitude import CorrectionConfig, ErrorModel, pack_params
+from estimation.config import Config, PositiveVec3, Vec3
 from estimation.filters import ImmFilter
 from estimation.measurement import Observation, RangeBearing
 from nmpc import uav as uav_model

@@ -9,8 +9,8 @@ from typing import Annotated
 
 import numpy as np
 
-from estimation._config import ANGLE, Config, PositiveFloat, Vec2
 from estimation.attitude import AttitudeCorrector, CorrectionConfig, Localiser
+from estimation.config import ANGLE, Config, PositiveFloat, Vec2
 from estimation.filters import filter_config
 from estimation.truth import TurnWindow, coordinated_turn_truth
 
