@@ -1,8 +1,10 @@
 import casadi as ca
 import numpy as np
+from ahrs import Quaternion
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from estimation import frames
 from estimation.frames import (
     cartesian_jacobian,
     cartesian_to_spherical,
@@ -11,6 +13,8 @@ from estimation.frames import (
     spherical_to_cartesian,
     wrap_angle,
 )
+
+from .paths import random_attitudes
 
 angle = st.floats(-4 * np.pi, 4 * np.pi, allow_nan=False)
 
@@ -117,3 +121,57 @@ def test_wrap_angle_with_a_mask_wraps_only_the_angles():
     np.testing.assert_array_equal(w[:, [0, 2]], v[:, [0, 2]])
     assert w[0, 1] == wrap_angle(3 * np.pi / 2) and -np.pi < w[0, 1] <= np.pi
     assert wrap_angle(-np.pi) == np.pi and wrap_angle(np.pi) == np.pi
+
+
+# ---- rotation matrices, Euler angles and ahrs quaternions -------------------------------------------
+def test_quaternion_to_rotation_matches_ahrs_dcm_and_is_orthonormal():
+    rng = np.random.default_rng(1)
+    q = rng.standard_normal((100, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    R = frames.quaternion_to_rotation(q)
+    for qi, Ri in zip(q, R, strict=True):
+        np.testing.assert_allclose(Ri, Quaternion(qi).to_DCM(), atol=1e-12)
+    np.testing.assert_allclose(R @ np.swapaxes(R, -1, -2), np.broadcast_to(np.eye(3), R.shape), atol=1e-12)
+    np.testing.assert_allclose(np.linalg.det(R), 1.0, atol=1e-12)
+
+
+def test_rotation_to_quaternion_inverts_quaternion_to_rotation_up_to_sign():
+    rng = np.random.default_rng(2)
+    q = rng.standard_normal((100, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    back = frames.rotation_to_quaternion(frames.quaternion_to_rotation(q))
+    np.testing.assert_allclose(back, q * np.sign(q[:, :1]), atol=1e-12)
+
+
+def test_attitude_from_rotation_inverts_frames_rotation():
+    att = random_attitudes(np.random.default_rng(3))
+    np.testing.assert_allclose(
+        wrap_angle(frames.attitude_from_rotation(rotation(att)) - att), 0, atol=1e-12
+    )
+
+
+def test_attitude_quaternion_round_trip_and_agrees_with_frames_rotation():
+    att = random_attitudes(np.random.default_rng(4))
+    q = frames.attitude_to_quaternion(att)
+    np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-12)
+    np.testing.assert_allclose(wrap_angle(frames.quaternion_to_attitude(q) - att), 0, atol=1e-12)
+    # the quaternion's rotation, taken back to ENU / forward-left-up, is frames.rotation itself
+    T = np.array([[0.0, 1, 0], [1, 0, 0], [0, 0, -1]])
+    B = np.diag([1.0, -1, -1])
+    np.testing.assert_allclose(T @ frames.quaternion_to_rotation(q) @ B, rotation(att), atol=1e-12)
+
+
+def test_ned_quaternion_has_the_physical_meaning_of_our_angles():
+    deg = np.deg2rad
+    # level, heading north (our yaw pi/2): FRD coincides with NED
+    np.testing.assert_allclose(
+        frames.attitude_to_quaternion(np.array([np.pi / 2, 0, 0])), [1, 0, 0, 0], atol=1e-12
+    )
+    # heading east (our yaw 0): body forward points east
+    np.testing.assert_allclose(frames.ned_rotation(np.array([0.0, 0, 0]))[:, 0], [0, 1, 0], atol=1e-12)
+    # nose up 10 deg: forward has an upward (negative down) component
+    fwd = frames.ned_rotation(np.array([np.pi / 2, deg(10), 0]))[:, 0]
+    np.testing.assert_allclose(fwd, [np.cos(deg(10)), 0, -np.sin(deg(10))], atol=1e-12)
+    # positive roll: right wing (FRD +y) goes down
+    right = frames.ned_rotation(np.array([np.pi / 2, 0, deg(10)]))[:, 1]
+    np.testing.assert_allclose(right, [0, np.cos(deg(10)), np.sin(deg(10))], atol=1e-12)
