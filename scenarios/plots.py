@@ -251,7 +251,10 @@ def rmse_tracks_figure(path: Path, t, curves: dict, names, transient_s: float, t
         label = "horizontal position RMSE (m)" if what == "pos" else "velocity RMSE (m/s)"
         ax.set(xlabel="time (s)", ylabel=label)
         ax.grid(alpha=0.3, which="both")
-    axes[0].legend(fontsize=7, ncol=2)
+    # one legend under both panels: inside an axis it would hide the early part of a curve
+    handles, labels = axes[0].get_legend_handles_labels()
+    ncol = min(len(labels), 7)
+    fig.legend(handles, labels, loc="outside lower center", ncol=ncol, fontsize=8, frameon=False)
     fig.suptitle(f"{title}: RMSE over {runs} runs (grey: start-up transient)")
     return save_figure(fig, path)
 
