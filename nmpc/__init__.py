@@ -3,6 +3,7 @@
 * :mod:`nmpc.uav` — the UAV model (CasADi and numpy from one definition, Euler or RK4);
 * :mod:`nmpc.problem` — :class:`~nmpc.problem.PlannerConfig`, :class:`~nmpc.problem.Snapshot` and the
   parametric :class:`~nmpc.problem.Problem` (cost from :mod:`estimation.fim`, never re-derived);
+* :mod:`nmpc.parameters` — the parameter vector's public layout (:class:`~nmpc.parameters.ParameterLayout`);
 * :mod:`nmpc.single_shooting` — the single-shooting transcription: the cost every solver reports,
   minimised by ``gradient`` and ``gradient-scaled``;
 * :mod:`nmpc.shooting` — its sibling, the multiple-shooting transcription shared by ``ipopt`` and ``sqp``;

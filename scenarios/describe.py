@@ -19,6 +19,7 @@ from pydantic import BaseModel
 
 from estimation.config import Config
 from scenarios.config import discriminator_key, tables_of
+from scenarios.tables import markdown_table
 
 # ---- TOML ----------------------------------------------------------------------------------------
 
@@ -154,7 +155,7 @@ def _tables(f):
     return ("[[{}]]" if get_origin(inner) is list else "[{}]"), models
 
 
-def _rows(model, names) -> list[str]:
+def _rows(model, names) -> list[tuple[str, str, str, str]]:
     angles = model.angle_fields() if issubclass(model, Config) else frozenset()
     rows = []
     for name in names:
@@ -166,11 +167,11 @@ def _rows(model, names) -> list[str]:
             if len(tables[1]) > 1:
                 key = discriminator_key(_annotation(f))
                 desc += f" Variants by `{key}`: " + ", ".join(f"`{json.dumps(t)}`" for t in tables[1]) + "."
-            rows.append(f"| `{name}` | {kind} | {_default_text(f, False)} | {desc} |")
+            rows.append((f"`{name}`", kind, _default_text(f, False), desc))
             continue
         angle = name in angles
         key = f"`{name}_deg` or `{name}`" if angle else f"`{name}`"
-        rows.append(f"| {key} | {_type_text(_annotation(f), angle)} | {_default_text(f, angle)} | {desc} |")
+        rows.append((key, _type_text(_annotation(f), angle), _default_text(f, angle), desc))
     return rows
 
 
@@ -190,9 +191,12 @@ def _section(out: list[str], label: str, models: dict, path: str, seen: dict, ta
             for _, m in variants
         )
     ]
-    head = ["| key | type | default | meaning |", "|---|---|---|---|"]
+
+    def table(model, names):
+        return [markdown_table(("key", "type", "default", "meaning"), _rows(model, names), align=False), ""]
+
     doc = _text(first.__doc__) if len(variants) == 1 else "Its keys depend on the variant chosen below."
-    out += [f"#### `{label}`", "", doc, ""] + ([*head, *_rows(first, common), ""] if common else [])
+    out += [f"#### `{label}`", "", doc, ""] + (table(first, common) if common else [])
     nested = [(n, first) for n in common if _tables(first.model_fields[n])]
     for tag, m in variants if len(variants) > 1 else []:
         own = [n for n in m.model_fields if n not in common]
@@ -201,9 +205,7 @@ def _section(out: list[str], label: str, models: dict, path: str, seen: dict, ta
             "",
             _text(m.__doc__),
             "",
-            *head,
-            *_rows(m, own),
-            "",
+            *table(m, own),
         ]
         nested += [(n, m) for n in own if _tables(m.model_fields[n])]
     for name, m in nested:

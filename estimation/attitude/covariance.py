@@ -60,7 +60,7 @@ def covariance_functions(problem: CorrectionProblem) -> dict[str, ca.Function]:
     # when w > 0.
     eps = 1e-9 * ca.trace(H) / 3
     E_att = ca.DM.zeros(3, p.shape[0])
-    E_att[:, 3:6] = ca.DM.eye(3)
+    E_att[:, problem.slices["att_nav"]] = ca.DM.eye(3)
     dth_dp = -ca.solve(H + eps * ca.DM.eye(3), G - eps * E_att)
     Jp = ca.jacobian(Xt, p) + ca.mtimes(Jth, dth_dp)
     covs["corrected"] = base + ca.mtimes(Jp, ca.mtimes(ca.diag(var_p), Jp.T))

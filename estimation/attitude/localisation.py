@@ -37,11 +37,15 @@ class Localisation:
 
 class Localiser:
     """Localisation with first-order covariances (:mod:`estimation.attitude.covariance`) for a
-    number of platforms; its CasADi Functions are built once and mapped once per batch size."""
+    number of platforms (or the given problem, e.g. a corrector's); its CasADi Functions are built
+    once and mapped once per batch size."""
 
-    def __init__(self, n_platforms: int = 1):
-        self.n_platforms = n_platforms
-        self._functions = covariance_functions(CorrectionProblem(n_platforms))
+    def __init__(self, n_platforms: int = 1, problem: CorrectionProblem | None = None):
+        problem = CorrectionProblem(n_platforms) if problem is None else problem
+        if problem.n_platforms != n_platforms:
+            raise ValueError(f"problem has {problem.n_platforms} platforms, not n_platforms = {n_platforms}")
+        self.n_platforms = problem.n_platforms
+        self._functions = covariance_functions(problem)
         self._mapped = {}  # (method, batch size) -> mapped Function
 
     def localise(self, method, attitude_used, P, z_target, var_target) -> Localisation:

@@ -25,7 +25,7 @@ import numpy as np
 
 from estimation.frames import cartesian_jacobian, rotation, spherical_to_cartesian
 
-#: The parameter vector's entries in order: (name, size per platform or None for a fixed size, size).
+#: The parameter vector's entries in order: (name, whether the size is per platform, size).
 PARAMETERS = (
     ("uav_pos", False, 3),  # X*, RTK-measured (m)
     ("att_nav", False, 3),  # theta*, navigation attitude (rad)
@@ -46,7 +46,8 @@ def parameter_sizes(n_platforms: int) -> list[tuple[str, int]]:
 class CorrectionProblem:
     """The symbolic problem for ``n_platforms`` platforms and its CasADi Functions of ``(theta, p)``.
 
-    Attributes: ``theta`` (3) and ``p`` the symbols, ``q`` the named slices of ``p``, ``f`` the
+    Attributes: ``theta`` (3) and ``p`` the symbols, ``q`` the named parts of ``p`` (``slices``
+    their positions), ``f`` the
     objective, and the Functions ``residual`` (``r``, ``dr/dtheta``, the weights ``W``),
     ``objective`` (``f``), ``plain`` (the paper's unweighted ``||I||^2`` and its gradient) and
     ``hessians`` (``d^2 f/d theta^2``, ``d^2 f/d theta dp``, for the implicit-function theorem).
@@ -61,8 +62,10 @@ class CorrectionProblem:
         self.theta = theta = ca.SX.sym("theta", 3)
         self.p = p = ca.SX.sym("p", self.n_par)
         self.q = q = {}
+        self.slices = {}  # name -> slice of p
         k = 0
         for name, size in sizes:
+            self.slices[name] = slice(k, k + size)
             q[name] = p[k : k + size]
             k += size
         res, weights = _residuals(theta, q, n_p)

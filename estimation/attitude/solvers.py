@@ -80,7 +80,7 @@ class GaussNewtonSolver(CorrectionSolver):
         self.function = ca.Function(
             "attitude_gauss_newton", [p], [th, problem.objective(th, p)], ["p"], ["theta", "f"]
         )
-        # CasADi's buffer interface: bound numpy arrays, ~5 us a call instead of ~25 us
+        # CasADi's buffer interface: bound numpy arrays, a fraction of the cost of a dict call
         self._buf, self._trigger = self.function.buffer()
         self._arg = np.zeros(self.function.size1_in(0))
         self._theta, self._cost = np.zeros(3), np.zeros(1)
@@ -112,7 +112,7 @@ class _NlpsolSolver(CorrectionSolver):
         self._nlp = ca.nlpsol(f"attitude_{self.name}", self.plugin, nlp, self.options(config))
 
     def solve(self, p):
-        sol = self._nlp(x0=p[3:6], p=p)
+        sol = self._nlp(x0=p[self.problem.slices["att_nav"]], p=p)
         stats = self._nlp.stats()
         theta, f = np.array(sol["x"]).ravel(), float(sol["f"])
         return theta, f, int(stats.get("iter_count", -1)), str(stats.get("return_status", ""))
@@ -162,7 +162,7 @@ class GradientSolver(CorrectionSolver):
 
     def solve(self, p):
         c, plain = self.config, self.problem.plain
-        th = p[3:6].copy()
+        th = p[self.problem.slices["att_nav"]].copy()
         f2, g = plain(th, p)
         f = float(np.sqrt(float(f2)))
         g = np.array(g).ravel()
@@ -212,7 +212,8 @@ class CorrectionConfig(Config):
 
 class AttitudeCorrector:
     """The correction NLP for a number of platforms and the solver of ``config``, built once and
-    solved per call (one instance serves any number of runs)."""
+    solved per call. One instance serves any number of runs, one call at a time: the fast path
+    solves in buffers bound to the instance, so threads need one instance each."""
 
     def __init__(self, config: CorrectionConfig | None = None, n_platforms: int = 1):
         self.config = config = CorrectionConfig() if config is None else config
@@ -221,7 +222,8 @@ class AttitudeCorrector:
         self.solver = SOLVERS[config.solver](self.problem, config)
 
     def correct(self, params) -> Correction:
-        """Solve for one parameter column ``params (n_par,)`` (see :func:`pack_params`)."""
+        """Solve for one parameter column ``params (n_par,)`` (see
+        :func:`~estimation.attitude.problem.pack_params`)."""
         p = np.asarray(params, dtype=float).reshape(-1)
         t0 = time.perf_counter()
         theta, f, iterations, status = self.solver.solve(p)

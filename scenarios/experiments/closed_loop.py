@@ -16,7 +16,8 @@ Every step ``t_k = k T_s``:
 5. the planner (``nmpc.controller.Controller``) plans on the fused estimate and its covariance; each
    UAV applies its first control through the UAV model (``nmpc.uav``, controls inside their box).
 
-The solver, the corrector and the CasADi functions are built once per run and reused every step.
+The planner's solver, the filters and the controller are built once per run; the attitude corrector
+and the localiser once per process (:func:`~scenarios.experiments.common.correction_tools`).
 One run returns, per UAV and method, the squared horizontal position and velocity errors of the
 local track and the squared 3-D error of the raw localisation; for the fused track the same and its
 NEES and mode probabilities; the UAV states and the planner's controls, solve times, iterations,

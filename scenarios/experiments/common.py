@@ -19,9 +19,10 @@ ImmByDefault = filter_config("imm")
 
 @lru_cache(maxsize=8)
 def correction_tools(config: CorrectionConfig, n_platforms: int) -> tuple[AttitudeCorrector, Localiser]:
-    """The corrector and the localiser of a run, built once per process and reused by its runs (they
-    keep no state between calls)."""
-    return AttitudeCorrector(config, n_platforms), Localiser(n_platforms)
+    """The corrector and the localiser (one problem posed for both) of a run, built once per process
+    and reused by its runs, which carry no state from one call to the next; one thread each."""
+    corrector = AttitudeCorrector(config, n_platforms)
+    return corrector, Localiser(n_platforms, corrector.problem)
 
 
 class Target(Config):
