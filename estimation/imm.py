@@ -14,6 +14,11 @@ section 11.6.6; paper eq. 18-22):
 5. combined output ``x = sum mu_j x_j``, ``P = sum mu_j (P_j + (x_j - x)(x_j - x)^T)`` (eq. 22).
 
 All models are processed together as numpy stacks ``(M, n)`` and ``(M, n, n)``.
+
+**Consider mode** (``bias_cov`` given): the observations carry bias Jacobians and step 3 is the
+consider update of :mod:`estimation.consider`; every model also keeps the cross-covariance ``C_j``
+of its error with the biases, mixed as ``C0_j = sum_i mu_{i|j} C_i`` (the biases' mean is zero in
+every model, so there is no spread term) and predicted as ``F_j C0_j``.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from estimation.consider import consider_predict, consider_update
 from estimation.cubature import NOISE_FORMS, predict
 from estimation.fusion import cif_update
 from estimation.linalg import check_spd, inv_spd, sym
@@ -44,7 +50,9 @@ class IMM:
 
     Parameters: ``models`` (MotionModel list), ``transition`` (M, M) Markov matrix, ``mu0`` (M,)
     initial mode probabilities, ``x0`` (n,) and ``P0`` (n, n) the initial estimate given to every
-    model, ``noise``: the CIF noise form (see :mod:`estimation.cubature`).
+    model, ``noise``: the CIF noise form (see :mod:`estimation.cubature`). ``bias_cov`` (n_b, n_b)
+    switches on consider mode, with ``C0`` (n, n_b) the initial error's cross-covariance with the
+    biases (default zero).
     """
 
     def __init__(
@@ -55,6 +63,8 @@ class IMM:
         x0,
         P0,
         noise: str = "effective",
+        bias_cov=None,
+        C0=None,
     ):
         M = len(models)
         if M < 1:
@@ -87,6 +97,20 @@ class IMM:
         self.loglik = np.zeros(M)
         self.innovations: list = []
         self._combined = (x0.copy(), P0.copy())
+        self.bias_cov = self.C_models = None
+        if bias_cov is not None:
+            if noise != "effective":
+                raise ValueError(f"consider mode (bias_cov) needs noise = 'effective', got {noise!r}")
+            B = np.asarray(bias_cov, dtype=float)
+            if B.ndim != 2 or B.shape[0] != B.shape[1] or not np.allclose(B, B.T):
+                raise ValueError(f"bias_cov must be a symmetric (n_b, n_b) matrix, got shape {B.shape}")
+            if np.linalg.eigvalsh(B).min() < -1e-12 * max(1.0, np.abs(B).max()):
+                raise ValueError("bias_cov must be positive semi-definite")
+            C0 = np.zeros((n, B.shape[0])) if C0 is None else np.asarray(C0, dtype=float)
+            if C0.shape != (n, B.shape[0]):
+                raise ValueError(f"C0 must have shape {(n, B.shape[0])}, got {C0.shape}")
+            self.bias_cov = B
+            self.C_models = np.repeat(C0[None], M, axis=0)
 
     # -- one cycle ----------------------------------------------------------------------------
     def predict(self):
@@ -94,7 +118,12 @@ class IMM:
         c_bar = self.mu @ self.transition
         weights = (self.transition * self.mu[:, None]).T / c_bar[:, None]  # [j, i] = mu_{i|j}
         x0, P0 = _mix(self.x_models, self.P_models, weights)
-        self.x_models, self.P_models = predict(x0, P0, self._F, self._Q)
+        if self.bias_cov is None:
+            self.x_models, self.P_models = predict(x0, P0, self._F, self._Q)
+        else:
+            M, n, n_b = self.C_models.shape
+            C0 = (weights @ self.C_models.reshape(M, n * n_b)).reshape(-1, n, n_b)
+            self.x_models, self.P_models, self.C_models = consider_predict(x0, P0, C0, self._F, self._Q)
         self.c_bar = c_bar
         self.mu = c_bar
         self._combine()
@@ -106,9 +135,14 @@ class IMM:
         if len(observations) == 0:
             self.innovations = []
             return
-        self.x_models, self.P_models, loglik, self.innovations = cif_update(
-            self.x_models, self.P_models, observations, self.noise
-        )
+        if self.bias_cov is None:
+            self.x_models, self.P_models, loglik, self.innovations = cif_update(
+                self.x_models, self.P_models, observations, self.noise
+            )
+        else:
+            self.x_models, self.P_models, self.C_models, loglik, self.innovations = consider_update(
+                self.x_models, self.P_models, self.C_models, self.bias_cov, observations
+            )
         self.loglik = loglik
         a = np.log(self.c_bar) + loglik
         a -= a.max()
@@ -139,6 +173,13 @@ class IMM:
     def P(self):
         """Combined covariance (n, n), spread of the means included."""
         return self._output()[1]
+
+    @property
+    def C(self):
+        """Combined cross-covariance with the biases ``sum_j mu_j C_j`` (n, n_b); consider mode only."""
+        if self.C_models is None:
+            raise AttributeError("C exists in consider mode only (IMM(..., bias_cov=B))")
+        return np.tensordot(self.mu, self.C_models, axes=1)
 
     @property
     def information(self):

@@ -145,9 +145,12 @@ class RangeBearingNoise(Config):
 
 @dataclass(frozen=True, eq=False)
 class Observation:
-    """One sensor's measurement ``z`` (m,), its noise ``R`` (m, m), the sensor position and model."""
+    """One sensor's measurement ``z`` (m,), its noise ``R`` (m, m), the sensor position and model;
+    for a consider update (:mod:`estimation.consider`) also its bias Jacobian ``G`` (m, n_b): ``R``
+    is then the white noise alone and ``G b`` the systematic part."""
 
     z: np.ndarray
     R: np.ndarray
     sensor: np.ndarray | None
     model: RangeBearing | RangeAzimuthElevation | LinearPosition
+    G: np.ndarray | None = None
