@@ -13,7 +13,7 @@ corrected attitude ``theta_hat``, the solution of a small NLP over the platforms
 """
 
 from estimation.attitude.covariance import METHODS
-from estimation.attitude.localisation import Localisation, Localiser, localise
+from estimation.attitude.localisation import Localisation, Localiser, SystematicSplit, localise
 from estimation.attitude.problem import CorrectionProblem, ErrorModel, pack_params
 from estimation.attitude.solvers import SOLVERS, AttitudeCorrector, Correction, CorrectionConfig
 
@@ -27,6 +27,7 @@ __all__ = [
     "ErrorModel",
     "Localisation",
     "Localiser",
+    "SystematicSplit",
     "localise",
     "pack_params",
 ]

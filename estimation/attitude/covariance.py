@@ -28,7 +28,9 @@ METHODS = ("navigation", "corrected", "static")
 def covariance_functions(problem: CorrectionProblem) -> dict[str, ca.Function]:
     """For each of :data:`METHODS` the Function ``(theta, p, z_target, var_target) -> (X_t, cov,
     z_rb, R_rb)``: the localised position (3), its covariance (3x3), range/bearing from ``X*`` (2)
-    and its covariance (2x2)."""
+    and its covariance (2x2); and under ``"METHOD/jacobian"`` the Function ``(theta, p, z_target)
+    -> J_rb``, the range/bearing's first-order sensitivity (2, 3 + n_par) to the errors of
+    ``(z_target, p)``, so that ``R_rb = J_rb diag(var) J_rb^T`` for their variances ``var``."""
     n_p, p, q = problem.n_platforms, problem.p, problem.q
     th = ca.SX.sym("theta_used", 3)
     zt = ca.SX.sym("z_target", 3)
@@ -68,6 +70,18 @@ def covariance_functions(problem: CorrectionProblem) -> dict[str, ca.Function]:
     Jrb = range_bearing_jacobian_xy(d[0], d[1])
     zrb = ca.vertcat(ca.sqrt(d[0] * d[0] + d[1] * d[1]), ca.atan2(d[1], d[0]))
     out = {}
+    # d(range, bearing)/d(z_target, p): what each input's error does to the local filter's measurement
+    Jx_p = ca.jacobian(Xt, p)
+    errors = {
+        "static": Jx_p,
+        "navigation": Jx_p + ca.mtimes(Jth, E_att),
+        "corrected": Jp,
+    }
+    for method, Jw in errors.items():
+        E = ca.mtimes(Jrb, ca.horzcat(Jz, Jw)[:2, :])
+        out[f"{method}/jacobian"] = ca.Function(
+            f"localise_{method}_jacobian", [th, p, zt], [E], ["theta", "p", "z_target"], ["J_rb"]
+        )
     for method, S in covs.items():
         S = 0.5 * (S + S.T)
         R = ca.mtimes(Jrb, ca.mtimes(S[:2, :2], Jrb.T))

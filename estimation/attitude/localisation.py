@@ -33,6 +33,8 @@ class Localisation:
     cov: np.ndarray
     z: np.ndarray
     R: np.ndarray
+    J: np.ndarray | None = None
+    """(K, 2, 3 + n_par) when asked for: the sensitivity of ``z`` to the errors of ``(z_target, p)``."""
 
 
 class Localiser:
@@ -48,12 +50,13 @@ class Localiser:
         self._functions = covariance_functions(problem)
         self._mapped = {}  # (method, batch size) -> mapped Function
 
-    def localise(self, method, attitude_used, P, z_target, var_target) -> Localisation:
+    def localise(self, method, attitude_used, P, z_target, var_target, jacobian=False) -> Localisation:
         """Localise K observations with the attitude the method uses.
 
         ``attitude_used`` (K, 3): theta* (navigation), the true attitude (static) or theta_hat
         (corrected); ``P`` (n_par, K) from :func:`~estimation.attitude.problem.pack_params`;
-        ``z_target`` (K, 3); ``var_target`` (3,) or one row per call (K, 3).
+        ``z_target`` (K, 3); ``var_target`` (3,) or one row per call (K, 3). ``jacobian`` also
+        returns ``J`` (for :class:`SystematicSplit`).
         """
         if method not in METHODS:
             raise ValueError(f"method must be one of {METHODS}, got {method!r}")
@@ -69,4 +72,62 @@ class Localiser:
         S = np.array(S).reshape(3, K, 3).transpose(1, 0, 2)
         z = np.array(z).T
         R = np.array(R).reshape(2, K, 2).transpose(1, 0, 2)
-        return Localisation(X, S, z, R)
+        J = None
+        if jacobian:
+            key = (f"{method}/jacobian", K)
+            fj = self._mapped.get(key)
+            if fj is None:
+                fj = self._mapped[key] = self._functions[key[0]].map(K)
+            J = np.array(fj(np.asarray(attitude_used, dtype=float).T, P, z_target.T))
+            J = J.reshape(2, K, -1).transpose(1, 0, 2)
+        return Localisation(X, S, z, R, J)
+
+
+@dataclass(frozen=True)
+class SystematicSplit:
+    """A UAV's errors split into their white and systematic parts, for a consider filter
+    (:mod:`estimation.consider`).
+
+    The inputs ``w = (z_target, p)`` of a localisation carry errors whose second moments make
+    ``R_rb``. Here the random parts stay white noise, ``R_white = J diag(var_white) J^T``, and the
+    constant offsets become biases ``b`` with ``G = J[:, columns]`` and prior variances
+    ``var_bias`` (the systematic errors squared), so that ``R_white + G diag(var_bias) G^T = R_rb``.
+    The biases, in order: the target sensor's (range, azimuth, elevation), each platform sensor's,
+    and the navigation attitude's (yaw, pitch, roll).
+    """
+
+    var_white: np.ndarray
+    columns: np.ndarray
+    var_bias: np.ndarray
+
+    @classmethod
+    def of(cls, problem: CorrectionProblem, rtk_std, target, platforms, attitude) -> SystematicSplit:
+        """From the error objects (:class:`estimation.sensors.SensorErrors`) of one UAV."""
+        sl = {k: slice(3 + v.start, 3 + v.stop) for k, v in problem.slices.items()}  # p after z_target
+        var_white = np.zeros(3 + problem.n_par)
+        var_white[:3] = np.asarray(target.random_std, dtype=float) ** 2
+        var_white[sl["uav_pos"]] = np.asarray(rtk_std, dtype=float) ** 2
+        var_white[sl["att_nav"]] = np.asarray(attitude.random_std, dtype=float) ** 2
+        var_white[sl["z_platform"]] = np.concatenate(
+            [np.asarray(e.random_std, dtype=float) ** 2 for e in platforms]
+        )
+        columns = np.concatenate(
+            [
+                np.arange(3),
+                np.arange(sl["z_platform"].start, sl["z_platform"].stop),
+                np.arange(sl["att_nav"].start, sl["att_nav"].stop),
+            ]
+        )
+        var_bias = np.concatenate(
+            [np.asarray(e.systematic, dtype=float) ** 2 for e in (target, *platforms, attitude)]
+        )
+        return cls(var_white, columns, var_bias)
+
+    @property
+    def n_bias(self) -> int:
+        return self.columns.size
+
+    def split(self, J) -> tuple[np.ndarray, np.ndarray]:
+        """``(R_white (K, 2, 2), G (K, 2, n_bias))`` from the sensitivities ``J (K, 2, 3 + n_par)``."""
+        R_white = np.einsum("kij,j,klj->kil", J, self.var_white, J)
+        return R_white, J[..., self.columns]

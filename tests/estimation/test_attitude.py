@@ -9,6 +9,7 @@ from estimation.attitude import (
     CorrectionProblem,
     ErrorModel,
     Localiser,
+    SystematicSplit,
     localise,
     pack_params,
 )
@@ -194,3 +195,42 @@ def test_without_prior_the_covariance_stays_finite_and_matches_the_weak_prior():
         covs.append(Localiser(1).localise("corrected", th, P, zt, em.var_target).cov)
     assert np.all(np.isfinite(covs[0]))
     np.testing.assert_allclose(covs[0], covs[1], rtol=1e-3, atol=1e-4 * np.abs(covs[1]).max())
+
+
+@pytest.mark.parametrize("method", ["navigation", "corrected", "static"])
+def test_the_systematic_split_recomposes_the_second_moment_noise_and_its_jacobian_is_the_derivative(method):
+    rng = np.random.default_rng(21)
+    n = 4
+    uav, att = np.tile(UAV, (n, 1)), np.tile(TRUE_ATT, (n, 1))
+    zt = sensors.observe(np.tile(TARGET, (n, 1)), uav, att, ERR_T, rng)
+    plats = PLATFORMS[:2]
+    zc = np.stack([sensors.observe(np.tile(pl, (n, 1)), uav, att, ERR_P, rng) for pl in plats], axis=1)
+    an = sensors.navigation_attitude(att, ERR_A, rng)
+    em = ErrorModel.from_errors(np.ones(3), ERR_T, [ERR_P] * 2, ERR_A)
+    P = pack_params(uav, an, zc, plats[None], em, 1e-6)
+    corrector = AttitudeCorrector(n_platforms=2)
+    used = {"static": att, "navigation": an, "corrected": corrector.correct_many(P)}[method]
+    localiser = Localiser(2, corrector.problem)
+    L = localiser.localise(method, used, P, zt, em.var_target, jacobian=True)
+    split = SystematicSplit.of(corrector.problem, np.ones(3), ERR_T, [ERR_P] * 2, ERR_A)
+    assert split.n_bias == 3 + 3 * 2 + 3
+    R_white, G = split.split(L.J)
+    scale = np.sqrt(np.diagonal(L.R, axis1=1, axis2=2))  # compare in units of each channel's std
+    recomposed = R_white + G @ np.diag(split.var_bias) @ G.swapaxes(1, 2)
+    np.testing.assert_allclose(
+        recomposed / scale[:, :, None] / scale[:, None, :],
+        L.R / scale[:, :, None] / scale[:, None, :],
+        atol=1e-9,
+    )
+    # J is d(range, bearing)/d(z_target): central differences through the whole localisation
+    k, h = 0, np.array([1e-2, 1e-5, 1e-5])
+    fd = []
+    for i in range(3):
+        dz = np.zeros(3)
+        dz[i] = h[i]
+        up = localiser.localise(method, used[k : k + 1], P[:, k : k + 1], zt[k : k + 1] + dz, em.var_target).z
+        dn = localiser.localise(method, used[k : k + 1], P[:, k : k + 1], zt[k : k + 1] - dz, em.var_target).z
+        fd.append((up - dn)[0] / (2 * h[i]))
+    fd = np.column_stack(fd)  # its rounding: ~1e-11 relative of a 190 km range over a 2e-5 step
+    np.testing.assert_allclose(L.J[k][0, :3], fd[0], rtol=1e-3, atol=1e-5)
+    np.testing.assert_allclose(L.J[k][1, :3], fd[1], rtol=1e-3, atol=1e-10)
