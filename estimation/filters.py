@@ -6,7 +6,9 @@
 (:func:`filter_config` makes the union with another default variant). Both build
 their motion models for a sample time (:meth:`motion_models`), the Markov chain (:meth:`transition`,
 :attr:`mu0`) and the initial estimate (:meth:`initial`): position from inverting the first
-measurement, velocity 0 +- ``init_vel_std``, acceleration 0 +- ``init_acc_std``.
+measurement, velocity 0 +- ``init_vel_std``, acceleration 0 +- ``init_acc_std``. ``bias`` says how
+the sensors' systematic errors are treated: as white noise of the same variance (``"white"``, what
+the paper does) or as constant biases the filter considers (``"consider"``, :mod:`estimation.consider`).
 """
 
 from __future__ import annotations
@@ -27,6 +29,9 @@ Probabilities3 = Annotated[tuple[Probability, Probability, Probability], BeforeV
 
 
 class _Start(Config):
+    bias: Literal["white", "consider"] = "white"
+    """The sensors' systematic errors: ``white`` adds their square to the white noise (the paper);
+    ``consider`` carries them as constant biases whose effect the covariance includes."""
     init_vel_std: PositiveFloat = 5.0
     """Prior std of the (unobserved) initial velocity (m/s)."""
     init_acc_std: PositiveFloat = 0.01
@@ -38,9 +43,19 @@ class _Start(Config):
             *RangeBearing().invert(z, sensor, R), self.init_vel_std, self.init_acc_std
         )
 
-    def build(self, T: float, x0, P0) -> IMM:
-        """The filter for sample time ``T`` (s) started at ``(x0, P0)`` (one model: a plain CIF)."""
-        return IMM(self.motion_models(T), self.transition(), self.mu0, x0, P0)
+    def initial_consider(self, z, sensor, R_white, G, B):
+        """``(x0, P0, C0)`` from one range/bearing ``z`` whose error is white (``R_white``) plus the
+        biases ``G b``, ``b ~ N(0, B)``: ``P0`` as :meth:`initial` with the total noise, and the
+        initial error's cross-covariance with the biases ``C0 = -d(x, y)/dz G B`` on the position."""
+        x0, P0 = self.initial(z, sensor, R_white + G @ B @ G.T)
+        C0 = np.zeros((6, B.shape[0]))
+        C0[[0, 3]] = -RangeBearing.inverse_jacobian(z) @ G @ B
+        return x0, P0, C0
+
+    def build(self, T: float, x0, P0, bias_cov=None, C0=None) -> IMM:
+        """The filter for sample time ``T`` (s) started at ``(x0, P0)`` (one model: a plain CIF);
+        with ``bias_cov`` (and ``C0``) in consider mode."""
+        return IMM(self.motion_models(T), self.transition(), self.mu0, x0, P0, bias_cov=bias_cov, C0=C0)
 
 
 class CvFilter(_Start):

@@ -70,8 +70,14 @@ class RangeBearing:
         """Target position (x, y) and its first-order covariance from one measurement ``z``."""
         r, b = float(z[0]), float(z[1])
         xy = np.array([sensor[0] + r * np.cos(b), sensor[1] + r * np.sin(b)])
-        Jinv = np.array([[np.cos(b), -r * np.sin(b)], [np.sin(b), r * np.cos(b)]])
+        Jinv = self.inverse_jacobian(z)
         return xy, Jinv @ np.asarray(R, dtype=float) @ Jinv.T
+
+    @staticmethod
+    def inverse_jacobian(z):
+        """d(x, y)/d(range, bearing) of :meth:`invert` at ``z``."""
+        r, b = float(z[0]), float(z[1])
+        return np.array([[np.cos(b), -r * np.sin(b)], [np.sin(b), r * np.cos(b)]])
 
 
 @dataclass(frozen=True)

@@ -32,9 +32,10 @@ from typing import Annotated, Literal
 
 import numpy as np
 from pydantic import Field, model_validator
+from scipy.linalg import block_diag
 
 from estimation import sensors
-from estimation.attitude import CorrectionConfig, ErrorModel, pack_params
+from estimation.attitude import CorrectionConfig, ErrorModel, SystematicSplit, pack_params
 from estimation.config import Config, PositiveVec3, Vec3
 from estimation.filters import ImmFilter
 from estimation.measurement import Observation, RangeBearing
@@ -118,7 +119,8 @@ Config = ClosedLoopScenario
 
 def outputs(cfg: ClosedLoopScenario) -> dict[str, tuple[int, ...]]:
     K1, n, M = cfg.time.steps + 1, len(cfg.uavs), len(cfg.filter.names)
-    out = {f"{m}/{u.name}/{k}": (K1,) for m in LOCAL for u in cfg.uavs for k in ("pos2", "vel2", "loc3d2")}
+    per_track = ("pos2", "vel2", "loc3d2", "nees")
+    out = {f"{m}/{u.name}/{k}": (K1,) for m in LOCAL for u in cfg.uavs for k in per_track}
     out.update({"fused/pos2": (K1,), "fused/vel2": (K1,), "fused/nees": (K1,), "fused/mu": (K1, M)})
     out.update({"fused/xy": (K1, 2), "truth/xy": (K1, 2), "uav/states": (K1, n, 5)})
     out.update({f"planner/{k}": (K1 - 1,) for k in ("solve_ms", "iterations", "failed", "fallback")})
@@ -143,6 +145,42 @@ class _Clock:
             now = _time.perf_counter()
             self.totals[stage] = self.totals.get(stage, 0.0) + now - self.t
             self.t = now
+
+
+class _Biases:
+    """The consider filters' biases: each UAV's systematic errors (target sensor, platform sensors,
+    navigation attitude) with its own prior in the local filters, all UAVs' stacked in the fused one."""
+
+    def __init__(self, cfg, problem):
+        n_p = len(cfg.platforms)
+        self.splits = [
+            SystematicSplit.of(problem, u.rtk_std, u.target_sensor, [u.platform_sensor] * n_p, u.attitude)
+            for u in cfg.uavs
+        ]
+        self.B = [np.diag(s.var_bias) for s in self.splits]
+        self.B_fused = block_diag(*self.B)
+        self.offsets = np.cumsum([0] + [s.n_bias for s in self.splits])
+
+    def local_observations(self, loc, rtk, rb):
+        out = []
+        for i, split in enumerate(self.splits):
+            R_white, G = split.split(loc.J[i : i + 1])
+            out.append(Observation(loc.z[i], R_white[0], rtk[i, :2], rb, G=G[0]))
+        return out
+
+    def fused_observations(self, local):
+        out = []
+        for i, o in enumerate(local):
+            G = np.zeros((2, self.offsets[-1]))
+            G[:, self.offsets[i] : self.offsets[i + 1]] = o.G
+            out.append(Observation(o.z, o.R, o.sensor, o.model, G=G))
+        return out
+
+    def build(self, f, T, first, i):
+        """The consider filter of UAV ``i`` (``None``: the fused one) started from ``first``."""
+        B = self.B_fused if i is None else self.B[i]
+        x0, P0, C0 = f.initial_consider(first.z, first.sensor, first.R, first.G, B)
+        return f.build(T, x0, P0, B, C0)
 
 
 def run_once(cfg: ClosedLoopScenario, seed: int, timings: dict | None = None) -> dict[str, np.ndarray]:
@@ -172,6 +210,7 @@ def run_once(cfg: ClosedLoopScenario, seed: int, timings: dict | None = None) ->
     plats_rows = np.tile(plats, (n, 1))  # (n n_p, 3): UAV 0's platforms, then UAV 1's, ...
     rb = RangeBearing()
     f = cfg.filter
+    biases = _Biases(cfg, corrector.problem) if f.bias == "consider" else None
     out = {k: np.empty(shape) for k, shape in outputs(cfg).items()}
     local = fused = None
     states = initial_states(uavs, cfg.target)
@@ -204,36 +243,49 @@ def run_once(cfg: ClosedLoopScenario, seed: int, timings: dict | None = None) ->
         )
         att_cor = corrector.correct_many(P)
         clock.lap("correction")
+        consider = biases is not None
         locs = {
-            "navigation": localiser.localise("navigation", att_nav, P, z_t, var_target),
-            "corrected": localiser.localise("corrected", att_cor, P, z_t, var_target),
+            "navigation": localiser.localise("navigation", att_nav, P, z_t, var_target, jacobian=consider),
+            "corrected": localiser.localise("corrected", att_cor, P, z_t, var_target, jacobian=consider),
         }
         clock.lap("localisation")
-        obs = {m: [Observation(locs[m].z[i], locs[m].R[i], rtk[i, :2], rb) for i in range(n)] for m in LOCAL}
-        if k == 0:
-            local = {
-                (m, i): f.build(T, *f.initial(o.z, o.sensor, o.R))
-                for m in LOCAL
-                for i, o in enumerate(obs[m])
+        if consider:
+            obs = {m: biases.local_observations(locs[m], rtk, rb) for m in LOCAL}
+            obs_fused = biases.fused_observations(obs["corrected"])
+        else:
+            obs = {
+                m: [Observation(locs[m].z[i], locs[m].R[i], rtk[i, :2], rb) for i in range(n)] for m in LOCAL
             }
-            first = obs["corrected"][0]
-            fused = f.build(T, *f.initial(first.z, first.sensor, first.R))
+            obs_fused = obs["corrected"]
+        if k == 0:
+            if consider:
+                local = {(m, i): biases.build(f, T, o, i) for m in LOCAL for i, o in enumerate(obs[m])}
+                fused = biases.build(f, T, obs_fused[0], None)
+            else:
+                local = {
+                    (m, i): f.build(T, *f.initial(o.z, o.sensor, o.R))
+                    for m in LOCAL
+                    for i, o in enumerate(obs[m])
+                }
+                first = obs["corrected"][0]
+                fused = f.build(T, *f.initial(first.z, first.sensor, first.R))
         else:
             for (m, i), filt in local.items():
                 filt.predict()
                 filt.update(obs[m][i])
+        ix = [0, 1, 3, 4]
         for (m, i), filt in local.items():
             pos2, vel2 = _errors(filt.x, X[k])
             key = f"{m}/{uavs[i].name}"
             out[f"{key}/pos2"][k], out[f"{key}/vel2"][k] = pos2, vel2
             out[f"{key}/loc3d2"][k] = np.sum((locs[m].X[i] - target[0]) ** 2)
+            out[f"{key}/nees"][k] = nees(filt.x[ix] - X[k, ix], filt.P[np.ix_(ix, ix)])
         clock.lap("local filters")
         if k > 0:
             fused.predict()
-            fused.update(obs["corrected"])
+            fused.update(obs_fused)
         x, Pf = fused.x, fused.P
         out["fused/pos2"][k], out["fused/vel2"][k] = _errors(x, X[k])
-        ix = [0, 1, 3, 4]
         out["fused/nees"][k] = nees(x[ix] - X[k, ix], Pf[np.ix_(ix, ix)])
         out["fused/mu"][k] = fused.mu
         out["fused/xy"][k] = x[[0, 3]]

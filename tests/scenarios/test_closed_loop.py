@@ -100,3 +100,14 @@ def test_the_lines_of_sight_spread_towards_the_optimal_angles(scenario, expected
     late = np.sort(sep[-200:].mean(axis=0))
     np.testing.assert_allclose(late, np.sort(expected), atol=20.0)
     assert np.all(sep[0] < 10.0)  # they start almost on one line
+
+
+def test_the_consider_filters_carry_the_systematic_errors_that_the_white_ones_ignore():
+    base = [*SHORT, 'planner.solver="sqp"']
+    white = closed_loop.run_once(load("paper-6.2a", base).config, run_seed(0, 0))
+    cfg = load("paper-6.2a", [*base, 'filter.bias="consider"']).config
+    consider = closed_loop.run_once(cfg, run_seed(0, 0))
+    # the same draws; the consider filters carry the biases' effect, so their NEES is smaller
+    for key in ("fused/nees", "corrected/uav1/nees", "navigation/uav2/nees"):
+        assert consider[key][20:].mean() < 0.5 * white[key][20:].mean(), key
+    assert np.all(np.isfinite(consider["fused/pos2"]))

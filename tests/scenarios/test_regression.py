@@ -40,7 +40,7 @@ def test_the_closed_loop_is_unchanged(case):
 
     ref = PIN["cases"][case]
     out = closed_loop.run_once(load(ref["scenario"], ref["overrides"]).config, run_seed(0, ref["seed_run"]))
-    assert sorted(k for k in out if k != "planner/solve_ms") == sorted(ref["arrays"])
+    assert set(ref["arrays"]) <= set(out)
     for key, want in ref["arrays"].items():
         # the solvers' iterates may differ in the last bits if an expression graph is rebuilt in
         # another order; anything more is a change of behaviour
