@@ -114,6 +114,34 @@ def modes_figure(path: Path, t, mu_mean, mu_run, names, turns, runs: int) -> Pat
     return save_figure(fig, path)
 
 
+def nees_figure(path: Path, t, nees: dict, names, band, turns, transient_s, title: str, runs: int) -> Path:
+    """NEES (4 degrees of freedom) over time of every track, averaged over the runs, against the 95 %
+    band of the run count; the turn windows shaded."""
+    from matplotlib.ticker import LogLocator
+
+    fig, ax = plt.subplots(figsize=(11, 4.6), constrained_layout=True)
+    _shade_turns(ax, turns, t[-1])
+    ax.axvspan(0, transient_s, color="0.92", zorder=0)
+    ax.axhspan(*band, color="tab:green", alpha=0.18, zorder=0, label=f"95 % band for {runs} runs")
+    ax.axhline(4.0, color="tab:green", lw=0.8)
+    styles = {"navigation": "--", "corrected": "-"}
+    for i, name in enumerate(names):
+        c = UAV_COLOURS[i % len(UAV_COLOURS)]
+        for m, ls in styles.items():
+            ax.semilogy(t, nees[f"{m}/{name}"], ls, color=c, lw=0.9, label=f"{m}, {name}")
+    ax.semilogy(t, nees["fused"], color="k", lw=1.8, label="fused")
+    ax.set_xlim(0, t[-1])
+    ax.yaxis.set_major_locator(LogLocator(base=10))
+    ax.yaxis.set_minor_locator(LogLocator(base=10, subs=(2, 5)))
+    ax.yaxis.set_major_formatter(plt.FuncFormatter(lambda v, _: f"{v:g}"))
+    ax.yaxis.set_minor_formatter(plt.FuncFormatter(lambda v, _: f"{v:g}"))
+    ax.set(xlabel="time (s)", ylabel="NEES of (x, vx, y, vy) (-)")
+    ax.set_title(f"{title}: NEES averaged over {runs} runs (4 if consistent; grey: transient)")
+    ax.grid(alpha=0.3, which="both")
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside right upper", fontsize=8)
+    return save_figure(fig, path)
+
+
 METHOD_COLOURS = {"navigation": "tab:red", "corrected": "tab:blue", "static": "tab:green"}
 
 

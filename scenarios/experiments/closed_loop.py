@@ -33,6 +33,7 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import Field, model_validator
 from scipy.linalg import block_diag
+from scipy.stats import chi2
 
 from estimation import sensors
 from estimation.attitude import CorrectionConfig, ErrorModel, SystematicSplit, pack_params
@@ -381,6 +382,8 @@ def summarise(cfg: ClosedLoopScenario, results: list[dict]) -> dict:
             "rmse_pos_3d_m": "local tracks: the raw 3-D localisation, t >= transient_s; fused: its "
             "horizontal position, the target's height (0, the sea surface) being known",
             "nees": "fused track, (x, vx, y, vy), 4 degrees of freedom: 4 if consistent; t >= transient_s",
+            "consistency": "every track's NEES as above, on the straight segments and in the turns; "
+            "inside_band: share of steps whose NEES averaged over the runs is inside band_95",
             "los_separation_deg": "angle between two UAVs' lines of sight to the target, per UAV pair",
             "min_range_m": "smallest horizontal UAV-target range over all runs, UAVs and steps",
         },
@@ -397,7 +400,35 @@ def summarise(cfg: ClosedLoopScenario, results: list[dict]) -> dict:
             }
         )
     summary["platform_angle"] = _by_platform_angle(cfg, results, states, truth, t >= tr)
+    summary["consistency"] = _consistency(cfg, results)
     return summary
+
+
+def nees_band(runs: int, dof: int = 4, p: float = 0.95) -> tuple[float, float]:
+    """The two-sided ``p`` band of a NEES averaged over ``runs`` independent runs (chi-square)."""
+    a = (1.0 - p) / 2.0
+    return float(chi2.ppf(a, dof * runs) / runs), float(chi2.ppf(1.0 - a, dof * runs) / runs)
+
+
+def _consistency(cfg, results) -> dict:
+    """Every track's NEES on (x, vx, y, vy) on the straight segments and in the turns (averaged over
+    runs and steps after the transient), and the share of steps whose run-averaged NEES lies in the
+    95 % band of the run count."""
+    t, keep = cfg.time.times, cfg.time.times >= cfg.metrics.transient_s
+    masks = segment_masks(cfg)
+    straight = np.any([sel for label, _, _, sel in masks if label == "straight"], axis=0) & keep
+    turns = np.any([sel for label, _, _, sel in masks if label != "straight"] or [t < 0], axis=0) & keep
+    lo, hi = nees_band(len(results))
+    out = {"filter_bias": cfg.filter.bias, "dof": 4, "band_95": [lo, hi]}
+    for name, prefix in _tracks(cfg):
+        e = _stack(results, f"{prefix}/nees")
+        per_step = e.mean(axis=0)[keep]
+        out[name] = {
+            "nees_straight": float(e[:, straight].mean()) if straight.any() else None,
+            "nees_turns": float(e[:, turns].mean()) if turns.any() else None,
+            "inside_band": float(np.mean((per_step >= lo) & (per_step <= hi))),
+        }
+    return out
 
 
 ANGLE_BINS = (0.0, 30.0, 60.0, 90.0, 120.0, 150.0, 180.0)
@@ -544,6 +575,17 @@ def figures(cfg: ClosedLoopScenario, summary: dict, results: list[dict], folder:
             _stack(results, "planner/solve_ms"),
             cfg.planner.solver,
             cfg.name,
+        ),
+        plots.nees_figure(
+            folder / "nees.png",
+            t,
+            {name: _stack(results, f"{prefix}/nees").mean(axis=0) for name, prefix in _tracks(cfg)},
+            names,
+            nees_band(n_runs),
+            cfg.target.turns,
+            summary["transient_s"],
+            f"{cfg.name} (filter.bias = {cfg.filter.bias})",
+            n_runs,
         ),
     ]
     if len(names) > 1:

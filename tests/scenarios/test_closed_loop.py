@@ -65,6 +65,10 @@ def test_the_summary_has_every_track_planner_and_geometry(tmp_path):
     g = s["geometry"]
     assert g["pairs"] == ["uav1-uav2", "uav1-uav3", "uav2-uav3"] and len(g["los_separation_final_deg"]) == 3
     assert 0 < g["min_range_m"] and [x["segment"] for x in s["nees"]["segments"]] == ["straight"]
+    c = s["consistency"]
+    lo, hi = c["band_95"]
+    assert c["filter_bias"] == "white" and c["dof"] == 4 and lo < 4 < hi
+    assert set(c["fused"]) == {"nees_straight", "nees_turns", "inside_band"} and "corrected/uav3" in c
     pa = s["platform_angle"]
     assert pa["bins_deg"] == [0, 30, 60, 90, 120, 150, 180] and sum(pa["uav3"]["share"]) == pytest.approx(1.0)
     header = (tmp_path / "curves.csv").read_text().splitlines()[0]
