@@ -148,9 +148,27 @@ class _Clock:
             self.t = now
 
 
+class _White:
+    """``filter.bias = "white"``: the filters take the localisations' second-moment noise."""
+
+    jacobian = False
+
+    def local_observations(self, loc, rtk, rb):
+        return [Observation(loc.z[i], loc.R[i], rtk[i, :2], rb) for i in range(len(rtk))]
+
+    def fused_observations(self, local):
+        return local
+
+    def build(self, f, T, first, i):
+        return f.build(T, *f.initial(first.z, first.sensor, first.R))
+
+
 class _Biases:
-    """The consider filters' biases: each UAV's systematic errors (target sensor, platform sensors,
-    navigation attitude) with its own prior in the local filters, all UAVs' stacked in the fused one."""
+    """``filter.bias = "consider"``: each UAV's systematic errors (target sensor, platform sensors,
+    navigation attitude) are biases with their own prior in its local filters, all UAVs' stacked in
+    the fused one."""
+
+    jacobian = True
 
     def __init__(self, cfg, problem):
         n_p = len(cfg.platforms)
@@ -211,7 +229,7 @@ def run_once(cfg: ClosedLoopScenario, seed: int, timings: dict | None = None) ->
     plats_rows = np.tile(plats, (n, 1))  # (n n_p, 3): UAV 0's platforms, then UAV 1's, ...
     rb = RangeBearing()
     f = cfg.filter
-    biases = _Biases(cfg, corrector.problem) if f.bias == "consider" else None
+    noise = _Biases(cfg, corrector.problem) if f.bias == "consider" else _White()
     out = {k: np.empty(shape) for k, shape in outputs(cfg).items()}
     local = fused = None
     states = initial_states(uavs, cfg.target)
@@ -244,32 +262,17 @@ def run_once(cfg: ClosedLoopScenario, seed: int, timings: dict | None = None) ->
         )
         att_cor = corrector.correct_many(P)
         clock.lap("correction")
-        consider = biases is not None
+        J = noise.jacobian
         locs = {
-            "navigation": localiser.localise("navigation", att_nav, P, z_t, var_target, jacobian=consider),
-            "corrected": localiser.localise("corrected", att_cor, P, z_t, var_target, jacobian=consider),
+            "navigation": localiser.localise("navigation", att_nav, P, z_t, var_target, jacobian=J),
+            "corrected": localiser.localise("corrected", att_cor, P, z_t, var_target, jacobian=J),
         }
         clock.lap("localisation")
-        if consider:
-            obs = {m: biases.local_observations(locs[m], rtk, rb) for m in LOCAL}
-            obs_fused = biases.fused_observations(obs["corrected"])
-        else:
-            obs = {
-                m: [Observation(locs[m].z[i], locs[m].R[i], rtk[i, :2], rb) for i in range(n)] for m in LOCAL
-            }
-            obs_fused = obs["corrected"]
+        obs = {m: noise.local_observations(locs[m], rtk, rb) for m in LOCAL}
+        obs_fused = noise.fused_observations(obs["corrected"])
         if k == 0:
-            if consider:
-                local = {(m, i): biases.build(f, T, o, i) for m in LOCAL for i, o in enumerate(obs[m])}
-                fused = biases.build(f, T, obs_fused[0], None)
-            else:
-                local = {
-                    (m, i): f.build(T, *f.initial(o.z, o.sensor, o.R))
-                    for m in LOCAL
-                    for i, o in enumerate(obs[m])
-                }
-                first = obs["corrected"][0]
-                fused = f.build(T, *f.initial(first.z, first.sensor, first.R))
+            local = {(m, i): noise.build(f, T, o, i) for m in LOCAL for i, o in enumerate(obs[m])}
+            fused = noise.build(f, T, obs_fused[0], None)
         else:
             for (m, i), filt in local.items():
                 filt.predict()
