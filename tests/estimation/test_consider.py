@@ -200,3 +200,41 @@ def test_consider_imm_equals_an_imm_of_augmented_kalman_filters_with_the_bias_bl
         np.testing.assert_allclose(imm.C_models, np.stack(Cr), rtol=1e-9, atol=1e-9)
         np.testing.assert_allclose(imm.mu, mur, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(imm.C, np.tensordot(imm.mu, imm.C_models, axes=1))
+
+
+def test_estimate_recovers_constant_range_biases_where_three_sensors_make_them_observable():
+    from estimation.augmented import BiasedMeasurement, augmented_models, augmented_prior, bias_std_ratio
+
+    rng = np.random.default_rng(5)
+    rb, n, T = RangeBearing(), 6, 1.0
+    sensors = [np.array([0.0, 0.0]), np.array([20e3, 0.0]), np.array([10e3, 18e3])]
+    R = range_bearing_noise(5.0, 1e-4)
+    B = np.diag([20.0, 20.0, 20.0]) ** 2  # a range offset per sensor, 20 m prior std
+    b = np.array([25.0, -15.0, 10.0])
+    G = [np.eye(3)[[s]] * np.array([[1.0], [0.0]]) for s in range(3)]  # range row only
+    cv = models.cv(T, 1e-4)
+    truth = np.array([9e3, 3.0, 0.0, 7e3, 2.0, 0.0])
+    x0 = truth + np.array([100.0, 1.0, 0.0, -80.0, -1.0, 0.0])
+    P0 = np.diag([150.0, 3.0, 0.01, 150.0, 3.0, 0.01]) ** 2
+    one = (np.ones((1, 1)), [1.0])  # a single-model IMM: the plain CIF
+    imm = IMM(augmented_models([cv], 3), *one, *augmented_prior(x0, P0, np.zeros((n, 3)), B))
+    for _ in range(300):
+        truth = cv.F @ truth
+        obs = []
+        for s, g in zip(sensors, G, strict=True):
+            z = rb.h(truth, s) + g @ b + rng.normal(size=2) * np.sqrt(np.diag(R))
+            obs.append(Observation(z, R, s, BiasedMeasurement(rb, g)))
+        imm.predict()
+        imm.update(obs)
+    est, std = imm.x[n:], np.sqrt(np.diag(imm.P)[n:])
+    assert np.all(np.abs(est - b) < 3 * std), (est, std)
+    assert np.all(bias_std_ratio(imm.P, B) < 0.3), bias_std_ratio(imm.P, B)
+    # one sensor alone cannot tell its range offset from the target's position
+    solo = IMM(augmented_models([cv], 1), *one, *augmented_prior(x0, P0, np.zeros((n, 1)), B[:1, :1]))
+    truth = np.array([9e3, 3.0, 0.0, 7e3, 2.0, 0.0])
+    for _ in range(300):
+        truth = cv.F @ truth
+        z = rb.h(truth, sensors[0]) + np.array([b[0], 0.0]) + rng.normal(size=2) * np.sqrt(np.diag(R))
+        solo.predict()
+        solo.update([Observation(z, R, sensors[0], BiasedMeasurement(rb, np.array([[1.0], [0.0]])))])
+    assert bias_std_ratio(solo.P, B[:1, :1])[0] > 0.9

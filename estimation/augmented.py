@@ -1,0 +1,70 @@
+"""Sensor biases estimated as states: the target state augmented with constant biases.
+
+    x_a = [x; b],   F_a = blockdiag(F, I),   Q_a = blockdiag(Q, q_b I),   z_s = h_s(x) + G_s b + v_s,
+
+with ``b`` the systematic errors of all sensors stacked, ``G_s`` sensor s's bias Jacobian and ``q_b``
+a random walk on the biases (0: constant). The cubature filters and the IMM run unchanged on the
+augmented state (:func:`augmented_models`, :class:`BiasedMeasurement`), started from
+``[[P0, C0], [C0^T, B]]`` (:func:`augmented_prior`). Unlike the consider filter
+(:mod:`estimation.consider`), the biases are estimated: where the geometry separates a bias from the
+target's state (several sensors at different bearings, or one whose line of sight turns) its
+variance falls below its prior, elsewhere it stays (:func:`bias_std_ratio` says which).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+from scipy.linalg import block_diag
+
+from estimation.measurement import LinearPosition, RangeAzimuthElevation, RangeBearing
+from estimation.models import MotionModel
+
+
+def augmented_models(models, n_bias: int, q_bias: float = 0.0) -> list[MotionModel]:
+    """Each motion model with ``n_bias`` constant (or, with ``q_bias > 0``, random-walk) biases appended."""
+    if n_bias < 1:
+        raise ValueError(f"n_bias must be >= 1, got {n_bias}")
+    if not q_bias >= 0.0:
+        raise ValueError(f"q_bias must be >= 0, got {q_bias!r}")
+    return [
+        replace(m, F=block_diag(m.F, np.eye(n_bias)), Q=block_diag(m.Q, q_bias * np.eye(n_bias)))
+        for m in models
+    ]
+
+
+def augmented_prior(x0, P0, C0, B):
+    """``(x0_a, P0_a)``: the target prior with the biases' (zero mean, covariance ``B``, cross-covariance
+    ``C0 = cov(x - x_hat, b)``) appended."""
+    x0, P0, C0, B = (np.asarray(a, dtype=float) for a in (x0, P0, C0, B))
+    return np.concatenate([x0, np.zeros(B.shape[0])]), np.block([[P0, C0], [C0.T, B]])
+
+
+@dataclass(frozen=True, eq=False)
+class BiasedMeasurement:
+    """A measurement model of the target part of an augmented state plus the biases' effect ``G b``."""
+
+    model: RangeBearing | RangeAzimuthElevation | LinearPosition
+    G: np.ndarray
+    n: int = 6
+
+    @property
+    def angle_mask(self):
+        return self.model.angle_mask
+
+    @property
+    def dim(self) -> int:
+        return self.model.dim
+
+    def h(self, x, sensor=None):
+        """``(..., n + n_b)`` augmented states -> ``(..., m)``."""
+        return self.model.h(x[..., : self.n], sensor) + x[..., self.n :] @ np.asarray(self.G).T
+
+
+def bias_std_ratio(P_a, B, n: int = 6) -> np.ndarray:
+    """Each bias's posterior std over its prior std (1: the data told nothing; NaN where the prior is 0)."""
+    prior = np.sqrt(np.diag(np.asarray(B, dtype=float)))
+    post = np.sqrt(np.diagonal(np.asarray(P_a)[..., n:, n:], axis1=-2, axis2=-1))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(prior > 0, post / prior, np.nan)
