@@ -8,7 +8,8 @@ their motion models for a sample time (:meth:`motion_models`), the Markov chain 
 :attr:`mu0`) and the initial estimate (:meth:`initial`): position from inverting the first
 measurement, velocity 0 +- ``init_vel_std``, acceleration 0 +- ``init_acc_std``. ``bias`` says how
 the sensors' systematic errors are treated: as white noise of the same variance (``"white"``, what
-the paper does) or as constant biases the filter considers (``"consider"``, :mod:`estimation.consider`).
+the paper does), as constant biases the filter considers (``"consider"``, :mod:`estimation.consider`)
+or estimates (``"estimate"``, :mod:`estimation.augmented`).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import numpy as np
 from pydantic import BeforeValidator, Field, Tag, model_validator
 
 from estimation import models
+from estimation.augmented import augmented_models, augmented_prior
 from estimation.config import ANGLE, Config, PositiveFloat, as_tuple, model_tag
 from estimation.imm import IMM
 from estimation.measurement import RangeBearing
@@ -29,9 +31,10 @@ Probabilities3 = Annotated[tuple[Probability, Probability, Probability], BeforeV
 
 
 class _Start(Config):
-    bias: Literal["white", "consider"] = "white"
+    bias: Literal["white", "consider", "estimate"] = "white"
     """The sensors' systematic errors: ``white`` adds their square to the white noise (the paper);
-    ``consider`` carries them as constant biases whose effect the covariance includes."""
+    ``consider`` carries them as constant biases whose effect the covariance includes; ``estimate``
+    appends them to the state and estimates them."""
     init_vel_std: PositiveFloat = 5.0
     """Prior std of the (unobserved) initial velocity (m/s)."""
     init_acc_std: PositiveFloat = 0.01
@@ -51,6 +54,11 @@ class _Start(Config):
         C0 = np.zeros((6, B.shape[0]))
         C0[[0, 3]] = -RangeBearing.inverse_jacobian(z) @ G @ B
         return x0, P0, C0
+
+    def build_augmented(self, T: float, x0, P0, C0, B) -> IMM:
+        """The filter on the target state augmented with constant biases (prior ``B``, ``C0``)."""
+        models_ = augmented_models(self.motion_models(T), B.shape[0])
+        return IMM(models_, self.transition(), self.mu0, *augmented_prior(x0, P0, C0, B))
 
     def build(self, T: float, x0, P0, bias_cov=None, C0=None) -> IMM:
         """The filter for sample time ``T`` (s) started at ``(x0, P0)`` (one model: a plain CIF);

@@ -37,6 +37,7 @@ from scipy.stats import chi2
 
 from estimation import sensors
 from estimation.attitude import CorrectionConfig, ErrorModel, SystematicSplit, pack_params
+from estimation.augmented import BiasedMeasurement, bias_std_ratio
 from estimation.config import Config, PositiveVec3, Vec3
 from estimation.filters import ImmFilter
 from estimation.measurement import Observation, RangeBearing
@@ -126,6 +127,20 @@ def outputs(cfg: ClosedLoopScenario) -> dict[str, tuple[int, ...]]:
     out.update({"fused/xy": (K1, 2), "truth/xy": (K1, 2), "uav/states": (K1, n, 5)})
     out.update({f"planner/{k}": (K1 - 1,) for k in ("solve_ms", "iterations", "failed", "fallback")})
     out["planner/controls"] = (K1 - 1, n, 2)
+    if cfg.filter.bias == "estimate":  # how much the run told about each bias, at its end
+        out["fused/bias_std_ratio"] = (len(bias_names(cfg)),)
+    return out
+
+
+def bias_names(cfg) -> list[str]:
+    """The fused filter's biases in order: per UAV its target sensor's, each platform sensor's and
+    its navigation attitude's offsets."""
+    sph, att = ("range", "azimuth", "elevation"), ("yaw", "pitch", "roll")
+    out = []
+    for u in cfg.uavs:
+        out += [f"{u.name} target {c}" for c in sph]
+        out += [f"{u.name} platform{j + 1} {c}" for j in range(len(cfg.platforms)) for c in sph]
+        out += [f"{u.name} attitude {c}" for c in att]
     return out
 
 
@@ -202,6 +217,27 @@ class _Biases:
         return f.build(T, x0, P0, B, C0)
 
 
+class _EstimatedBiases(_Biases):
+    """``filter.bias = "estimate"``: the same biases appended to the filters' states."""
+
+    def local_observations(self, loc, rtk, rb):
+        return [
+            Observation(o.z, o.R, o.sensor, BiasedMeasurement(rb, o.G), G=o.G)
+            for o in super().local_observations(loc, rtk, rb)
+        ]
+
+    def fused_observations(self, local):
+        return [
+            Observation(o.z, o.R, o.sensor, BiasedMeasurement(o.model.model, o.G), G=o.G)
+            for o in super().fused_observations(local)
+        ]
+
+    def build(self, f, T, first, i):
+        B = self.B_fused if i is None else self.B[i]
+        x0, P0, C0 = f.initial_consider(first.z, first.sensor, first.R, first.G, B)
+        return f.build_augmented(T, x0, P0, C0, B)
+
+
 def run_once(cfg: ClosedLoopScenario, seed: int, timings: dict | None = None) -> dict[str, np.ndarray]:
     """One seeded run: the arrays of :func:`outputs`. ``timings``, if given, accumulates the seconds
     spent in each of :data:`STAGES` (the benchmark's breakdown)."""
@@ -229,7 +265,8 @@ def run_once(cfg: ClosedLoopScenario, seed: int, timings: dict | None = None) ->
     plats_rows = np.tile(plats, (n, 1))  # (n n_p, 3): UAV 0's platforms, then UAV 1's, ...
     rb = RangeBearing()
     f = cfg.filter
-    noise = _Biases(cfg, corrector.problem) if f.bias == "consider" else _White()
+    noise = {"white": _White, "consider": _Biases, "estimate": _EstimatedBiases}[f.bias]
+    noise = noise() if f.bias == "white" else noise(cfg, corrector.problem)
     out = {k: np.empty(shape) for k, shape in outputs(cfg).items()}
     local = fused = None
     states = initial_states(uavs, cfg.target)
@@ -279,16 +316,17 @@ def run_once(cfg: ClosedLoopScenario, seed: int, timings: dict | None = None) ->
                 filt.update(obs[m][i])
         ix = [0, 1, 3, 4]
         for (m, i), filt in local.items():
-            pos2, vel2 = _errors(filt.x, X[k])
+            xs, Ps = filt.x[:6], filt.P[:6, :6]  # the target part of an augmented state
+            pos2, vel2 = _errors(xs, X[k])
             key = f"{m}/{uavs[i].name}"
             out[f"{key}/pos2"][k], out[f"{key}/vel2"][k] = pos2, vel2
             out[f"{key}/loc3d2"][k] = np.sum((locs[m].X[i] - target[0]) ** 2)
-            out[f"{key}/nees"][k] = nees(filt.x[ix] - X[k, ix], filt.P[np.ix_(ix, ix)])
+            out[f"{key}/nees"][k] = nees(xs[ix] - X[k, ix], Ps[np.ix_(ix, ix)])
         clock.lap("local filters")
         if k > 0:
             fused.predict()
             fused.update(obs_fused)
-        x, Pf = fused.x, fused.P
+        x, Pf = fused.x[:6], fused.P[:6, :6]
         out["fused/pos2"][k], out["fused/vel2"][k] = _errors(x, X[k])
         out["fused/nees"][k] = nees(x[ix] - X[k, ix], Pf[np.ix_(ix, ix)])
         out["fused/mu"][k] = fused.mu
@@ -296,6 +334,8 @@ def run_once(cfg: ClosedLoopScenario, seed: int, timings: dict | None = None) ->
         out["truth/xy"][k] = X[k, [0, 3]]
         clock.lap("fused filter")
         if k == K:
+            if f.bias == "estimate":
+                out["fused/bias_std_ratio"] = bias_std_ratio(fused.P, noise.B_fused)
             break
         u = controller.step(states, x, Pf)
         rec = controller.history[-1]
@@ -423,6 +463,11 @@ def _consistency(cfg, results) -> dict:
     turns = np.any([sel for label, _, _, sel in masks if label != "straight"] or [t < 0], axis=0) & keep
     lo, hi = nees_band(len(results))
     out = {"filter_bias": cfg.filter.bias, "dof": 4, "band_95": [lo, hi]}
+    if cfg.filter.bias == "estimate":  # 1: nothing learnt about the bias; small: observable
+        ratio = np.nanmean(_stack(results, "fused/bias_std_ratio"), axis=0)
+        out["bias_std_ratio"] = dict(
+            zip(bias_names(cfg), [None if np.isnan(r) else float(r) for r in ratio], strict=True)
+        )
     for name, prefix in _tracks(cfg):
         e = _stack(results, f"{prefix}/nees")
         per_step = e.mean(axis=0)[keep]

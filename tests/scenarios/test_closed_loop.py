@@ -115,3 +115,13 @@ def test_the_consider_filters_carry_the_systematic_errors_that_the_white_ones_ig
     for key in ("fused/nees", "corrected/uav1/nees", "navigation/uav2/nees"):
         assert consider[key][20:].mean() < 0.5 * white[key][20:].mean(), key
     assert np.all(np.isfinite(consider["fused/pos2"]))
+
+
+def test_estimated_biases_report_how_much_each_run_told_about_them(tmp_path):
+    overrides = [*SHORT, 'planner.solver="sqp"', 'filter.bias="estimate"', "monte_carlo.runs=1"]
+    scenario = load("paper-6.2a", overrides)
+    s = run_scenario(scenario, tmp_path, progress=False)
+    ratio = s["consistency"]["bias_std_ratio"]
+    assert len(ratio) == 2 * (3 + 3 + 3) and list(ratio)[:2] == ["uav1 target range", "uav1 target azimuth"]
+    assert all(0.0 < r <= 1.0 + 1e-9 for r in ratio.values()), ratio
+    assert all(np.isfinite(v["rmse_pos_m"]) for v in s["metrics"].values())
