@@ -116,7 +116,7 @@ def spherical_jacobian(vec):
 
 
 def wrap_angle(a, mask=None):
-    """Wrap angles to (-pi, pi] (numpy, any shape) as ``pi - ((pi - a) mod 2 pi)``.
+    """Wrap angles to (-pi, pi] (numpy, any shape; to rounding) as ``pi - ((pi - a) mod 2 pi)``.
 
     With ``mask`` (one bool per entry of the last axis, e.g. a measurement's ``angle_mask``) only
     the entries it marks are wrapped; the others are returned unchanged.
@@ -132,8 +132,9 @@ def wrap_angle(a, mask=None):
 
 
 def _wrapped(a):
-    w = np.pi - np.remainder(np.pi - a, 2.0 * np.pi)
-    return np.where(w <= -np.pi, np.pi, w)  # (pi - a) mod 2 pi can round up to 2 pi
+    # (pi - a) mod 2 pi lies in [0, 2 pi); it rounds up to 2 pi only for an a within an ulp above
+    # pi, whose wrap then comes back as -pi: correct to rounding
+    return np.pi - np.remainder(np.pi - a, 2.0 * np.pi)
 
 
 # ---- rotation matrices, Euler angles and ahrs quaternions (numpy) -----------------------------------
