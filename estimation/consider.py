@@ -31,17 +31,15 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from estimation.cubature import measurement_moments
+from estimation.cubature import measurement_moments, predict
 from estimation.frames import wrap_angle
-from estimation.linalg import chol, gaussian_loglik, sym
+from estimation.linalg import NotPositiveDefiniteError, gaussian_loglik, sym
 from estimation.measurement import Observation
 
 
 def consider_predict(x, P, C, F, Q):
-    """Linear prediction with constant biases: ``(F x, sym(F P F^T + Q), F C)``."""
-    x = (F @ x[..., None])[..., 0]
-    P = sym(F @ P @ F.swapaxes(-1, -2) + Q)
-    return x, P, F @ C
+    """Linear prediction with constant biases: :func:`estimation.cubature.predict` and ``F C``."""
+    return (*predict(x, P, F, Q), F @ C)
 
 
 def _block_diagonal(blocks):
@@ -68,8 +66,10 @@ def consider_update(x, P, C, B, observations: Sequence[Observation]):
     n_b = B.shape[-1]
     if C.shape[-1] != n_b:
         raise ValueError(f"C has {C.shape[-1]} bias columns for a B of size {n_b}")
-    chol(P, "predicted covariance P")  # the cubature points need it; this names the failure
-    Y = sym(np.linalg.inv(P))
+    try:  # a P that is not SPD fails, named, in measurement_moments; a singular one here
+        Y = sym(np.linalg.inv(P))
+    except np.linalg.LinAlgError:
+        raise NotPositiveDefiniteError("predicted covariance P is singular") from None
     H, PHt, nu, Rt, G = [], [], [], [], []
     for obs in observations:
         if obs.G is None:

@@ -28,8 +28,8 @@ METHODS = ("navigation", "corrected", "static")
 def covariance_functions(problem: CorrectionProblem) -> dict[str, ca.Function]:
     """For each of :data:`METHODS` the Function ``(theta, p, z_target, var_target) -> (X_t, cov,
     z_rb, R_rb)``: the localised position (3), its covariance (3x3), range/bearing from ``X*`` (2)
-    and its covariance (2x2); and under ``"METHOD/jacobian"`` the Function ``(theta, p, z_target)
-    -> J_rb``, the range/bearing's first-order sensitivity (2, 3 + n_par) to the errors of
+    and its covariance (2x2); and under ``"METHOD/jacobian"`` the same Function with a fifth output
+    ``J_rb``, the range/bearing's first-order sensitivity (2, 3 + n_par) to the errors of
     ``(z_target, p)``, so that ``R_rb = J_rb diag(var) J_rb^T`` for their variances ``var``."""
     n_p, p, q = problem.n_platforms, problem.p, problem.q
     th = ca.SX.sym("theta_used", 3)
@@ -77,19 +77,15 @@ def covariance_functions(problem: CorrectionProblem) -> dict[str, ca.Function]:
         "navigation": Jx_p + ca.mtimes(Jth, E_att),
         "corrected": Jp,
     }
-    for method, Jw in errors.items():
-        E = ca.mtimes(Jrb, ca.horzcat(Jz, Jw)[:2, :])
-        out[f"{method}/jacobian"] = ca.Function(
-            f"localise_{method}_jacobian", [th, p, zt], [E], ["theta", "p", "z_target"], ["J_rb"]
-        )
+    args, names = [th, p, zt, vt], ["theta", "p", "z_target", "var_target"]
     for method, S in covs.items():
         S = 0.5 * (S + S.T)
         R = ca.mtimes(Jrb, ca.mtimes(S[:2, :2], Jrb.T))
-        out[method] = ca.Function(
-            f"localise_{method}",
-            [th, p, zt, vt],
-            [Xt, S, zrb, R],
-            ["theta", "p", "z_target", "var_target"],
-            ["X_t", "cov", "z_rb", "R_rb"],
+        outputs, out_names = [Xt, S, zrb, R], ["X_t", "cov", "z_rb", "R_rb"]
+        out[method] = ca.Function(f"localise_{method}", args, outputs, names, out_names)
+        # the same outputs and J_rb from one evaluation: the implicit derivative is computed once
+        E = ca.mtimes(Jrb, ca.horzcat(Jz, errors[method])[:2, :])
+        out[f"{method}/jacobian"] = ca.Function(
+            f"localise_{method}_jacobian", args, [*outputs, E], names, [*out_names, "J_rb"]
         )
     return out

@@ -62,24 +62,18 @@ class Localiser:
             raise ValueError(f"method must be one of {METHODS}, got {method!r}")
         z_target = np.asarray(z_target, dtype=float)
         K = z_target.shape[0]
-        f = self._mapped.get((method, K))
+        key = (f"{method}/jacobian" if jacobian else method, K)
+        f = self._mapped.get(key)
         if f is None:
-            f = self._mapped[(method, K)] = self._functions[method].map(K)
+            f = self._mapped[key] = self._functions[key[0]].map(K)
         vt = np.asarray(var_target, dtype=float)
         vt = np.broadcast_to(vt.T if vt.ndim == 2 else vt.reshape(3, 1), (3, K))
-        X, S, z, R = f(np.asarray(attitude_used, dtype=float).T, P, z_target.T, vt)
+        X, S, z, R, *J = f(np.asarray(attitude_used, dtype=float).T, P, z_target.T, vt)
         X = np.array(X).T
         S = np.array(S).reshape(3, K, 3).transpose(1, 0, 2)
         z = np.array(z).T
         R = np.array(R).reshape(2, K, 2).transpose(1, 0, 2)
-        J = None
-        if jacobian:
-            key = (f"{method}/jacobian", K)
-            fj = self._mapped.get(key)
-            if fj is None:
-                fj = self._mapped[key] = self._functions[key[0]].map(K)
-            J = np.array(fj(np.asarray(attitude_used, dtype=float).T, P, z_target.T))
-            J = J.reshape(2, K, -1).transpose(1, 0, 2)
+        J = np.array(J[0]).reshape(2, K, -1).transpose(1, 0, 2) if jacobian else None
         return Localisation(X, S, z, R, J)
 
 
