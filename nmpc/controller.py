@@ -74,13 +74,18 @@ class Controller:
             )
         return X, x, P
 
-    def step(self, uav_states, target_mean, target_cov=None, *, target_information=None) -> np.ndarray:
+    def step(
+        self, uav_states, target_mean, target_cov=None, *, target_information=None, measurement_cov=None
+    ) -> np.ndarray:
         """Controls ``(n_uav, 2)`` to apply now, from the states ``(n_uav, 5)`` and the fused estimate
-        (covariance ``target_cov`` or information ``target_information``, exactly one)."""
+        (covariance ``target_cov`` or information ``target_information``, exactly one);
+        ``measurement_cov (n_uav, 2, 2)``: every UAV's range/bearing noise, given exactly when the
+        planner's ``measurement_noise`` is ``"localisation"``."""
         if (target_cov is None) == (target_information is None):
             raise ValueError("give exactly one of target_cov and target_information")
         mat = target_cov if target_cov is not None else target_information
         X, x, M = self._check_shapes(uav_states, target_mean, mat)
+        R = self.problem.check_measurement_cov(measurement_cov)
         pb = self.problem
         previous = None if self.plan is None else shift_plan(self.plan)
         guess = previous if self.warm_start else None
@@ -88,9 +93,9 @@ class Controller:
         message = ""
         try:
             if target_cov is None:
-                snap = Snapshot.from_information(X, x, M, guess)
+                snap = Snapshot.from_information(X, x, M, guess, R)
             else:
-                snap = Snapshot(X, x, M, guess)
+                snap = Snapshot(X, x, M, guess, R)
             warm = None if guess is None else WarmStart(guess, self._duals, 1)
             sol = self.solver.solve(snap, warm)
         except Exception as e:  # a failed solve must never stop the simulation

@@ -7,6 +7,8 @@ concatenation, in this order, of the blocks
     fixed_xy     (N_p, 2 n_fixed)  the fixed UAVs' planned positions [x_1, y_1, x_2, y_2, ...], steps 1..N_p
     target_mean  (n,)              the target mean in the planning model's layout
     target_cov   (n, n)            its covariance
+    meas_cov     (2, 2, n_meas)    each UAV's range/bearing noise covariance R_i (``n_meas = n_uav`` with
+                                   ``measurement_noise = "localisation"``, else 0: R is then a constant)
     cost_scale   ()                the constrained solvers' objective is ``cost_scale * (J - cost_offset)``
     cost_offset  ()
 
@@ -50,18 +52,21 @@ class ParameterLayout:
     fixed_xy: ParameterBlock
     target_mean: ParameterBlock
     target_cov: ParameterBlock
+    meas_cov: ParameterBlock
     cost_scale: ParameterBlock
     cost_offset: ParameterBlock
 
     @classmethod
-    def of(cls, n_free: int, n_fixed: int, horizon: int, n_target: int) -> ParameterLayout:
-        """The layout for ``n_free`` optimised and ``n_fixed`` fixed UAVs, horizon ``N_p`` and an
-        ``n_target``-state planning model."""
+    def of(cls, n_free: int, n_fixed: int, horizon: int, n_target: int, n_meas: int = 0) -> ParameterLayout:
+        """The layout for ``n_free`` optimised and ``n_fixed`` fixed UAVs, horizon ``N_p``, an
+        ``n_target``-state planning model and ``n_meas`` measurement covariances (0 or the number of
+        UAVs)."""
         shapes = {
             "x_init": (NX, n_free),
             "fixed_xy": (horizon, 2 * n_fixed),
             "target_mean": (n_target,),
             "target_cov": (n_target, n_target),
+            "meas_cov": (2, 2, n_meas),
             "cost_scale": (),
             "cost_offset": (),
         }

@@ -34,11 +34,13 @@ distributed mode (the paper's J_i) is one problem per UAV (:mod:`nmpc.solvers.di
 
 **Parameters** (one flat vector ``p``, laid out by :class:`nmpc.parameters.ParameterLayout`, packed
 from a snapshot by :meth:`Problem.pack`): the free UAVs' states, the fixed UAVs' planned positions,
-the target mean and covariance in the planning model's layout, and a cost scale and offset that
+the target mean and covariance in the planning model's layout, every UAV's measurement covariance
+``R_i`` when the configuration takes it from the localisation, and a cost scale and offset that
 constrained solvers use to normalise the objective per solve.
 
 Shapes: ``uav_states (n_uav, 5)``, ``plan (n_uav, N_p, 2)`` controls, ``target_mean (6,)`` (or
-``(4,)`` with ``cv4``), ``target_cov (n, n)``. SI units throughout.
+``(4,)`` with ``cv4``), ``target_cov (n, n)``, ``measurement_cov (n_uav, 2, 2)`` (only with
+``measurement_noise = "localisation"``). SI units throughout.
 """
 
 from __future__ import annotations
@@ -61,6 +63,7 @@ from nmpc.uav import NU, NX, UavConfig
 CRITERIA = fim.CRITERIA
 PLANNING_MODELS = ("cv6", "cv4")
 MODES = ("joint", "distributed")
+MEASUREMENT_NOISE = ("fixed", "localisation")
 POSITION_SCALE = 1000.0  # m: constrained solvers measure positions in km from the current state
 
 
@@ -82,6 +85,11 @@ class PlannerConfig(Config):
     """Range noise std of each UAV assumed by the Fisher information (m)."""
     sigma_theta: Annotated[PositiveFloat, ANGLE] = math.radians(0.2)
     """Bearing noise std of each UAV assumed by the Fisher information (rad)."""
+    measurement_noise: Literal[MEASUREMENT_NOISE] = "fixed"
+    """Where each UAV's range/bearing noise R_i in the Fisher information comes from: ``fixed``, the
+    constant ``sigma_r``, ``sigma_theta`` for every UAV; ``localisation``, a parameter of every solve
+    (``Snapshot.measurement_cov``, one 2x2 per UAV; the closed loop passes the covariance of each UAV's
+    latest localisation, held over the horizon)."""
     effort_weight: NonNegativeFloat = 0.0
     """Weight on the squared controls in units of their bounds (cost units)."""
     rate_weight: NonNegativeFloat = 0.0
@@ -114,16 +122,20 @@ class Snapshot:
     in the filter's 6-state layout ``[x, vx, ax, y, vy, ay]`` (or the 4-state layout when planning
     with ``cv4``); ``target_cov``: its covariance ``P = Y^-1``; ``plan (n_uav, N_p, 2)``: the previous
     plan shifted to this step (the others' trajectories in distributed mode), ``None`` = straight
-    flight ``[v0, 0]``.
+    flight ``[v0, 0]``; ``measurement_cov (n_uav, 2, 2)``: each UAV's range/bearing noise covariance
+    (m^2, m rad, rad^2), required with ``measurement_noise = "localisation"`` and refused otherwise.
     """
 
     uav_states: np.ndarray
     target_mean: np.ndarray
     target_cov: np.ndarray
     plan: np.ndarray | None = None
+    measurement_cov: np.ndarray | None = None
 
     @classmethod
-    def from_information(cls, uav_states, target_mean, target_information, plan=None) -> Snapshot:
+    def from_information(
+        cls, uav_states, target_mean, target_information, plan=None, measurement_cov=None
+    ) -> Snapshot:
         """Build from the information matrix ``Y`` (inverted once, numerically)."""
         Y = np.asarray(target_information, dtype=float)
         if Y.ndim != 2 or Y.shape[0] != Y.shape[1] or not np.all(np.isfinite(Y)):
@@ -132,7 +144,7 @@ class Snapshot:
             np.linalg.cholesky(0.5 * (Y + Y.T))
         except np.linalg.LinAlgError:
             raise ValueError("target_information must be symmetric positive definite") from None
-        return cls(uav_states, target_mean, np.linalg.inv(Y), plan)
+        return cls(uav_states, target_mean, np.linalg.inv(Y), plan, measurement_cov)
 
 
 def shift_plan(plan, steps=1) -> np.ndarray:
@@ -166,12 +178,19 @@ class Problem:
         self.uav = config.uav
         self.model = config.motion_model()
         nt = self.model.n
-        self.layout = lay = ParameterLayout.of(self.n_free, len(self.fixed), self.N, nt)
+        n_meas = n if config.measurement_noise == "localisation" else 0
+        self.layout = lay = ParameterLayout.of(self.n_free, len(self.fixed), self.N, nt, n_meas)
         self.p = ca.SX.sym("p", lay.size)
         self.p_x_init = [self.p[lay.x_init.slice][NX * j : NX * (j + 1)] for j in range(self.n_free)]
         self.p_fixed_xy = ca.reshape(self.p[lay.fixed_xy.slice], self.N, 2 * len(self.fixed))
         self.p_target_mean = self.p[lay.target_mean.slice]
         self.p_target_cov = ca.reshape(self.p[lay.target_cov.slice], nt, nt)
+        # the R_i of the Fisher information: constants, or 2x2 blocks of p
+        self.R = (
+            [ca.reshape(self.p[lay.meas_cov.slice][4 * i : 4 * i + 4], 2, 2) for i in range(n)]
+            if n_meas
+            else config.R
+        )
         self.p_cost_scale = self.p[lay.cost_scale.slice]
         self.p_cost_offset = self.p[lay.cost_offset.slice]
         self.n_soft_per_step = self._n_soft_per_step()
@@ -211,7 +230,7 @@ class Problem:
         """``[(x_m, A_m)]``: predicted target mean and the 2x2 position information all UAVs add at
         step m (:func:`estimation.fim.horizon_position_information`)."""
         return fim.horizon_position_information(
-            self.p_target_mean, uav_xy, self.model.F, self.config.R, self.model.pos_index
+            self.p_target_mean, uav_xy, self.model.F, self.R, self.model.pos_index
         )
 
     def information_cost(self, A_seq):
@@ -308,7 +327,36 @@ class Problem:
                 raise ValueError(f"plan must have shape ({c.n_uav}, {self.N}, {NU}), got {plan.shape}")
             if not np.all(np.isfinite(plan)):
                 raise ValueError("plan must be finite")
-        return Snapshot(X, x, P, plan)
+        return Snapshot(X, x, P, plan, self.check_measurement_cov(snap.measurement_cov))
+
+    def check_measurement_cov(self, R):
+        """``measurement_cov`` validated against the configuration: ``None`` with fixed noise, else
+        ``(n_uav, 2, 2)`` symmetric positive definite (ValueError naming the field otherwise)."""
+        c = self.config
+        if c.measurement_noise == "fixed":
+            if R is not None:
+                raise ValueError(
+                    "measurement_cov is a parameter only with measurement_noise = 'localisation' "
+                    "(this planner uses the fixed sigma_r, sigma_theta)"
+                )
+            return None
+        if R is None:
+            raise ValueError(
+                f"measurement_cov (n_uav, 2, 2) = ({c.n_uav}, 2, 2) is required with "
+                "measurement_noise = 'localisation'"
+            )
+        R = np.asarray(R, dtype=float)
+        if R.shape != (c.n_uav, 2, 2):
+            raise ValueError(f"measurement_cov must have shape ({c.n_uav}, 2, 2), got {R.shape}")
+        if not np.all(np.isfinite(R)):
+            raise ValueError("measurement_cov must be finite")
+        R = 0.5 * (R + R.transpose(0, 2, 1))
+        for i, Ri in enumerate(R):
+            if not (Ri[0, 0] > 0 and np.linalg.det(Ri) > 0):
+                raise ValueError(
+                    f"measurement_cov[{i}] must be symmetric positive definite, got {Ri.tolist()}"
+                )
+        return R
 
     def full_plan(self, snap: Snapshot) -> np.ndarray:
         """The snapshot's plan for every UAV ``(n_uav, N, 2)``, straight flight where missing."""
@@ -325,11 +373,13 @@ class Problem:
             plan = self.full_plan(snap)
             xs = uav.rollout(snap.uav_states[list(self.fixed)], plan[list(self.fixed)], self.uav)
             fixed_xy = np.concatenate([xs[j, 1:, :2] for j in range(len(self.fixed))], axis=1)
+        R = np.zeros((0, 2, 2)) if snap.measurement_cov is None else snap.measurement_cov
         return self.layout.pack(
             x_init=snap.uav_states[list(self.free)].T,
             fixed_xy=fixed_xy,
             target_mean=snap.target_mean,
             target_cov=snap.target_cov,
+            meas_cov=R.transpose(1, 2, 0),
             cost_scale=1.0,
             cost_offset=0.0,
         )

@@ -49,7 +49,9 @@ class DistributedSolver:
         shift = 0 if warm_start is None else warm_start.shift
         iterations, worst, messages = 0, "converged", []
         for i, solver in enumerate(self.solvers):
-            sub = Snapshot(snap.uav_states, snap.target_mean, snap.target_cov, plan.copy())
+            sub = Snapshot(
+                snap.uav_states, snap.target_mean, snap.target_cov, plan.copy(), snap.measurement_cov
+            )
             sol = solver.solve(sub, WarmStart(plan[i : i + 1], duals[i], shift))
             iterations += sol.iterations
             worst = max(worst, sol.status, key=STATUSES.index)

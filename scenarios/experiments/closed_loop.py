@@ -13,8 +13,10 @@ Every step ``t_k = k T_s``:
 4. filters: per UAV a local IMM-CIF on its navigation localisation and one on its corrected
    localisation (the single-UAV columns of the paper's tables), and one central IMM-CIF that fuses
    all UAVs' corrected measurements model by model (``estimation.fusion.cif_update``);
-5. the planner (``nmpc.controller.Controller``) plans on the fused estimate and its covariance; each
-   UAV applies its first control through the UAV model (``nmpc.uav``, controls inside their box).
+5. the planner (``nmpc.controller.Controller``) plans on the fused estimate and its covariance (with
+   ``planner.measurement_noise = "localisation"`` also on the range/bearing noise of every UAV's
+   corrected localisation, as the fused filter takes it); each UAV applies its first control through
+   the UAV model (``nmpc.uav``, controls inside their box).
 
 The planner's solver, the filters and the controller are built once per run; the attitude corrector
 and the localiser once per process (:func:`~scenarios.experiments.common.correction_tools`).
@@ -100,6 +102,12 @@ class ClosedLoopScenario(ScenarioConfig):
     """How each UAV's attitude is corrected (the fast Gauss-Newton path by default)."""
     filter: ImmByDefault = ImmFilter()
     """The local and fused tracking filters."""
+    systematic: Literal["fixed", "drawn"] = "fixed"
+    """How the UAVs' systematic errors (sensor offsets, navigation-attitude offsets) are realised:
+    ``fixed``, the configured offsets in every run (the paper's); ``drawn``, each offset drawn once
+    per run from N(0, s^2), s the configured value, which is what the consider and estimate filters
+    assume of them (their NEES over runs is then chi-square). One draw per sensor: a UAV's platform
+    sensor has the same offset on every platform."""
     planner: PlannerSettings
     """The receding-horizon planner; ``n_uav``, ``uav.T_s``, ``sigma_r`` and ``sigma_theta`` default to
     the number of UAVs, ``time.dt`` and the first UAV's target-sensor random errors. The UAVs fly at
@@ -250,6 +258,7 @@ def run_once(cfg: ClosedLoopScenario, seed: int, timings: dict | None = None) ->
     altitude = cfg.planner.uav.altitude
     corrector, localiser = correction_tools(cfg.correction, n_p)
     controller = Controller(make_solver(cfg.planner), warm_start=cfg.planner.warm_start)
+    plan_noise = cfg.planner.measurement_noise == "localisation"  # R of the latest localisations
     models = [
         ErrorModel.from_errors(u.rtk_std, u.target_sensor, [u.platform_sensor] * n_p, u.attitude)
         for u in uavs
@@ -261,6 +270,12 @@ def run_once(cfg: ClosedLoopScenario, seed: int, timings: dict | None = None) ->
         *(np.repeat(a, n_p, axis=0) for a in sensors.ErrorRows.of([u.platform_sensor for u in uavs]))
     )
     err_a = sensors.ErrorRows.of([u.attitude for u in uavs])
+    if cfg.systematic == "drawn":  # from their own stream: the white errors' draws stay the same
+        bias_rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])
+        d_t, d_c, d_a = (bias_rng.standard_normal((n, 3)) for _ in range(3))
+        err_t = err_t._replace(systematic=d_t * err_t.systematic)
+        err_c = err_c._replace(systematic=np.repeat(d_c, n_p, axis=0) * err_c.systematic)
+        err_a = err_a._replace(systematic=d_a * err_a.systematic)
     rtk_std = np.array([u.rtk_std for u in uavs])
     plats_rows = np.tile(plats, (n, 1))  # (n n_p, 3): UAV 0's platforms, then UAV 1's, ...
     rb = RangeBearing()
@@ -337,7 +352,8 @@ def run_once(cfg: ClosedLoopScenario, seed: int, timings: dict | None = None) ->
             if f.bias == "estimate":
                 out["fused/bias_std_ratio"] = bias_std_ratio(fused.P, noise.B_fused)
             break
-        u = controller.step(states, x, Pf)
+        R_plan = np.stack([o.R for o in obs_fused]) if plan_noise else None
+        u = controller.step(states, x, Pf, measurement_cov=R_plan)
         rec = controller.history[-1]
         out["planner/controls"][k] = u
         out["planner/solve_ms"][k] = rec.wall_time * 1e3

@@ -15,14 +15,17 @@ def test_the_blocks_are_enumerated_in_order_and_tile_the_parameter_vector():
         ("fixed_xy", 10, 12, (6, 2)),
         ("target_mean", 22, 4, (4,)),
         ("target_cov", 26, 16, (4, 4)),
+        ("meas_cov", 42, 0, (2, 2, 0)),
         ("cost_scale", 42, 1, ()),
         ("cost_offset", 43, 1, ()),
     ]
     assert lay.size == 44 and lay.fixed_xy.slice == slice(10, 22)
+    with_noise = ParameterLayout.of(n_free=2, n_fixed=1, horizon=6, n_target=4, n_meas=3)
+    assert with_noise.meas_cov.slice == slice(42, 54) and with_noise.cost_offset.offset == 55
 
 
 def test_unpack_inverts_pack_column_major():
-    lay = ParameterLayout.of(n_free=1, n_fixed=2, horizon=3, n_target=6)
+    lay = ParameterLayout.of(n_free=1, n_fixed=2, horizon=3, n_target=6, n_meas=3)
     rng = np.random.default_rng(0)
     values = {b.name: rng.normal(size=b.shape) for b in lay.blocks}
     p = lay.pack(**values)

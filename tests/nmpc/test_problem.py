@@ -32,6 +32,50 @@ def test_plan_cost_equals_the_fim_horizon_cost_of_the_rolled_out_positions(snaps
     assert SingleShooting(pb).cost(plan, p) == pytest.approx(expected, rel=1e-12, abs=1e-10)
 
 
+def _per_uav_noise():
+    """Two different, correlated range/bearing covariances (m^2, m rad, rad^2)."""
+    R1 = np.array([[25.0, 0.01], [0.01, np.deg2rad(0.3) ** 2]])
+    R2 = np.array([[100.0, -0.02], [-0.02, np.deg2rad(0.15) ** 2]])
+    return np.stack([R1, R2])
+
+
+@pytest.mark.parametrize("mode", ["joint", "distributed"])
+def test_localisation_noise_enters_the_cost_as_each_uavs_own_r(snapshot2, mode):
+    """With measurement_noise = "localisation" the cost is fim's horizon cost with one R per UAV,
+    read from the parameters; with every R equal to the fixed one it is the fixed-noise cost."""
+    R, s = _per_uav_noise(), snapshot2
+    pb = Problem(small_config(measurement_noise="localisation", mode=mode))
+    plan = _random_plan(pb, 3)
+    snap = Snapshot(snapshot2.uav_states, snapshot2.target_mean, snapshot2.target_cov, None, R)
+    xs = uav.rollout(snapshot2.uav_states, plan, pb.uav)
+    uav_xy = np.hstack([xs[i, 1:, :2] for i in range(2)])
+    M = pb.model
+    expected = fim.horizon_cost(s.target_mean, s.target_cov, uav_xy, M.F, M.Q, list(R), M.pos_index, "D")
+    assert SingleShooting(pb).cost(plan, pb.pack(snap)) == pytest.approx(expected, rel=1e-12, abs=1e-10)
+    fixed = Problem(small_config())
+    same = Snapshot(snap.uav_states, snap.target_mean, snap.target_cov, None, np.stack([fixed.config.R] * 2))
+    J_fixed = SingleShooting(fixed).cost(plan, fixed.pack(snapshot2))
+    assert SingleShooting(pb).cost(plan, pb.pack(same)) == pytest.approx(J_fixed, rel=1e-12)
+    # the noisier UAV's observations are worth less: swapping the R changes the cost
+    swapped = Snapshot(snap.uav_states, snap.target_mean, snap.target_cov, None, R[::-1])
+    assert abs(SingleShooting(pb).cost(plan, pb.pack(swapped)) - expected) > 1e-3
+
+
+def test_measurement_cov_is_checked_against_the_configuration(snapshot2):
+    s = snapshot2
+    loc = Problem(small_config(measurement_noise="localisation"))
+    with pytest.raises(ValueError, match=r"measurement_cov \(n_uav, 2, 2\) = \(2, 2, 2\) is required"):
+        loc.pack(s)
+    with pytest.raises(ValueError, match=r"measurement_cov must have shape \(2, 2, 2\), got \(2, 2\)"):
+        loc.pack(Snapshot(s.uav_states, s.target_mean, s.target_cov, None, np.eye(2)))
+    bad = _per_uav_noise()
+    bad[1, 1, 1] = -1.0
+    with pytest.raises(ValueError, match=r"measurement_cov\[1\] must be symmetric positive definite"):
+        loc.pack(Snapshot(s.uav_states, s.target_mean, s.target_cov, None, bad))
+    with pytest.raises(ValueError, match="measurement_cov is a parameter only with measurement_noise"):
+        Problem(small_config()).pack(Snapshot(s.uav_states, s.target_mean, s.target_cov, None, bad))
+
+
 def test_effort_rate_and_soft_terms_add_to_the_cost(snapshot2):
     plan = _random_plan(Problem(small_config()), 1)
     base = Problem(small_config())

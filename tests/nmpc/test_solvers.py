@@ -185,3 +185,23 @@ def test_the_reduced_cv4_planning_model_makes_the_same_decisions(solutions, snap
     sol6 = solutions[key]["ipopt"]
     z = (sol4.plan - sol6.plan) / pb4.uav.u_halfwidth
     assert np.abs(z).max() < 1e-3  # in units of the bounds
+
+
+@pytest.mark.parametrize("name", ["ipopt", "sqp"])
+def test_a_uav_whose_observations_are_worthless_leaves_the_other_to_plan_alone(turned_snapshot2, name):
+    """With measurement_noise = "localisation", a UAV whose R is 10^8 times the other's adds no
+    information: the other UAV's optimal plan is the one it would fly alone."""
+    s = turned_snapshot2
+    R = PlannerConfig().R
+    loc = make_solver(PlannerConfig(measurement_noise="localisation"), name)
+    snap = Snapshot(s.uav_states, s.target_mean, s.target_cov, None, np.stack([R, 1e8 * R]))
+    both = loc.solve(snap)
+    alone = make_solver(PlannerConfig(n_uav=1), name).solve(
+        Snapshot(s.uav_states[:1], s.target_mean, s.target_cov)
+    )
+    assert both.success and alone.success
+    scale = np.abs(alone.plan[0]).max(axis=0)  # per control: speed (m/s), turn rate (rad/s)
+    np.testing.assert_array_less(np.abs(both.plan[0] - alone.plan[0]).max(axis=0), 1e-3 * scale)
+    # with the fixed, equal noise the second UAV matters and UAV 1 turns differently
+    fixed = make_solver(PlannerConfig(), name).solve(s)
+    assert np.abs(fixed.plan[0, :, 1] - alone.plan[0, :, 1]).max() > 0.3 * scale[1]

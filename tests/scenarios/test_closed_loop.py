@@ -125,3 +125,44 @@ def test_estimated_biases_report_how_much_each_run_told_about_them(tmp_path):
     assert len(ratio) == 2 * (3 + 3 + 3) and list(ratio)[:2] == ["uav1 target range", "uav1 target azimuth"]
     assert all(0.0 < r <= 1.0 + 1e-9 for r in ratio.values()), ratio
     assert all(np.isfinite(v["rmse_pos_m"]) for v in s["metrics"].values())
+
+
+def test_drawn_systematic_errors_change_only_the_offsets():
+    """``systematic = "drawn"`` draws the offsets from their own stream: with every configured offset
+    zero the run is the fixed run exactly; with the paper's offsets the runs differ."""
+    zero = [
+        f"uavs.{i}.{key}={value}"
+        for i in (0, 1)
+        for key, value in (
+            ("target_sensor.range_systematic", "0.0"),
+            ("target_sensor.angle_systematic", "[0.0, 0.0]"),
+            ("platform_sensor.range_systematic", "0.0"),
+            ("platform_sensor.angle_systematic", "[0.0, 0.0]"),
+            ("attitude.systematic", "[0.0, 0.0, 0.0]"),
+        )
+    ]
+    base = ["time.duration=10", "metrics.transient_s=2", 'planner.solver="sqp"']
+    runs = {
+        (offsets, mode): closed_loop.run_once(
+            load("paper-6.2a", [*base, *offsets, f'systematic="{mode}"']).config, run_seed(0, 0)
+        )
+        for offsets in ((), tuple(zero))
+        for mode in ("fixed", "drawn")
+    }
+    for key in ("fused/pos2", "corrected/uav1/loc3d2", "planner/controls"):
+        np.testing.assert_array_equal(runs[(tuple(zero), "drawn")][key], runs[(tuple(zero), "fixed")][key])
+    key = "corrected/uav1/loc3d2"
+    assert not np.array_equal(runs[((), "drawn")][key], runs[((), "fixed")][key])
+
+
+def test_the_localisation_aware_planner_gets_each_uavs_own_noise():
+    """``planner.measurement_noise = "localisation"``: the loop runs, and the plan changes because
+    the corrected localisations' noise is not the sensors' (same draws, so the first step's
+    measurements are the same)."""
+    base = [*SHORT, 'planner.solver="sqp"']
+    fixed = closed_loop.run_once(load("paper-6.2a", base).config, run_seed(0, 0))
+    cfg = load("paper-6.2a", [*base, 'planner.measurement_noise="localisation"']).config
+    loc = closed_loop.run_once(cfg, run_seed(0, 0))
+    assert loc["corrected/uav1/loc3d2"][0] == fixed["corrected/uav1/loc3d2"][0]
+    assert not np.allclose(loc["planner/controls"], fixed["planner/controls"])
+    assert loc["planner/fallback"].sum() == 0 and np.all(np.isfinite(loc["fused/pos2"]))
