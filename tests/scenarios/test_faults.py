@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 import time
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -52,8 +53,17 @@ def _empty(p: Path):
 
 def _flip_a_byte(p: Path):
     data = bytearray(p.read_bytes())
-    data[len(data) // 2] ^= 0xFF  # inside the stored array data: the zip CRC no longer matches
-    p.write_bytes(bytes(data))
+    with zipfile.ZipFile(p) as zf:  # a byte inside the last member's stored data, past its header
+        info = zf.infolist()[-1]
+    h = info.header_offset  # the local header: 30 bytes, then the name and the extra field
+    start = (
+        h
+        + 30
+        + int.from_bytes(data[h + 26 : h + 28], "little")
+        + int.from_bytes(data[h + 28 : h + 30], "little")
+    )
+    data[start + info.compress_size // 2] ^= 0xFF
+    p.write_bytes(bytes(data))  # the zip CRC no longer matches
 
 
 def _drop_an_array(p: Path):
