@@ -37,7 +37,7 @@ from estimation.imu import ImuAttitudeErrors
 from estimation.measurement import Observation, RangeBearing
 from scenarios import plots
 from scenarios.config import Name, ScenarioConfig, unique_names
-from scenarios.experiments.common import correction_tools
+from scenarios.experiments.common import correction_tools, white_filter_only
 from scenarios.metrics import rmse, rmse_curve
 from scenarios.tables import markdown_table
 
@@ -100,6 +100,7 @@ class AttitudeScenario(ScenarioConfig):
     @model_validator(mode="after")
     def _names(self):
         unique_names(self.uavs, "uavs")
+        white_filter_only(self.filter, "attitude")
         return self
 
 

@@ -61,6 +61,16 @@ def initial_states(uavs, target: Target) -> np.ndarray:
     return np.array(rows)
 
 
+def white_filter_only(filt, experiment: str):
+    """ValueError unless ``filter.bias`` is ``"white"``: only the closed loop models the systematic
+    errors as biases (its localisations give their Jacobians)."""
+    if filt.bias != "white":
+        raise ValueError(
+            f'filter.bias = "{filt.bias}": the {experiment} experiment takes only "white"; '
+            '"consider" and "estimate" are the closed loop\'s (experiment = "closed-loop")'
+        )
+
+
 def fill_planner(planner, n_uav: int, dt: float, sigma_r: float, sigma_theta: float):
     """The planner settings with what the scenario determines filled in unless given: ``n_uav``,
     ``uav.T_s`` (the sample time) and the noise the Fisher information assumes; ValueError if a given

@@ -33,6 +33,7 @@ from scenarios.experiments.common import (
     fill_planner,
     initial_states,
     segment_masks,
+    white_filter_only,
 )
 from scenarios.metrics import nees, rmse, rmse_curve
 from scenarios.tables import markdown_table
@@ -66,6 +67,7 @@ class TrackingScenario(ScenarioConfig):
     @model_validator(mode="after")
     def _consistent(self):
         unique_names(self.uavs, "uavs")
+        white_filter_only(self.filter, "tracking")
         if self.planner is not None:
             s = self.uavs[0].sensor
             planner = fill_planner(self.planner, len(self.uavs), self.time.dt, s.sigma_r, s.sigma_theta)

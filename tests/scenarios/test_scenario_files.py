@@ -83,6 +83,10 @@ def test_the_tables_are_the_objects_the_code_takes():
             lambda s: s.replace('model = "cv"', 'model = "ukf"'),
             "filter.model = 'ukf': must be one of 'cv', 'imm'",
         ),
+        (
+            lambda s: s.replace('model = "cv"', 'model = "cv"\nbias = "consider"'),
+            'filter.bias = "consider": the attitude experiment takes only "white"',
+        ),
         # a key of the other variant of a tagged table
         (
             lambda s: s.replace('model = "cv"', 'model = "cv"\nct_rate_deg = 0.2'),
