@@ -62,7 +62,8 @@ class TrackingScenario(ScenarioConfig):
     planner: PlannerSettings | None = None
     """The receding-horizon planner; without this table the UAVs fly straight. ``n_uav``,
     ``uav.T_s``, ``sigma_r`` and ``sigma_theta`` default to the number of UAVs, ``time.dt`` and the
-    first UAV's sensor."""
+    first UAV's sensor; ``measurement_noise = "localisation"`` gives the planner each UAV's own
+    sensor noise instead."""
 
     @model_validator(mode="after")
     def _consistent(self):
@@ -117,6 +118,7 @@ def run_once(cfg: TrackingScenario, seed: int, on_step=None) -> dict[str, np.nda
     planned = cfg.planner is not None
     if planned:
         controller = Controller(make_solver(cfg.planner), warm_start=cfg.planner.warm_start)
+        R_plan = np.stack(R) if cfg.planner.measurement_noise == "localisation" else None
         uav_xy = np.empty((K + 1, n, 2))
         uav_xy[0] = states[:, :2]
     else:
@@ -139,7 +141,7 @@ def run_once(cfg: TrackingScenario, seed: int, on_step=None) -> dict[str, np.nda
         if on_step is not None:
             on_step(k, states, filt)
         if planned and k < K:
-            controls[k] = u = controller.step(states, est[k], P[k])
+            controls[k] = u = controller.step(states, est[k], P[k], measurement_cov=R_plan)
             states = uav_model.step(states, u, cfg.planner.uav)
             uav_xy[k + 1] = states[:, :2]
     ix = [0, 1, 3, 4]  # x, vx, y, vy

@@ -84,3 +84,14 @@ def test_a_planned_run_reports_planner_statistics(tmp_path):
     assert 0 < p["solve_ms_median"] <= p["solve_ms_p95"]
     assert "Planner (ipopt), 80 solves" in (tmp_path / "table.md").read_text()
     assert (tmp_path / "figures" / "tracking.png").stat().st_size > 10_000
+
+
+def test_the_planner_takes_each_uavs_sensor_noise_when_asked():
+    """``planner.measurement_noise = "localisation"`` passes every UAV's sensor R: equal to the
+    fixed sigma_r, sigma_theta here, so the plan is the fixed one (up to the solver's tolerance)."""
+    base = ["time.duration=5", "metrics.transient_s=1"]
+    fixed = tracking.run_once(load("tracking-6.2a", base).config, run_seed(0, 0))
+    cfg = load("tracking-6.2a", [*base, 'planner.measurement_noise="localisation"']).config
+    own = tracking.run_once(cfg, run_seed(0, 0))
+    np.testing.assert_allclose(own["controls"], fixed["controls"], rtol=0, atol=1e-6)
+    assert own["fallback"].sum() == 0
