@@ -55,14 +55,15 @@ class SingleShooting:
         X = ca.horzcat(*[ca.horzcat(*xs) for xs in states])
         self.rollout_function = ca.Function("plan_rollout", [U, p], [X], ["U", "p"], ["X"])
 
-    def _hinge(self, soft):
+    def hinge(self, soft):
+        """``rho sum max(0, -h)`` of soft-constraint residuals ``h`` (0.0 without any)."""
         if soft.numel() == 0:
             return 0.0
         return self.problem.config.soft_weight * ca.sum1(ca.sum2(ca.fmax(0.0, -soft)))
 
     def _cost(self, positions, controls):
         J_info, J_effort, soft = self.problem.objective(positions, controls)
-        return J_info + J_effort + self._hinge(soft)
+        return J_info + J_effort + self.hinge(soft)
 
     @cached_property
     def position_cost_gradient(self) -> ca.Function:
@@ -75,7 +76,7 @@ class SingleShooting:
         xy = ca.SX.sym("xy", pb.N, 2 * pb.n_free)
         positions = [xy[:, 2 * j : 2 * j + 2] for j in range(pb.n_free)]
         J_info, _, soft = pb.objective(positions, [])
-        J = J_info + self._hinge(soft)
+        J = J_info + self.hinge(soft)
         return ca.Function("position_cost", [xy, pb.p], [J, ca.gradient(J, xy)], ["xy", "p"], ["J", "g"])
 
     @cached_property

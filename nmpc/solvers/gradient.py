@@ -1,106 +1,223 @@
-"""``gradient``: the paper's Algorithm 1 — penalty gradient descent in single shooting (paper section 4.3).
+"""``gradient``: the paper's Algorithm 1 as published (SPEC section 4.1), penalty gradient descent.
 
-Faithfully, with the paper's settings as defaults:
+The defaults are the published method; every choice the project could make otherwise is an option,
+so that a user can flip one and see what it does (docs/solvers.md has the measurements):
 
-1. ``U = U0 = [v0, 0] x N_p`` (optionally the warm start instead), ``Delta = Delta0 = 0.05``;
-2. penalised cost
-   ``J_mu(U) = J(U) + sum_k mu_v l_v,k (u_v,k - b_v,k)^2 + mu_omega l_omega,k (u_omega,k - b_omega,k)^2``
-   with ``l = 1`` where a control violates its bound ``b`` (the indicator) and 0 elsewhere,
-   ``mu_v = mu_omega = 1e5``;
-3. ``dJ_mu/dU = dH/dU`` from the costate recursion (:mod:`nmpc.costate`) plus the penalty gradient;
-4. trial ``U' = U - Delta dJ_mu/dU``; accept it if ``J_mu(U') < J_mu(U)``, otherwise keep ``U`` and
-   reduce ``Delta <- alpha Delta`` (``alpha = 0.9``);
-5. stop when ``Delta < epsilon = 0.001`` (or at the iteration cap, which the paper does not state).
+========== ========================= ===================================================
+option     published (default)       alternative
+========== ========================= ===================================================
+criterion  ``det``: L_m = -|Y_m|m|   ``logdet``: L_m = -log |Y_m|m| (the planner's D)
+model      ``cv4`` [x, vx, y, vy]    ``cv6``: the filter's 6-state CV model
+costate    ``stagewise`` (eq. 33-39) ``exact``: the total derivative, dH/du = dJ/du
+rule       ``paper``                 ``monotone``: take a trial step only if it lowers J
+penalty    ``linear``, /bound        ``quadratic`` in physical units
+start      ``U0`` = [v0, 0] x N_p    ``warm``: the previous plan, shifted
+descent    ``per-uav`` (the J_i)     ``joint``: all free UAVs' controls at once
+output     ``last`` iterate          ``best``: the iterate of J_min
+========== ========================= ===================================================
 
-The step is applied to the *physical* controls (m/s and rad/s) and the unscaled cost, as in the
-paper (what that does to the two controls: docs/solvers.md). The returned plan is projected onto
-the box. Every iterate is a dynamically consistent plan no worse than the start, so reaching the cap
-is a normal stop here (``status = "max_iter"``, ``success = True``).
+The **paper rule** (Algorithm 1): ``Delta = Delta0``, ``J_min = inf``; while ``Delta > eps``:
+evaluate ``J`` and ``dH/du`` at ``U``; if ``J < J_min`` then ``J_min = J``, else
+``Delta <- alpha Delta``; then always ``U <- U - Delta dH/du`` (not monotone). The **monotone rule**
+evaluates the trial ``U - Delta dH/du`` and takes it only if it lowers ``J``, else shrinks ``Delta``
+(every iterate is then the best so far, so ``output`` does not matter).
+
+``J`` is the penalised cost: ``sum_m L_m`` plus the bound penalty, which is zero inside the box
+(and the problem's effort and soft terms, zero by default). The penalty of a control component with
+bound half-width ``b`` around its centre ``c`` (``[v0, 0]``, ``[dv_max, omega_max]``) is
+``mu l S`` with ``S = (|u - c| - b) / b`` (linear, eq. 28-29) or ``mu l (|u - c| - b)^2``
+(quadratic), ``l = 1`` where ``S > 0``. The step acts on the physical controls (m/s, rad/s).
+``per-uav`` descends on each free UAV's controls in turn with the others' plans as last computed
+(the warm start's plan, shifted, for the UAVs still to come), each with its own ``Delta`` from
+``Delta0``. The returned plan is clipped to the bounds (the autopilot saturates). The iteration cap
+is not in the paper: a descent it stops reports ``status = "max_iter"`` (still a usable plan).
+``Solution.cost`` is the problem's cost (:mod:`nmpc.single_shooting`), the one every solver is
+compared on, not the descent's own ``J``.
 """
 
 from __future__ import annotations
 
 import time
-from typing import Annotated
+from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from estimation.config import Config, PositiveFloat
-from nmpc.costate import costate_gradient_function
-from nmpc.problem import Problem
+from nmpc.costate import COSTATES, STAGE_COSTS, costate_gradient_function, position_cost
+from nmpc.problem import PLANNING_MODELS, Problem, Snapshot
 from nmpc.single_shooting import SingleShooting
 from nmpc.solution import Solution, WarmStart
 from nmpc.solvers._common import bound_violation, finish, start_plan
 
+SWITCHES = {  # option: (published, alternative)
+    "criterion": ("det", "logdet"),
+    "model": ("cv4", "cv6"),
+    "costate": ("stagewise", "exact"),
+    "rule": ("paper", "monotone"),
+    "penalty": ("linear", "quadratic"),
+    "start": ("U0", "warm"),
+    "descent": ("per-uav", "joint"),
+    "output": ("last", "best"),
+}
+# The monotone log-det method on the problem's own model and exact gradient (SPEC section 4.1's
+# alternatives together, except the start and the output, which it shares with the published one).
+MONOTONE_LOGDET = {"criterion": "logdet", "model": "cv6", "costate": "exact", "rule": "monotone",
+                   "penalty": "quadratic", "descent": "joint"}  # fmt: skip
+
 
 class GradientOptions(Config):
-    """Algorithm 1's constants (the paper's defaults)."""
+    """Algorithm 1's switches and constants (defaults: the method as the paper publishes it)."""
 
+    criterion: Literal[STAGE_COSTS] = "det"
+    """Stage cost: ``det`` (L_m = -|Y_m|, the paper's) or ``logdet`` (L_m = -log |Y_m|)."""
+    model: Literal[PLANNING_MODELS] = "cv4"
+    """Target model of the descent's information: ``cv4`` (the paper's 4-state) or ``cv6``."""
+    costate: Literal[COSTATES] = "stagewise"
+    """``stagewise`` (the paper's: each stage's own measurement term) or ``exact`` (dJ/du)."""
+    rule: Literal["paper", "monotone"] = "paper"
+    """``paper``: always step, shrink Delta when J does not beat J_min; ``monotone``: step only
+    when the trial lowers J."""
+    penalty: Literal["linear", "quadratic"] = "linear"
+    """Bound penalty: ``linear`` in the violation over the bound (the paper's) or ``quadratic``."""
+    start: Literal["U0", "warm"] = "U0"
+    """Start of each solve: ``U0`` = [v0, 0] x N_p (the paper's) or ``warm``, the previous plan."""
+    descent: Literal["per-uav", "joint"] = "per-uav"
+    """``per-uav``: each UAV on its own controls in turn (the paper's J_i); ``joint``: all at once."""
+    output: Literal["last", "best"] = "last"
+    """Plan returned: the ``last`` iterate (the paper's) or the ``best`` (J_min) one."""
     step0: PositiveFloat = 0.05
-    """Initial step Delta0 (applied to the physical controls)."""
+    """Initial step Delta0 (on the physical controls)."""
     alpha: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.9
-    """Step reduction factor when a trial does not lower the cost."""
+    """Step reduction factor."""
     eps: PositiveFloat = 1e-3
-    """Stop when the step is below eps."""
+    """Stop when the step is at most eps."""
     mu_v: PositiveFloat = 1e5
     """Penalty weight on speed-bound violations."""
     mu_omega: PositiveFloat = 1e5
     """Penalty weight on turn-rate-bound violations."""
     max_iter: Annotated[int, Field(ge=0)] = 2000
-    """Cap on the gradient steps tried (the paper states none)."""
-    warm: bool = False
-    """Start from the warm start instead of U0 = [v0, 0] (the paper restarts from U0)."""
+    """Cap on the iterations of one descent (not in the paper)."""
+
+    @model_validator(mode="after")
+    def _step_above_eps(self):
+        if self.step0 <= self.eps:
+            raise ValueError(f"step0 = {self.step0:g} must be above eps = {self.eps:g} (else no step)")
+        return self
+
+    def setting(self) -> str:
+        """``"published"``, or the flipped switches as ``"name=value, ..."``."""
+        flipped = [f"{k}={getattr(self, k)}" for k, (pub, _) in SWITCHES.items() if getattr(self, k) != pub]
+        return ", ".join(flipped) or "published"
+
+
+class _Descent:
+    """One objective of the method: ``(J, dH/du)`` of the penalised cost for one set of free UAVs."""
+
+    def __init__(self, problem: Problem, o: GradientOptions):
+        self.problem = problem
+        self.ss = SingleShooting(problem)
+        if o.criterion == "logdet" and o.costate == "exact":  # the problem's own D cost (same numbers)
+            self.gradient = costate_gradient_function(self.ss)
+        else:
+            self.gradient = costate_gradient_function(self.ss, position_cost(self.ss, o.criterion, o.costate))
+        shape = (problem.n_free, problem.N, 2)
+        self.lo = np.broadcast_to(problem.uav.u_lower, shape).ravel()
+        self.hi = np.broadcast_to(problem.uav.u_upper, shape).ravel()
+        self.h = np.broadcast_to(problem.uav.u_halfwidth, shape).ravel()
+        self.mu = np.broadcast_to([o.mu_v, o.mu_omega], shape).ravel()
+        self.linear = o.penalty == "linear"
+
+    def __call__(self, U, p):
+        J, g = self.gradient(U, p)
+        viol = U - np.clip(U, self.lo, self.hi)  # nonzero exactly where the indicator l = 1
+        if self.linear:  # mu S with S = (|u - c| - b) / b = |viol| / b
+            pen, dpen = self.mu * np.abs(viol) / self.h, self.mu * np.sign(viol) / self.h
+        else:
+            pen, dpen = self.mu * viol**2, 2.0 * self.mu * viol
+        return float(J) + float(np.sum(pen)), np.asarray(g).ravel() + dpen
 
 
 class GradientSolver:
-    """The paper's penalty gradient descent; build once per problem."""
+    """The paper's penalty gradient descent and its switches; build once per problem."""
 
     name = "gradient"
 
     def __init__(self, problem: Problem, options: GradientOptions | None = None):
         self.problem = problem
-        self.options = options or GradientOptions()
+        self.options = o = options or GradientOptions()
+        if o.model == "cv6" and problem.config.planning_model == "cv4":
+            raise ValueError(
+                "gradient option model = 'cv6' needs planner.planning_model = 'cv6' "
+                "(a 4-state target estimate cannot be expanded)"
+            )
         self.ss = SingleShooting(problem)
-        self.gradient = costate_gradient_function(self.ss)
-        self._lo = np.broadcast_to(problem.uav.u_lower, (problem.n_free, problem.N, 2)).ravel()
-        self._hi = np.broadcast_to(problem.uav.u_upper, (problem.n_free, problem.N, 2)).ravel()
-        mu = np.array([self.options.mu_v, self.options.mu_omega])
-        self._mu = np.broadcast_to(mu, (problem.n_free, problem.N, 2)).ravel()
+        config = problem.config.replace(planning_model=o.model, criterion="D")
+        groups = [(i,) for i in problem.free] if o.descent == "per-uav" else [problem.free]
+        self.descents = [_Descent(Problem(config, free=g), o) for g in groups]
 
-    def penalised(self, U, p):
-        """``(J_mu, dJ_mu/dU)`` at flattened controls ``U``."""
-        J, g = self.gradient(U, p)
-        viol = U - np.clip(U, self._lo, self._hi)  # nonzero exactly where the indicator l = 1
-        return float(J) + float(np.sum(self._mu * viol**2)), np.asarray(g).ravel() + 2.0 * self._mu * viol
+    def descend(self, f, U, p):
+        """One descent of ``f`` (one of :attr:`descents`) from the flat controls ``U`` with its parameters
+        ``p``; returns the raw (unclipped) ``(U, iterations, Delta, status)``."""
+        o = self.options
+        delta, it = o.step0, 0
+        if o.rule == "monotone":
+            J, g = f(U, p)
+            while delta > o.eps and it < o.max_iter:
+                it += 1
+                U_try = U - delta * g
+                J_try, g_try = f(U_try, p)
+                if np.isfinite(J_try) and J_try < J:
+                    U, J, g = U_try, J_try, g_try
+                else:
+                    delta *= o.alpha
+            ok = np.isfinite(J)
+        else:
+            J_min, best, ok = np.inf, U, True
+            while delta > o.eps and it < o.max_iter:
+                J, g = f(U, p)
+                if not (np.isfinite(J) and np.all(np.isfinite(g))):  # left the model's domain
+                    ok, U = bool(np.isfinite(J_min)), best
+                    break
+                it += 1
+                if J < J_min:
+                    J_min, best = J, U
+                else:
+                    delta *= o.alpha
+                U = U - delta * g
+            if o.output == "best" and np.isfinite(J_min):
+                U = best
+        status = ("converged" if delta <= o.eps else "max_iter") if ok else "failed"
+        return U, it, delta, status
 
     def solve(self, snapshot, warm_start: WarmStart | None = None) -> Solution:
         t0 = time.perf_counter()
         pb, o = self.problem, self.options
         snap = pb.check_snapshot(snapshot)
         p = pb.pack(snap, checked=True)
-        U = (start_plan(pb, snap, warm_start) if o.warm else pb.straight_plan()).ravel()
-        J, g = self.penalised(U, p)
-        delta, it = o.step0, 0
-        while delta >= o.eps and it < o.max_iter:
-            it += 1
-            U_try = U - delta * g
-            J_try, g_try = self.penalised(U_try, p)
-            if np.isfinite(J_try) and J_try < J:
-                U, J, g = U_try, J_try, g_try
-            else:
-                delta *= o.alpha
-        status = "converged" if delta < o.eps else "max_iter"
-        ok = bool(np.isfinite(J))
+        plan = start_plan(pb, snap, warm_start).copy()  # the others' plans as last computed
+        full = pb.full_plan(snap).copy()
+        iterations, steps, statuses = 0, [], []
+        for f in self.descents:
+            rows = [pb.free.index(i) for i in f.problem.free]
+            U = (plan[rows] if o.start == "warm" else f.problem.straight_plan()).ravel()
+            full[list(pb.free)] = plan
+            sub = Snapshot(snap.uav_states, snap.target_mean, snap.target_cov, full, snap.measurement_cov)
+            U, it, delta, status = self.descend(f, U, f.problem.pack(sub))
+            plan[rows] = U.reshape(len(rows), pb.N, 2)
+            iterations += it
+            steps.append(f"{delta:.3g}")
+            statuses.append(status)
+        status = "failed" if "failed" in statuses else ("max_iter" if "max_iter" in statuses else "converged")
         return finish(
             self.ss,
-            U.reshape(pb.n_free, pb.N, 2),
+            plan,
             p,
             t0=t0,
-            iterations=it,
-            status=status if ok else "failed",
-            success=ok,
+            iterations=iterations,
+            status=status,
+            success=status != "failed",
             solver=self.name,
-            message=f"step {delta:.3g}",
-            violation=bound_violation(pb, U.reshape(pb.n_free, pb.N, 2)),
+            message="step " + ", ".join(steps),
+            violation=bound_violation(pb, plan),
         )

@@ -80,20 +80,22 @@ def test_ipopt_cost_is_no_worse_than_any_other_solvers_cost(
         assert sols[name].cost == pytest.approx(sols["ipopt"].cost, abs=1e-4 * gain)
 
 
-def test_paper_gradient_stops_by_its_own_rule_within_its_cap_from_the_initial_geometry(solutions, problem2):
-    """From the start geometry the turn-rate gradient is large enough for the iterates to reach the
-    bounds, where the penalty makes J stop decreasing and the step shrinks below epsilon."""
+def test_paper_gradient_stops_by_its_own_rule_within_its_cap_from_the_initial_geometry(solutions):
+    """From the start geometry the iterates of both per-UAV descents reach the turn-rate bound, where
+    the penalty makes J stop beating J_min and Delta shrinks below epsilon."""
     sol = solutions["initial"]["gradient"]
     cap = GradientOptions().max_iter
-    assert sol.status == "converged" and sol.iterations < cap
-    assert float(sol.message.split()[1]) < GradientOptions().eps
+    assert sol.status == "converged" and sol.iterations < 2 * cap
+    steps = [float(s) for s in sol.message.removeprefix("step ").split(", ")]
+    assert len(steps) == 2 and max(steps) <= GradientOptions().eps
+    np.testing.assert_array_equal(np.abs(sol.plan[:, 0, 1]), 0.35)
 
 
 def test_paper_gradient_runs_to_its_cap_when_every_small_step_still_decreases_j(solutions):
-    """In the turned (steady) geometry the steps 0.05 dJ/du are tiny and every one decreases J, so
-    Algorithm 1's rule never fires: it stops at the cap, barely moved from U0 = [100, 0]."""
+    """In the turned (steady) geometry the steps 0.05 dH/du are tiny and every one beats J_min, so
+    Algorithm 1's rule never fires: both descents stop at the cap, barely moved from U0 = [100, 0]."""
     sol = solutions["turned"]["gradient"]
-    assert sol.status == "max_iter" and sol.iterations == GradientOptions().max_iter
+    assert sol.status == "max_iter" and sol.iterations == 2 * GradientOptions().max_iter
     assert np.abs(sol.plan[..., 0] - 100.0).max() < 0.1  # the speed command moves < 1 % towards 110 m/s
 
 
