@@ -5,7 +5,9 @@ CasADi generates the C code of every function an NLP solver evaluates (``nlp_f``
 into a shared library named by the SHA-256 of its source and the compiler flags, and the solver is
 rebuilt on the library (``nlpsol(name, plugin, "lib.so")``). A library already in the cache is
 reused, so the compiler runs once per problem configuration and machine — at construction, never in
-a solve. Compilation times and the gain per flag: docs/nmpc.md.
+a solve. Compilation times and the gain per flag: docs/nmpc.md. :func:`compile_function` does the same
+for one Function (the gradient solvers' costate gradient), and :class:`BufferedFunction` evaluates a
+Function without the Python call overhead.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import tempfile
 from pathlib import Path
 
 import casadi as ca
+import numpy as np
 
 
 def compile_nlp(plugin: str, nlp: dict, opts: dict, cache_dir, flags: str = "-O1") -> Path:
@@ -58,3 +61,52 @@ def compiled_nlpsol(name: str, plugin: str, lib, opts: dict):
     """``casadi.nlpsol`` on a library made by :func:`compile_nlp` (``expand`` dropped)."""
     rest = {k: v for k, v in opts.items() if k != "expand"}
     return ca.nlpsol(name, plugin, str(lib), rest)
+
+
+def compile_function(fn: ca.Function, cache_dir, flags: str = "-O1") -> ca.Function:
+    """``fn`` compiled to C (cached like :func:`compile_nlp`) and loaded as a ``casadi.external``."""
+    compiler = shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
+    if compiler is None:
+        raise RuntimeError("jit needs a C compiler (gcc or cc on PATH, or $CC)")
+    cache = Path(cache_dir)
+    cache.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        cwd = os.getcwd()
+        try:
+            os.chdir(tmp)
+            fn.generate(f"{fn.name()}.c")
+        finally:
+            os.chdir(cwd)
+        c_file = Path(tmp, f"{fn.name()}.c")
+        key = hashlib.sha256(c_file.read_bytes() + flags.encode() + ca.__version__.encode()).hexdigest()[:16]
+        lib = cache / f"fn_{fn.name()}_{key}.so"
+        if not lib.exists():
+            out = Path(tmp, "fn.so")
+            cmd = [compiler, "-fPIC", "-shared", *flags.split(), str(c_file), "-o", str(out), "-lm"]
+            subprocess.run(cmd, check=True, capture_output=True)
+            part = lib.with_name(f".{lib.name}.{os.getpid()}.part")
+            shutil.copyfile(out, part)
+            os.replace(part, lib)
+    return ca.external(fn.name(), str(lib.resolve()))
+
+
+class BufferedFunction:
+    """Evaluate a dense-vector ``casadi.Function`` through its zero-copy buffer (``Function.buffer``):
+    the per-call overhead of a Python call (~0.1 ms) is what dominates small functions evaluated
+    thousands of times per solve. ``f(*args)`` returns the outputs as numpy arrays (copies)."""
+
+    def __init__(self, fn: ca.Function):
+        self.fn = fn
+        self._args = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
+        self._res = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
+        self._buf, self._eval = fn.buffer()
+        for i, a in enumerate(self._args):
+            self._buf.set_arg(i, memoryview(a))
+        for i, r in enumerate(self._res):
+            self._buf.set_res(i, memoryview(r))
+
+    def __call__(self, *args):
+        for dst, src in zip(self._args, args, strict=True):
+            np.copyto(dst, np.ravel(src))
+        self._eval()
+        return tuple(r.copy() for r in self._res)

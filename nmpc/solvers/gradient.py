@@ -45,6 +45,7 @@ from pydantic import Field, model_validator
 
 from estimation.config import Config, PositiveFloat
 from nmpc.costate import COSTATES, STAGE_COSTS, costate_gradient_function, position_cost
+from nmpc.jit import BufferedFunction, compile_function
 from nmpc.problem import PLANNING_MODELS, Problem, Snapshot
 from nmpc.single_shooting import SingleShooting
 from nmpc.solution import Solution, WarmStart
@@ -98,6 +99,13 @@ class GradientOptions(Config):
     """Penalty weight on turn-rate-bound violations."""
     max_iter: Annotated[int, Field(ge=0)] = 2000
     """Cap on the iterations of one descent (not in the paper)."""
+    jit: bool = False
+    """Compile the cost-and-gradient function to C once (needs a C compiler; same numbers to
+    round-off, about 10x faster)."""
+    jit_dir: str = "jit_cache"
+    """Folder of the compiled functions."""
+    jit_flags: str = "-O1"
+    """Compiler flags of the JIT."""
 
     @model_validator(mode="after")
     def _step_above_eps(self):
@@ -118,9 +126,10 @@ class _Descent:
         self.problem = problem
         self.ss = SingleShooting(problem)
         if o.criterion == "logdet" and o.costate == "exact":  # the problem's own D cost (same numbers)
-            self.gradient = costate_gradient_function(self.ss)
+            fn = costate_gradient_function(self.ss)
         else:
-            self.gradient = costate_gradient_function(self.ss, position_cost(self.ss, o.criterion, o.costate))
+            fn = costate_gradient_function(self.ss, position_cost(self.ss, o.criterion, o.costate))
+        self.gradient = BufferedFunction(compile_function(fn, o.jit_dir, o.jit_flags) if o.jit else fn)
         shape = (problem.n_free, problem.N, 2)
         self.lo = np.broadcast_to(problem.uav.u_lower, shape).ravel()
         self.hi = np.broadcast_to(problem.uav.u_upper, shape).ravel()
@@ -129,13 +138,15 @@ class _Descent:
         self.linear = o.penalty == "linear"
 
     def __call__(self, U, p):
-        J, g = self.gradient(U, p)
+        (J,), g = self.gradient(U, p)
         viol = U - np.clip(U, self.lo, self.hi)  # nonzero exactly where the indicator l = 1
+        if not viol.any():
+            return float(J), g
         if self.linear:  # mu S with S = (|u - c| - b) / b = |viol| / b
             pen, dpen = self.mu * np.abs(viol) / self.h, self.mu * np.sign(viol) / self.h
         else:
             pen, dpen = self.mu * viol**2, 2.0 * self.mu * viol
-        return float(J) + float(np.sum(pen)), np.asarray(g).ravel() + dpen
+        return float(J) + float(np.sum(pen)), g + dpen
 
 
 class GradientSolver:

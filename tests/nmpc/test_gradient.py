@@ -1,5 +1,7 @@
 """The ``gradient`` solver (SPEC section 4.1): pinned behaviour, its switches, its pieces."""
 
+import shutil
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -404,3 +406,12 @@ def test_bad_options_are_refused_by_name():
         GradientSolver(Problem(PlannerConfig(planning_model="cv4")), GradientOptions(model="cv6"))
     with pytest.raises(ValueError, match="rule"):
         GradientOptions(rule="armijo")
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None and shutil.which("cc") is None, reason="no C compiler")
+def test_the_compiled_gradient_makes_the_same_descent(snapshot2, tmp_path):
+    pb = Problem(small_config(horizon=5))
+    plain = GradientSolver(pb, GradientOptions(max_iter=200)).solve(snapshot2)
+    jit = GradientSolver(pb, GradientOptions(max_iter=200, jit=True, jit_dir=str(tmp_path))).solve(snapshot2)
+    assert jit.iterations == plain.iterations and list(tmp_path.glob("fn_*.so"))
+    np.testing.assert_allclose(jit.plan, plain.plan, rtol=1e-12, atol=1e-12)
