@@ -1,35 +1,53 @@
-"""The planner's solvers on recorded states of the paper's section 6.2(a) geometry (2 UAVs, N_p = 9).
+"""The planner's solvers and the switches of the paper's gradient method, on states that represent planning.
 
-1. **Record**: the closed loop of the scenario file ``tracking-6.2a`` from t = 0 — the section 6.2
-   target (from (95, 95) km at (10, 10) m/s), UAV1 at (16.2, 11.7) km and UAV2 at (11.7, 16.2) km
-   heading at the target's start, range/bearing (5 m, 0.2 deg) fused in the IMM-CIF, its IPOPT
-   planner in the loop — storing every step's UAV states, fused estimate and covariance.
-2. **Replay** the same recorded states through each solver in turn, each warm-started from its own
-   previous solution shifted by one step (what the controller does), on one core, in the same run.
-   Reported per solver: median/p95 wall time of the whole ``solve`` call, median/p95 iterations,
-   failures (``success`` false), and the share of IPOPT's cost improvement over straight flight
-   ``(J_straight - J_solver) / (J_straight - J_ipopt)`` it reaches (median and 5th percentile).
+1. **Record** closed loops of the scenario file ``tracking-6.2a`` (the section 6.2(a) geometry, two
+   UAVs, N_p = 9, range/bearing fused in the IMM-CIF, ideal localisation), one per *driving* solver:
+   IPOPT, SQP, gradient-scaled and the paper's gradient as published, each steering the UAVs itself.
+   Kept: the planner's inputs (UAV states, fused estimate and covariance) and the loop's own warm
+   start (its previous plan, shifted) in four windows: the start (t = 0, the UAVs turn apart), the
+   line-of-sight spreading phase (t = 200 s), the target's first turn (t = 400 s, from 350 s) and
+   its second turn with the lines of sight at 90 deg (t = 900 s, from 850 s).
+2. **Replay** every window of every loop through every solver row on one core, in the same run. A
+   row starts each state from its own usual start: the paper's method from U0 = [v0, 0] x N_p (its
+   per-UAV descents see the others' plans as last computed, i.e. its own previous solution), the
+   others from their own previous solution shifted (five unrecorded warm-up states precede each
+   window that does not begin at t = 0).
+3. **Report** per row the median/p95 wall time of the whole ``solve`` call, the median iterations,
+   the failures (``success`` false) and the share of IPOPT's cost improvement it reaches, median
+   and 10th percentile over the states, both over U0, ``(J_U0 - J) / (J_U0 - J_ipopt)``, and over
+   the loop's shifted plan, ``(J_shift - J) / (J_shift - J_ipopt)``, every cost the problem's
+   (``SingleShooting.cost_function``), IPOPT's from its own replay of the same states.
 
-Timings are printed, never asserted. ``python benchmarks/bench_nmpc.py --steps 300``.
+Rows: ipopt (and ipopt with JIT), sqp, gradient-scaled, distributed ipopt, and the ``gradient``
+solver in its published setting, with each switch of SPEC section 4.1 flipped alone, and as the
+monotone log-det method (``MONOTONE_LOGDET``). The gradient rows use the compiled cost-and-gradient
+function when a C compiler is present (``--no-jit`` to switch off). Timings are printed, never
+asserted. ``python benchmarks/bench_nmpc.py [--window 20] [--json FILE]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import shutil
 import time
 
 import numpy as np
 
-from nmpc.problem import PlannerConfig, Snapshot
+from nmpc.problem import PlannerConfig, Snapshot, shift_plan
 from nmpc.single_shooting import SingleShooting
 from nmpc.solution import WarmStart
-from nmpc.solvers import IpoptOptions, make_solver
+from nmpc.solvers import GradientOptions, IpoptOptions, make_solver
+from nmpc.solvers.gradient import MONOTONE_LOGDET, SWITCHES
 from scenarios.experiments import tracking
 from scenarios.scenario import load
 
 SCENARIO = "tracking-6.2a"
-SOLVER_NAMES = ("ipopt", "sqp", "gradient-scaled", "gradient")
+WINDOWS = {"start": 0.0, "spreading": 200.0, "turn 1": 400.0, "turn 2 (90 deg)": 900.0}  # s
+DRIVERS = ("ipopt", "sqp", "gradient-scaled", "gradient")
+WARMUP = 5
+SHARES = ("share_median", "share_p10", "share_shift_median", "share_shift_p10")
 
 
 def pin_one_core():
@@ -47,27 +65,43 @@ def restore_affinity(before):
         os.sched_setaffinity(0, before)
 
 
-def record(steps: int, seed: int = 0):
-    """The scenario's closed loop over ``steps`` steps; returns its planner settings, the
-    :class:`Snapshot` s the planner was given, and the run's fallback count."""
-    cfg = load(SCENARIO).config
-    cfg = cfg.replace(
-        time=cfg.time.replace(duration=steps * cfg.time.dt), metrics=cfg.metrics.replace(transient_s=0)
-    )
-    snaps = []
-
-    def keep(k, states, filt):
-        if k < steps:  # the planner is called at steps 0 .. steps - 1
-            snaps.append(Snapshot(states.copy(), filt.x.copy(), filt.P.copy()))
-
-    out = tracking.run_once(cfg, seed, on_step=keep)
-    return cfg.planner, snaps, int(out["fallback"].sum())
+def have_compiler() -> bool:
+    return shutil.which(os.environ.get("CC", "gcc")) is not None or shutil.which("cc") is not None
 
 
-def replay(solver, snaps):
-    """Solve every snapshot in order, warm-starting from the previous solution (shifted)."""
+def record(driver: str, window: int, seed: int = 0, jit: bool = False):
+    """The scenario's closed loop steered by ``driver``; returns the planner settings and per window
+    ``[(Snapshot, shifted loop plan)]`` of ``WARMUP + window`` consecutive steps (``window`` at t = 0),
+    and the run's fallback count and wall time."""
+    overrides = [f'planner.solver="{driver}"']
+    if jit and driver in ("ipopt", "gradient"):
+        overrides.append("planner.options.jit=true")
+    cfg = load(SCENARIO, overrides).config
+    T = cfg.time.dt
+    starts = {name: int(round(t / T)) for name, t in WINDOWS.items()}
+    last = max(starts.values()) + window
+    cfg = cfg.replace(time=cfg.time.replace(duration=last * T), metrics=cfg.metrics.replace(transient_s=0))
+    keep = {k for s in starts.values() for k in range(max(0, s - WARMUP), s + window)}
+    kept = {}
+
+    def on_step(k, states, filt, plan):
+        if k in keep:
+            shifted = None if plan is None else shift_plan(plan)
+            kept[k] = (Snapshot(states.copy(), filt.x.copy(), filt.P.copy()), shifted)
+
+    t0 = time.perf_counter()
+    out = tracking.run_once(cfg, seed, on_step=on_step)
+    wall = time.perf_counter() - t0
+    windows = {
+        name: [kept[k] for k in range(max(0, s - WARMUP), s + window)] for name, s in starts.items()
+    }
+    return cfg.planner, windows, int(out["fallback"].sum()), wall
+
+
+def replay(solver, states):
+    """Solve the states in order, each from the solver's own previous solution (shifted)."""
     out, prev = [], None
-    for snap in snaps:
+    for snap, _ in states:
         warm = WarmStart.from_solution(prev) if (prev is not None and prev.success) else None
         t0 = time.perf_counter()
         sol = solver.solve(snap, warm)
@@ -76,116 +110,141 @@ def replay(solver, snaps):
     return out
 
 
-def summarise(results, snaps, problem):
-    """Rows of the table: per solver the timing/iteration statistics and the cost-improvement share."""
-    single = SingleShooting(problem)
-    J_straight = np.array([single.cost(problem.straight_plan(), problem.pack(s)) for s in snaps])
-    J_ipopt = np.array([sol.cost for _, sol in results["ipopt"]])
-    gain = J_straight - J_ipopt
-    valid = gain > 1e-9 * np.abs(J_straight)
+def rows_for(cfg: PlannerConfig, jit: bool):
+    """``[(solver, setting, planner config, solver name, options)]`` in table order, IPOPT first."""
+    gjit = {"jit": True} if jit else {}
+    rows = [("ipopt", "default", cfg, "ipopt", None)]
+    if jit:
+        rows.append(("ipopt", "jit", cfg, "ipopt", IpoptOptions(jit=True)))
+    rows += [
+        ("sqp", "default", cfg, "sqp", None),
+        ("gradient-scaled", "default", cfg, "gradient-scaled", None),
+        ("distributed ipopt", "default", cfg.replace(mode="distributed"), "ipopt", None),
+        ("gradient", "published", cfg, "gradient", GradientOptions(**gjit)),
+    ]
+    for name, (_, alt) in SWITCHES.items():
+        opts = GradientOptions(**{name: alt}, **gjit)
+        rows.append(("gradient", opts.setting(), cfg, "gradient", opts))
+    rows.append(("gradient", "monotone log-det", cfg, "gradient", GradientOptions(**MONOTONE_LOGDET, **gjit)))
+    return rows
+
+
+def _share(J_ref, J_ipopt, J):
+    gain = J_ref - J_ipopt
+    ok = gain > 1e-9 * np.abs(J_ref)
+    return (J_ref - J)[ok] / gain[ok]
+
+
+def summarise(results, reference, J_U0, J_shift):
+    """Per row the table's statistics over every replayed state (warm-up excluded)."""
+    J_ipopt = np.array([sol.cost for _, sol in results[reference]])
     rows = []
-    for name, res in results.items():
+    for (solver, setting), res in results.items():
         t = np.array([dt for dt, _ in res]) * 1e3
         it = np.array([sol.iterations for _, sol in res])
-        fails = sum(not sol.success for _, sol in res)
         J = np.array([sol.cost for _, sol in res])
-        share = (J_straight - J)[valid] / gain[valid]
+        s0, s1 = _share(J_U0, J_ipopt, J), _share(J_shift, J_ipopt, J)
         rows.append(
             {
-                "solver": name,
+                "solver": solver,
+                "setting": setting,
                 "median_ms": float(np.median(t)),
                 "p95_ms": float(np.percentile(t, 95)),
-                "median_it": float(np.median(it)),
-                "p95_it": float(np.percentile(it, 95)),
-                "failures": int(fails),
-                "share_median": float(np.median(share)) if share.size else float("nan"),
-                "share_p5": float(np.percentile(share, 5)) if share.size else float("nan"),
-                "n": len(res),
+                "iterations_median": float(np.median(it)),
+                "share_median": float(np.median(s0)) if s0.size else float("nan"),
+                "share_p10": float(np.percentile(s0, 10)) if s0.size else float("nan"),
+                "share_shift_median": float(np.median(s1)) if s1.size else float("nan"),
+                "share_shift_p10": float(np.percentile(s1, 10)) if s1.size else float("nan"),
+                "failures": int(sum(not sol.success for _, sol in res)),
+                "states": len(res),
             }
         )
-    return rows, int(valid.sum())
+    return rows
 
 
-def print_table(rows, n_valid):
-    head = ("solver", "median ms", "p95 ms", "med it", "p95 it", "fail", "share med", "share p5")
-    print("  " + f"{head[0]:<20}" + "".join(f"{h:>10}" for h in head[1:]))
+def print_table(rows, n_u0, n_shift):
+    head = ("med ms", "p95 ms", "med it", "fail", "U0 med", "U0 p10", "shift med", "shift p10")
+    print("  " + f"{'solver':<18}{'setting':<22}" + "".join(f"{h:>10}" for h in head))
     for r in rows:
         cells = (
             f"{r['median_ms']:.2f}",
             f"{r['p95_ms']:.2f}",
-            f"{r['median_it']:.0f}",
-            f"{r['p95_it']:.0f}",
+            f"{r['iterations_median']:.0f}",
             f"{r['failures']:d}",
-            f"{100 * r['share_median']:.2f}%",
-            f"{100 * r['share_p5']:.2f}%",
+            *(f"{100 * r[k]:.1f}%" for k in SHARES),
         )
-        print("  " + f"{r['solver']:<20}" + "".join(f"{c:>10}" for c in cells))
-    print(f"  (share of IPOPT's improvement over straight flight, over {n_valid} states where it improves)")
+        print("  " + f"{r['solver']:<18}{r['setting']:<22}" + "".join(f"{c:>10}" for c in cells))
+    print(
+        f"  (share of IPOPT's improvement over U0 on {n_u0} states, over the loop's shifted plan on "
+        f"{n_shift} states where IPOPT improves on it)"
+    )
 
 
-def build(cfg: PlannerConfig, solvers, jit: bool, distributed: bool):
-    """``[(label, solver)]`` in table order, IPOPT first (the reference)."""
-    specs = [("ipopt", cfg, "ipopt", None)]
-    if jit:
-        specs.append(("ipopt (jit -O1)", cfg, "ipopt", IpoptOptions(jit=True)))
-    specs += [(name, cfg, name, None) for name in solvers if name != "ipopt"]
-    if distributed:
-        specs.append(("distributed ipopt", cfg.replace(mode="distributed"), "ipopt", None))
-    built = []
-    for label, c, name, opts in specs:
-        t0 = time.perf_counter()
-        built.append((label, make_solver(c, name, opts)))
-        print(f"  built {label} in {time.perf_counter() - t0:.2f} s")
-    return built
-
-
-def main(
-    steps: int = 300,
-    solvers=SOLVER_NAMES,
-    seed: int = 0,
-    jit: bool = False,
-    distributed: bool = True,
-    start: int = 0,
-):
-    """Record ``start + steps`` closed-loop states, replay the last ``steps`` through every solver."""
+def main(window: int = 20, seed: int = 0, jit: bool | None = None, drivers=DRIVERS, json_path=None):
+    """Record the driving loops, replay their windows through every row, print (and write) the table."""
+    jit = have_compiler() if jit is None else jit
     before = pin_one_core()
     try:
-        return _main(steps, solvers, seed, jit, distributed, start)
+        return _main(window, seed, jit, drivers, json_path)
     finally:
         restore_affinity(before)
 
 
-def _main(steps, solvers, seed, jit, distributed, start):
-    t0 = time.perf_counter()
-    cfg, snaps, fallbacks = record(start + steps, seed)
-    snaps = snaps[start:]
-    T = cfg.uav.T_s
+def _main(window, seed, jit, drivers, json_path):
+    cfg = None
+    states = []  # (driver, window name, index in window, snapshot, shifted plan), warm-ups flagged
+    for driver in drivers:
+        cfg, windows, fallbacks, wall = record(driver, window, seed, jit)
+        print(f"  recorded the {driver} loop ({wall:.0f} s, {fallbacks} fallbacks)")
+        for name, items in windows.items():
+            n_warm = len(items) - window
+            states += [(driver, name, i - n_warm, *item) for i, item in enumerate(items)]
+    cfg = PlannerConfig.model_validate(cfg.model_dump(include=set(PlannerConfig.model_fields)))
     print(
-        f"\nNMPC solvers, paper section 6.2(a): 2 UAVs, N_p = {cfg.horizon}, T_s = {T} s, "
-        f"criterion {cfg.criterion}; {len(snaps)} recorded states, "
-        f"t = {start * T:g}-{(start + steps - 1) * T:g} s "
-        f"(closed loop of {SCENARIO} recorded in {time.perf_counter() - t0:.1f} s, "
-        f"{fallbacks} fallbacks); one core"
+        f"\nNMPC solvers on {SCENARIO}: 2 UAVs, N_p = {cfg.horizon}, criterion {cfg.criterion}; "
+        f"loops driven by {', '.join(drivers)}; windows of {window} steps at "
+        + ", ".join(f"{n} ({t:g} s)" for n, t in WINDOWS.items())
+        + f"; {len(drivers) * len(WINDOWS) * window} states; one core"
+        + ("; gradient rows compiled" if jit else "")
     )
-    built = build(cfg, solvers, jit, distributed)
     results = {}
-    for label, solver in built:
-        replay(solver, snaps[:5])  # warm-up: first calls allocate
-        results[label] = replay(solver, snaps)
-    rows, n_valid = summarise(results, snaps, built[0][1].problem)
-    print_table(rows, n_valid)
+    for solver_name, setting, c, name, opts in rows_for(cfg, jit):
+        t0 = time.perf_counter()
+        solver = make_solver(c, name, opts)
+        build = time.perf_counter() - t0
+        res = []
+        for driver in drivers:
+            for wname in WINDOWS:
+                seq = [(s[3], s[4]) for s in states if s[0] == driver and s[1] == wname]
+                marks = [s[2] for s in states if s[0] == driver and s[1] == wname]
+                res += [r for r, i in zip(replay(solver, seq), marks, strict=True) if i >= 0]
+        results[(solver_name, setting)] = res
+        took = time.perf_counter() - t0
+        print(f"  {solver_name} {setting}: built in {build:.1f} s, replayed in {took:.0f} s")
+    measured = [s for s in states if s[2] >= 0]
+    pb = make_solver(cfg, "ipopt").problem
+    ss = SingleShooting(pb)
+    J_U0 = np.array([ss.cost(pb.straight_plan(), pb.pack(s[3])) for s in measured])
+    J_shift = np.array(
+        [ss.cost(s[4] if s[4] is not None else pb.straight_plan(), pb.pack(s[3])) for s in measured]
+    )
+    rows = summarise(results, ("ipopt", "default"), J_U0, J_shift)
+    J_ipopt = np.array([sol.cost for _, sol in results[("ipopt", "default")]])
+    n0, n1 = (int(np.sum(J - J_ipopt > 1e-9 * np.abs(J))) for J in (J_U0, J_shift))
+    print_table(rows, n0, n1)
+    if json_path:
+        with open(json_path, "w") as f:
+            json.dump({"rows": rows}, f, indent=1)
+        print(f"  wrote {json_path}")
     return rows
 
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument(
-        "--steps", type=int, default=300, help="recorded states to replay (>= 200 for the report)"
-    )
-    ap.add_argument("--start", type=int, default=0, help="first replayed step of the recorded closed loop")
+    ap.add_argument("--window", type=int, default=20, help="replayed steps per window (default 20)")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--solvers", nargs="+", default=list(SOLVER_NAMES), choices=SOLVER_NAMES)
-    ap.add_argument("--jit", action="store_true", help="add IPOPT on compiled NLP functions (cached)")
-    ap.add_argument("--no-distributed", action="store_true", help="skip the distributed-mode row")
+    ap.add_argument("--drivers", nargs="+", default=list(DRIVERS), choices=DRIVERS)
+    ap.add_argument("--no-jit", action="store_true", help="no compiled functions (IPOPT row, gradient rows)")
+    ap.add_argument("--json", metavar="FILE", help="also write the table as JSON")
     a = ap.parse_args()
-    main(a.steps, tuple(a.solvers), a.seed, a.jit, not a.no_distributed, a.start)
+    main(a.window, a.seed, False if a.no_jit else None, tuple(a.drivers), a.json)

@@ -105,8 +105,9 @@ def outputs(cfg: TrackingScenario) -> dict[str, tuple[int, ...]]:
 def run_once(cfg: TrackingScenario, seed: int, on_step=None) -> dict[str, np.ndarray]:
     """One seeded Monte-Carlo run (the arrays of :func:`outputs`). At step k the UAVs measure from
     their positions at t_k, the filter updates, and the planner chooses the controls held until t_k+1.
-    ``on_step(k, uav_states, filter)`` is called after the filter update of every step, before the
-    planner (benchmarks record the planner's inputs with it)."""
+    ``on_step(k, uav_states, filter, plan)`` is called after the filter update of every step, before
+    the planner, with the planner's previous plan (unshifted; None at the first step and without a
+    planner): benchmarks record the planner's inputs with it."""
     rng = np.random.default_rng(seed)
     T, K = cfg.time.dt, cfg.time.steps
     X = cfg.target.truth(cfg.time)
@@ -139,7 +140,7 @@ def run_once(cfg: TrackingScenario, seed: int, on_step=None) -> dict[str, np.nda
             filt.update([Observation(z[i], R[i], uav_xy[k, i], rb) for i in range(n)])
             est[k], P[k], mu[k] = filt.x, filt.P, filt.mu
         if on_step is not None:
-            on_step(k, states, filt)
+            on_step(k, states, filt, controller.plan if planned else None)
         if planned and k < K:
             controls[k] = u = controller.step(states, est[k], P[k], measurement_cov=R_plan)
             states = uav_model.step(states, u, cfg.planner.uav)
