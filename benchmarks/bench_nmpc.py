@@ -135,9 +135,11 @@ def _share(J_ref, J_ipopt, J):
     return (J_ref - J)[ok] / gain[ok]
 
 
-def summarise(results, reference, J_U0, J_shift):
-    """Per row the table's statistics over every replayed state (warm-up excluded)."""
+def summarise(results, reference, J_U0, J_shift, windows):
+    """Per row the table's statistics over every replayed state (warm-up excluded); ``windows`` names
+    each state's window (for the per-window median share over U0)."""
     J_ipopt = np.array([sol.cost for _, sol in results[reference]])
+    windows = np.asarray(windows)
     rows = []
     for (solver, setting), res in results.items():
         t = np.array([dt for dt, _ in res]) * 1e3
@@ -157,6 +159,11 @@ def summarise(results, reference, J_U0, J_shift):
                 "share_shift_p10": float(np.percentile(s1, 10)) if s1.size else float("nan"),
                 "failures": int(sum(not sol.success for _, sol in res)),
                 "states": len(res),
+                "share_median_by_window": {
+                    w: float(np.median(_share(J_U0[m], J_ipopt[m], J[m]))) if m.any() else float("nan")
+                    for w in WINDOWS
+                    for m in [windows == w]
+                },
             }
         )
     return rows
@@ -178,6 +185,38 @@ def print_table(rows, n_u0, n_shift):
         f"  (share of IPOPT's improvement over U0 on {n_u0} states, over the loop's shifted plan on "
         f"{n_shift} states where IPOPT improves on it)"
     )
+
+
+def print_windows(rows):
+    print("\n  median share of IPOPT's improvement over U0, by window")
+    print("  " + f"{'solver':<18}{'setting':<22}" + "".join(f"{w:>17}" for w in WINDOWS))
+    for r in rows:
+        cells = (f"{100 * r['share_median_by_window'][w]:.1f}%" for w in WINDOWS)
+        print("  " + f"{r['solver']:<18}{r['setting']:<22}" + "".join(f"{c:>17}" for c in cells))
+
+
+def first_steps(cfg, measured, settings):
+    """Per window and gradient setting: the median over its states of the first step the method
+    takes from U0, ``Delta0 max |dH/du_v|`` (m/s) and ``Delta0 max |dH/du_omega|`` (rad/s), of the
+    first UAV's descent (the scale the fixed step Delta0 meets)."""
+    out = {}
+    for label, opts in settings:
+        solver = make_solver(cfg, "gradient", opts)
+        f = solver.descents[0]
+        for w in WINDOWS:
+            steps = []
+            for s in (s for s in measured if s[1] == w):
+                snap = Snapshot(s[3].uav_states, s[3].target_mean, s[3].target_cov, s[4])
+                _, g = f(f.problem.straight_plan().ravel(), f.problem.pack(snap))
+                g = np.abs(g.reshape(-1, 2)) * opts.step0
+                steps.append(g.max(axis=0))
+            out[(label, w)] = np.median(steps, axis=0)
+    print("\n  first step from U0, Delta0 max|dH/du| (speed m/s, turn rate rad/s), median by window")
+    print("  " + f"{'setting':<22}" + "".join(f"{w:>26}" for w in WINDOWS))
+    for label, _ in settings:
+        cells = (f"{out[(label, w)][0]:.2g} / {out[(label, w)][1]:.2g}" for w in WINDOWS)
+        print("  " + f"{label:<22}" + "".join(f"{c:>26}" for c in cells))
+    return {f"{label} | {w}": v.tolist() for (label, w), v in out.items()}
 
 
 def main(window: int = 20, seed: int = 0, jit: bool | None = None, drivers=DRIVERS, json_path=None):
@@ -228,13 +267,24 @@ def _main(window, seed, jit, drivers, json_path):
     J_shift = np.array(
         [ss.cost(s[4] if s[4] is not None else pb.straight_plan(), pb.pack(s[3])) for s in measured]
     )
-    rows = summarise(results, ("ipopt", "default"), J_U0, J_shift)
+    rows = summarise(results, ("ipopt", "default"), J_U0, J_shift, [s[1] for s in measured])
     J_ipopt = np.array([sol.cost for _, sol in results[("ipopt", "default")]])
     n0, n1 = (int(np.sum(J - J_ipopt > 1e-9 * np.abs(J))) for J in (J_U0, J_shift))
     print_table(rows, n0, n1)
+    print_windows(rows)
+    steps = first_steps(
+        cfg,
+        measured,
+        [
+            ("published", GradientOptions()),
+            ("criterion=logdet", GradientOptions(criterion="logdet")),
+            ("model=cv6", GradientOptions(model="cv6")),
+            ("monotone log-det", GradientOptions(**MONOTONE_LOGDET)),
+        ],
+    )
     if json_path:
         with open(json_path, "w") as f:
-            json.dump({"rows": rows}, f, indent=1)
+            json.dump({"rows": rows, "first_steps": steps}, f, indent=1)
         print(f"  wrote {json_path}")
     return rows
 
