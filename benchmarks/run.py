@@ -14,7 +14,7 @@ import bench_nmpc  # noqa: E402
 if __name__ == "__main__":
     bench_imm.main()
     print()
-    # the JIT row compiles the IPOPT functions once (about 30 s) into ./jit_cache before timing
+    # the IPOPT JIT row and the gradient rows compile their functions once into ./jit_cache before timing
     bench_nmpc.main(jit=shutil.which("gcc") is not None or shutil.which("cc") is not None)
     print()
     bench_attitude.main()

@@ -22,8 +22,9 @@ evaluate ``J`` and ``dH/du`` at ``U``; if ``J < J_min`` then ``J_min = J``, else
 evaluates the trial ``U - Delta dH/du`` and takes it only if it lowers ``J``, else shrinks ``Delta``
 (every iterate is then the best so far, so ``output`` does not matter).
 
-``J`` is the penalised cost: ``sum_m L_m`` plus the bound penalty, which is zero inside the box
-(and the problem's effort and soft terms, zero by default). The penalty of a control component with
+``J`` is the penalised cost: ``sum_m L_m`` over m = k+1 .. k+N_p (the paper's stage m = k does not
+depend on the controls and is left out) plus the bound penalty, which is zero inside the box (and
+the problem's effort and soft terms, zero by default). The penalty of a control component with
 bound half-width ``b`` around its centre ``c`` (``[v0, 0]``, ``[dv_max, omega_max]``) is
 ``mu l S`` with ``S = (|u - c| - b) / b`` (linear, eq. 28-29) or ``mu l (|u - c| - b)^2``
 (quadratic), ``l = 1`` where ``S > 0``. The step acts on the physical controls (m/s, rad/s).
