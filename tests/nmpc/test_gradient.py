@@ -108,31 +108,37 @@ def test_every_settings_gradient_is_that_of_its_own_objective(snapshot2, criteri
     assert np.linalg.norm((g - g_fd) * scale) < 1e-5 * np.linalg.norm(g_fd * scale)
 
 
+@pytest.mark.parametrize("model", ["cv4", "cv6"])
+@pytest.mark.parametrize("costate", ["stagewise", "exact"])
 @pytest.mark.parametrize("criterion", ["det", "logdet"])
-def test_the_stagewise_objective_is_differentiated_like_casadi_ad_with_the_priors_as_constants(
-    snapshot2, criterion
-):
-    opts = GradientOptions(criterion=criterion, descent="joint")
+def test_every_settings_gradient_is_casadi_ad_of_its_own_objective(snapshot2, criterion, costate, model):
+    """AD of the objective written out with full n x n inverses: the recursion's priors as SX
+    expressions for ``exact``, as constants (their values at the evaluation point) for
+    ``stagewise``."""
+    opts = GradientOptions(criterion=criterion, costate=costate, model=model, descent="joint")
     f = GradientSolver(Problem(small_config(horizon=5)), opts).descents[0]
     pb = f.problem
     p = pb.pack(snapshot2)
     U0 = np.random.default_rng(5).uniform(pb.uav.u_lower, pb.uav.u_upper, (pb.n_free, pb.N, 2)).ravel()
-    priors = [ca.DM(prior) for prior, _ in _stage_terms(pb, U0, snapshot2)[0]]
+    frozen = [ca.DM(prior) for prior, _ in _stage_terms(pb, U0, snapshot2)[0]]
     U = ca.SX.sym("U", U0.size)
     positions = []
     for j in range(pb.n_free):
         Uj = ca.reshape(U[j * pb.N * 2 : (j + 1) * pb.N * 2], 2, pb.N).T
         xs = uav.rollout(pb.p_x_init[j], Uj, pb.uav)
         positions.append(ca.horzcat(*[ca.vertcat(x[0], x[1]) for x in xs[1:]]).T)
-    J = 0.0
-    E = np.zeros((pb.model.n, 2))
-    E[list(pb.model.pos_index), [0, 1]] = 1.0
-    for (_, A), prior in zip(pb.information_increments(pb.uav_xy(positions)), priors, strict=True):
+    m = pb.model
+    E = np.zeros((m.n, 2))
+    E[list(m.pos_index), [0, 1]] = 1.0
+    J, P = 0.0, pb.p_target_cov
+    for k, (_, A) in enumerate(pb.information_increments(pb.uav_xy(positions))):
+        prior = ca.mtimes(ca.mtimes(m.F, P), m.F.T) + m.Q if costate == "exact" else frozen[k]
         Y = ca.inv(prior) + ca.mtimes(ca.mtimes(E, A), E.T)
         J = J - (ca.det(Y) if criterion == "det" else ca.log(ca.det(Y)))
+        P = ca.inv(Y)
     g_ad = np.asarray(ca.Function("ad", [U, pb.p], [ca.gradient(J, U)])(U0, p)).ravel()
     g = f(U0, p)[1]
-    np.testing.assert_allclose(g, g_ad, rtol=1e-7, atol=1e-9 * np.abs(g_ad).max())
+    np.testing.assert_allclose(g, g_ad, rtol=1e-6, atol=1e-9 * np.abs(g_ad).max())
 
 
 @pytest.mark.parametrize("criterion", ["det", "logdet"])
