@@ -23,31 +23,26 @@ import casadi as ca
 import numpy as np
 
 
-def compile_nlp(plugin: str, nlp: dict, opts: dict, cache_dir, flags: str = "-O1") -> Path:
-    """Path of the cached shared library holding the functions ``plugin`` evaluates for ``nlp``.
-
-    ``opts`` are the solver's options (``expand`` matters: it is applied before code generation).
-    The library is compiled only if the cache does not hold it yet. Raises ``RuntimeError`` when no
-    C compiler is available.
-    """
+def _compiled(generate, stem: str, cache_dir, flags: str) -> Path:
+    """The cached library of the C file ``generate(name)`` writes in the current directory (called
+    in a temporary one), named ``{stem}_{hash}.so``; compiled only if the cache does not hold it."""
     compiler = shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
     if compiler is None:
         raise RuntimeError("jit needs a C compiler (gcc or cc on PATH, or $CC)")
-    solver = ca.nlpsol("jit_source", plugin, nlp, opts)
     cache = Path(cache_dir)
     cache.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:
         cwd = os.getcwd()
         try:
             os.chdir(tmp)
-            solver.generate_dependencies("nlp.c")
+            generate("source.c")
         finally:
             os.chdir(cwd)
-        c_file = Path(tmp, "nlp.c")
+        c_file = Path(tmp, "source.c")
         key = hashlib.sha256(c_file.read_bytes() + flags.encode() + ca.__version__.encode()).hexdigest()[:16]
-        lib = cache / f"nlp_{plugin}_{key}.so"
+        lib = cache / f"{stem}_{key}.so"
         if not lib.exists():
-            out = Path(tmp, "nlp.so")
+            out = Path(tmp, "source.so")
             cmd = [compiler, "-fPIC", "-shared", *flags.split(), str(c_file), "-o", str(out), "-lm"]
             subprocess.run(cmd, check=True, capture_output=True)
             # copy beside the target, then rename: a process loading the cache never sees half a file
@@ -55,6 +50,17 @@ def compile_nlp(plugin: str, nlp: dict, opts: dict, cache_dir, flags: str = "-O1
             shutil.copyfile(out, part)
             os.replace(part, lib)
     return lib.resolve()
+
+
+def compile_nlp(plugin: str, nlp: dict, opts: dict, cache_dir, flags: str = "-O1") -> Path:
+    """Path of the cached shared library holding the functions ``plugin`` evaluates for ``nlp``.
+
+    ``opts`` are the solver's options (``expand`` matters: it is applied before code generation).
+    The library is compiled only if the cache does not hold it yet. Raises ``RuntimeError`` when no
+    C compiler is available.
+    """
+    solver = ca.nlpsol("jit_source", plugin, nlp, opts)
+    return _compiled(solver.generate_dependencies, f"nlp_{plugin}", cache_dir, flags)
 
 
 def compiled_nlpsol(name: str, plugin: str, lib, opts: dict):
@@ -65,29 +71,8 @@ def compiled_nlpsol(name: str, plugin: str, lib, opts: dict):
 
 def compile_function(fn: ca.Function, cache_dir, flags: str = "-O1") -> ca.Function:
     """``fn`` compiled to C (cached like :func:`compile_nlp`) and loaded as a ``casadi.external``."""
-    compiler = shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
-    if compiler is None:
-        raise RuntimeError("jit needs a C compiler (gcc or cc on PATH, or $CC)")
-    cache = Path(cache_dir)
-    cache.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory() as tmp:
-        cwd = os.getcwd()
-        try:
-            os.chdir(tmp)
-            fn.generate(f"{fn.name()}.c")
-        finally:
-            os.chdir(cwd)
-        c_file = Path(tmp, f"{fn.name()}.c")
-        key = hashlib.sha256(c_file.read_bytes() + flags.encode() + ca.__version__.encode()).hexdigest()[:16]
-        lib = cache / f"fn_{fn.name()}_{key}.so"
-        if not lib.exists():
-            out = Path(tmp, "fn.so")
-            cmd = [compiler, "-fPIC", "-shared", *flags.split(), str(c_file), "-o", str(out), "-lm"]
-            subprocess.run(cmd, check=True, capture_output=True)
-            part = lib.with_name(f".{lib.name}.{os.getpid()}.part")
-            shutil.copyfile(out, part)
-            os.replace(part, lib)
-    return ca.external(fn.name(), str(lib.resolve()))
+    lib = _compiled(fn.generate, f"fn_{fn.name()}", cache_dir, flags)
+    return ca.external(fn.name(), str(lib))
 
 
 class BufferedFunction:
