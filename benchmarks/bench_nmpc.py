@@ -35,7 +35,7 @@ import time
 
 import numpy as np
 
-from nmpc.problem import PlannerConfig, Snapshot, shift_plan
+from nmpc.problem import PlannerConfig, Problem, Snapshot, shift_plan
 from nmpc.single_shooting import SingleShooting
 from nmpc.solution import WarmStart
 from nmpc.solvers import GradientOptions, IpoptOptions, make_solver
@@ -261,7 +261,7 @@ def _main(window, seed, jit, drivers, json_path):
         took = time.perf_counter() - t0
         print(f"  {solver_name} {setting}: built in {build:.1f} s, replayed in {took:.0f} s")
     measured = [s for s in states if s[2] >= 0]
-    pb = make_solver(cfg, "ipopt").problem
+    pb = Problem(cfg)
     ss = SingleShooting(pb)
     J_U0 = np.array([ss.cost(pb.straight_plan(), pb.pack(s[3])) for s in measured])
     J_shift = np.array(

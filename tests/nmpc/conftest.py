@@ -76,3 +76,13 @@ def small_config(**kw):
     base = dict(n_uav=2, horizon=6, uav=UavConfig())
     base.update(kw)
     return PlannerConfig(**base)
+
+
+def central_differences(f, U, h):
+    """Central differences of the scalar ``f`` at the flat ``U`` with per-component steps ``h``."""
+    g = np.zeros_like(U)
+    for i in range(U.size):
+        e = np.zeros_like(U)
+        e[i] = h[i]
+        g[i] = (f(U + e) - f(U - e)) / (2 * h[i])
+    return g

@@ -5,16 +5,7 @@ from nmpc.costate import costate_gradient_function
 from nmpc.problem import Problem
 from nmpc.single_shooting import SingleShooting
 
-from .conftest import small_config
-
-
-def _central_differences(f, U, h):
-    g = np.zeros_like(U)
-    for i in range(U.size):
-        e = np.zeros_like(U)
-        e[i] = h[i]
-        g[i] = (f(U + e) - f(U - e)) / (2 * h[i])
-    return g
+from .conftest import central_differences, small_config
 
 
 @pytest.mark.parametrize(
@@ -26,7 +17,7 @@ def _central_differences(f, U, h):
     ],
     ids=["D", "A-pos-cv4", "effort-rate-soft"],
 )
-def test_paper_costate_gradient_equals_casadi_ad_and_central_differences(snapshot2, kw):
+def test_paper_costate_gradient_equals_casadi_ad_andcentral_differences(snapshot2, kw):
     pb = Problem(small_config(horizon=9, **kw))
     ss = SingleShooting(pb)
     p = pb.pack(snapshot2)
@@ -38,7 +29,7 @@ def test_paper_costate_gradient_equals_casadi_ad_and_central_differences(snapsho
     np.testing.assert_allclose(g_co, g_ad, rtol=1e-9, atol=1e-12 * np.abs(g_ad).max())
     # central differences, step 3e-3 of each half-width (truncation ~h^2 and round-off ~eps |J| / h balance)
     h = np.broadcast_to(3e-3 * pb.uav.u_halfwidth, (pb.n_free, pb.N, 2)).ravel()
-    g_fd = _central_differences(lambda u: ss.cost(u.reshape(pb.n_free, pb.N, 2), p), U, h)
+    g_fd = central_differences(lambda u: ss.cost(u.reshape(pb.n_free, pb.N, 2), p), U, h)
     # compare in units of the bounds, where all components live on one scale
     scale = np.broadcast_to(pb.uav.u_halfwidth, (pb.n_free, pb.N, 2)).ravel()
     err = np.linalg.norm((g_co - g_fd) * scale) / np.linalg.norm(g_fd * scale)

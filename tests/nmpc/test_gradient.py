@@ -13,7 +13,7 @@ from nmpc.solution import WarmStart
 from nmpc.solvers import GradientOptions, GradientSolver
 from nmpc.solvers.gradient import MONOTONE_LOGDET, SWITCHES
 
-from .conftest import small_config
+from .conftest import central_differences, small_config
 
 # The monotone log-det method this solver was before the published defaults (same numbers after).
 TODAY = MONOTONE_LOGDET
@@ -40,15 +40,6 @@ def test_the_monotone_log_det_setting_reproduces_the_pinned_solves(
 
 
 # -- the gradient of every setting against an independent objective ----------------------------
-
-
-def _central_differences(f, U, h):
-    g = np.zeros_like(U)
-    for i in range(U.size):
-        e = np.zeros_like(U)
-        e[i] = h[i]
-        g[i] = (f(U + e) - f(U - e)) / (2 * h[i])
-    return g
 
 
 def _stage_terms(pb, U, p_snap):
@@ -103,7 +94,7 @@ def test_every_settings_gradient_is_that_of_its_own_objective(snapshot2, criteri
     objective = _objective(pb, criterion, snapshot2, frozen)
     assert J == pytest.approx(_objective(pb, criterion, snapshot2)(U), rel=1e-9)
     h = np.broadcast_to(3e-3 * pb.uav.u_halfwidth, (pb.n_free, pb.N, 2)).ravel()
-    g_fd = _central_differences(objective, U, h)
+    g_fd = central_differences(objective, U, h)
     scale = np.broadcast_to(pb.uav.u_halfwidth, (pb.n_free, pb.N, 2)).ravel()
     assert np.linalg.norm((g - g_fd) * scale) < 1e-5 * np.linalg.norm(g_fd * scale)
 
