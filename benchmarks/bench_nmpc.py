@@ -69,14 +69,19 @@ def have_compiler() -> bool:
     return shutil.which(os.environ.get("CC", "gcc")) is not None or shutil.which("cc") is not None
 
 
-def record(driver: str, window: int, seed: int = 0, jit: bool = False):
+def record(driver: str, window: int, seed: int = 0, jit: bool = False, third_uav: bool = False):
     """The scenario's closed loop steered by ``driver``; returns the planner settings and per window
     ``[(Snapshot, shifted loop plan)]`` of ``WARMUP + window`` consecutive steps (``window`` at t = 0),
-    and the run's fallback count and wall time."""
+    and the run's fallback count and wall time. ``third_uav``: a third UAV starts between the two."""
     overrides = [f'planner.solver="{driver}"']
     if jit and driver in ("ipopt", "gradient"):
         overrides.append("planner.options.jit=true")
     cfg = load(SCENARIO, overrides).config
+    if third_uav:
+        a, b = cfg.uavs[0], cfg.uavs[1]
+        mid = [(x + y) / 2 for x, y in zip(a.start, b.start, strict=True)]
+        uavs = [*cfg.uavs, a.replace(name="UAV3", start=mid)]
+        cfg = cfg.replace(uavs=uavs, planner=cfg.planner.replace(n_uav=len(uavs)))
     T = cfg.time.dt
     starts = {name: int(round(t / T)) for name, t in WINDOWS.items()}
     last = max(starts.values()) + window
@@ -92,9 +97,7 @@ def record(driver: str, window: int, seed: int = 0, jit: bool = False):
     t0 = time.perf_counter()
     out = tracking.run_once(cfg, seed, on_step=on_step)
     wall = time.perf_counter() - t0
-    windows = {
-        name: [kept[k] for k in range(max(0, s - WARMUP), s + window)] for name, s in starts.items()
-    }
+    windows = {name: [kept[k] for k in range(max(0, s - WARMUP), s + window)] for name, s in starts.items()}
     return cfg.planner, windows, int(out["fallback"].sum()), wall
 
 

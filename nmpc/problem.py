@@ -64,6 +64,9 @@ CRITERIA = fim.CRITERIA
 PLANNING_MODELS = ("cv6", "cv4")
 MODES = ("joint", "distributed")
 MEASUREMENT_NOISE = ("fixed", "localisation")
+TRANSCRIPTIONS = ("auto", "condensed", "lifted")
+#: ``transcription = "auto"`` lifts the covariance from this horizon on (docs/nmpc.md, the measurements)
+LIFTED_FROM = 15
 POSITION_SCALE = 1000.0  # m: constrained solvers measure positions in km from the current state
 
 
@@ -102,12 +105,26 @@ class PlannerConfig(Config):
     """L1 penalty rho per unit of relative violation of the stand-off and separation."""
     mode: Literal[MODES] = "joint"
     """``joint`` (one problem over all UAVs) or ``distributed`` (the paper's J_i, one UAV at a time)."""
+    transcription: Literal[TRANSCRIPTIONS] = "auto"
+    """How ``ipopt`` poses the horizon: ``condensed``, the target covariance of every step an
+    expression of all earlier positions (a dense Hessian); ``lifted``, each step's covariance a
+    decision variable with its recursion as a constraint, so every stage couples only to its
+    neighbours (``nmpc.lifted``); ``auto``, lifted from N_p >= 15 (``LIFTED_FROM``), condensed below.
+    ``fatrop`` always lifts; ``sqp`` and the gradient solvers always condense; each refuses the other
+    value."""
     uav: UavConfig = UavConfig()
     """The UAV model: speed and turn-rate bounds, time constants, sample time."""
 
     @property
     def R(self) -> np.ndarray:
         return range_bearing_noise(self.sigma_r, self.sigma_theta)
+
+    @property
+    def lifted(self) -> bool:
+        """Whether the constrained solvers use the lifted transcription (``transcription`` resolved)."""
+        if self.transcription == "auto":
+            return self.horizon >= LIFTED_FROM
+        return self.transcription == "lifted"
 
     def motion_model(self) -> models.MotionModel:
         T = self.uav.T_s
@@ -179,12 +196,14 @@ class Problem:
         self.model = config.motion_model()
         nt = self.model.n
         n_meas = n if config.measurement_noise == "localisation" else 0
-        self.layout = lay = ParameterLayout.of(self.n_free, len(self.fixed), self.N, nt, n_meas)
+        self.lifted = config.lifted
+        self.layout = lay = ParameterLayout.of(self.n_free, len(self.fixed), self.N, nt, n_meas, self.lifted)
         self.p = ca.SX.sym("p", lay.size)
         self.p_x_init = [self.p[lay.x_init.slice][NX * j : NX * (j + 1)] for j in range(self.n_free)]
         self.p_fixed_xy = ca.reshape(self.p[lay.fixed_xy.slice], self.N, 2 * len(self.fixed))
         self.p_target_mean = self.p[lay.target_mean.slice]
         self.p_target_cov = ca.reshape(self.p[lay.target_cov.slice], nt, nt)
+        self.p_cov_scale = self.p[lay.cov_scale.slice]
         # the R_i of the Fisher information: constants, or 2x2 blocks of p
         self.R = (
             [ca.reshape(self.p[lay.meas_cov.slice][4 * i : 4 * i + 4], 2, 2) for i in range(n)]
@@ -254,14 +273,21 @@ class Problem:
         effort/rate terms, and the soft-constraint residuals ``h`` (N x n_soft; ``h >= 0`` holds
         the constraint), using the parameters :attr:`p`.
         """
-        c = self.config
         uav_xy = self.uav_xy(positions)
         increments = self.information_increments(uav_xy)
         J_info = self.information_cost([A for _, A in increments])
         J_effort = self.effort(controls)
+        soft = self.soft_residuals(positions, uav_xy, [xm for xm, _ in increments])
+        return J_info, J_effort, soft
+
+    def soft_residuals(self, positions, uav_xy, means):
+        """The soft-constraint residuals ``h`` (N x n_soft, ``h >= 0`` holds the constraint) of the
+        free UAVs' ``positions`` (N x 2 each), every UAV's ``uav_xy`` (:meth:`uav_xy`) and the
+        predicted target means (one per step); row m depends on step m alone."""
+        c = self.config
         rows = []
         pi, pj = self.model.pos_index
-        for m, (xm, _) in enumerate(increments):
+        for m, xm in enumerate(means):
             h = []
             if c.standoff > 0:
                 for j in range(self.n_free):
@@ -273,8 +299,7 @@ class Problem:
                     h.append(ca.sumsqr(d) / c.separation**2 - 1.0)
             if h:
                 rows.append(ca.horzcat(*h))
-        soft = ca.vertcat(*rows) if rows else ca.SX(self.N, 0)
-        return J_info, J_effort, soft
+        return ca.vertcat(*rows) if rows else ca.SX(self.N, 0)
 
     def effort(self, controls):
         """Effort and rate terms of per-UAV N x 2 physical control matrices (0.0 when unweighted)."""
@@ -374,12 +399,14 @@ class Problem:
             xs = uav.rollout(snap.uav_states[list(self.fixed)], plan[list(self.fixed)], self.uav)
             fixed_xy = np.concatenate([xs[j, 1:, :2] for j in range(len(self.fixed))], axis=1)
         R = np.zeros((0, 2, 2)) if snap.measurement_cov is None else snap.measurement_cov
+        scale = np.sqrt(np.diag(snap.target_cov)) if self.lifted else np.zeros(0)
         return self.layout.pack(
             x_init=snap.uav_states[list(self.free)].T,
             fixed_xy=fixed_xy,
             target_mean=snap.target_mean,
             target_cov=snap.target_cov,
             meas_cov=R.transpose(1, 2, 0),
+            cov_scale=scale,
             cost_scale=1.0,
             cost_offset=0.0,
         )

@@ -72,6 +72,13 @@ class MultipleShooting:
             J = J + problem.config.soft_weight * ca.sum1(ca.sum2(slack))
         w = ca.vertcat(*blocks, ca.vec(slack))
         g = ca.vertcat(*defects, ca.vec(soft + slack))
+        self._finalise(w, g, J, ca.vec(soft))
+
+    def _finalise(self, w, g, J, soft):
+        """The NLP, its bounds and the evaluation functions, from the decision vector ``w``, the
+        constraints ``g``, the cost ``J`` and the soft residuals ``soft`` (in the order of :attr:`is_`
+        read column by column), once :attr:`iu`, :attr:`is_`, :attr:`gd` and :attr:`gs` are set."""
+        problem = self.problem
         self.nw, self.ng = w.shape[0], g.shape[0]
         self.w, self.g = w, g
         self.J = J
@@ -84,7 +91,9 @@ class MultipleShooting:
         self.lbg = np.zeros(self.ng)
         self.ubg = np.zeros(self.ng)
         self.ubg[self.gs.ravel()] = np.inf
-        self.soft_function = ca.Function("soft", [w, problem.p], [ca.vec(soft)]) if ns else None
+        self.equality = np.ones(self.ng, dtype=bool)
+        self.equality[self.gs.ravel()] = False
+        self.soft_function = ca.Function("soft", [w, problem.p], [soft]) if soft.numel() else None
         self.constraint_function = ca.Function("constraints", [w, problem.p], [g])
         lam_g = ca.SX.sym("lam_g", self.ng)
         grad_lag = ca.gradient(self.nlp["f"] + ca.dot(lam_g, g), w)
@@ -141,3 +150,13 @@ class MultipleShooting:
         out_g[self.gd] = lg[self.gd[:, k, :]]
         out_g[self.gs] = lg[self.gs[k, :]]
         return out_x, out_g
+
+
+def transcription(problem: Problem) -> MultipleShooting:
+    """The constrained solvers' NLP for ``problem``: lifted (:class:`nmpc.lifted.LiftedShooting`) or
+    condensed multiple shooting, as the problem's configuration resolves ``transcription``."""
+    if problem.lifted:
+        from nmpc.lifted import LiftedShooting  # the lifted module builds on this one
+
+        return LiftedShooting(problem)
+    return MultipleShooting(problem)

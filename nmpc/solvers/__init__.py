@@ -3,7 +3,13 @@
 * ``ipopt`` (:mod:`nmpc.solvers.ipopt`): interior point, multiple shooting, warm-started primal and dual;
 * ``gradient`` (:mod:`nmpc.solvers.gradient`): the paper's Algorithm 1, penalty gradient descent;
 * ``gradient-scaled`` (:mod:`nmpc.solvers.gradient_scaled`): projected spectral gradient on the box;
-* ``sqp`` (:mod:`nmpc.solvers.sqp`): sqpmethod + qrqp with a Gauss-Newton-type Hessian.
+* ``sqp`` (:mod:`nmpc.solvers.sqp`): sqpmethod + qrqp with a Gauss-Newton-type Hessian;
+* ``fatrop`` (:mod:`nmpc.solvers.fatrop`): structure-exploiting interior point on the lifted
+  transcription (:mod:`nmpc.lifted`).
+
+``ipopt`` poses the problem in the configuration's ``transcription``; fatrop always lifts, the others
+always condense, and refuse the other choice with a one-line error (:func:`check_transcription`, also
+run when a scenario is loaded; ``auto`` resolves to their one choice).
 
 :func:`make_solver` builds one for a configuration: joint, or distributed per SPEC section 4
 (:class:`~nmpc.solvers.distributed.DistributedSolver` runs one of them per UAV in turn).
@@ -16,11 +22,13 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import Field, Tag, create_model
+from pydantic import Field, Tag, create_model, model_validator
 
 from estimation.config import model_tag
 from nmpc.problem import PlannerConfig, Problem
+from nmpc.solvers._common import check_transcription, resolve_transcription
 from nmpc.solvers.distributed import DistributedSolver
+from nmpc.solvers.fatrop import FatropOptions, FatropSolver
 from nmpc.solvers.gradient import GradientOptions, GradientSolver
 from nmpc.solvers.gradient_scaled import ScaledGradientOptions, ScaledGradientSolver
 from nmpc.solvers.ipopt import IpoptOptions, IpoptSolver
@@ -31,6 +39,7 @@ SOLVERS = {
     "gradient": (GradientSolver, GradientOptions),
     "gradient-scaled": (ScaledGradientSolver, ScaledGradientOptions),
     "sqp": (SqpSolver, SqpOptions),
+    "fatrop": (FatropSolver, FatropOptions),
 }
 DEFAULT_SOLVER = "ipopt"
 
@@ -39,6 +48,11 @@ class _PlannerTable(PlannerConfig):
     warm_start: bool = True
     """Start each solve from the previous plan shifted by one step (and the solver's multipliers);
     false solves every step cold from straight flight."""
+
+    @model_validator(mode="after")
+    def _transcription(self):
+        check_transcription(self.solver, self.transcription)
+        return self
 
 
 def _settings_class(name, opt_cls):
@@ -59,7 +73,8 @@ PlannerSettings = Annotated[
     _settings_class("ipopt", IpoptOptions)
     | _settings_class("gradient", GradientOptions)
     | _settings_class("gradient-scaled", ScaledGradientOptions)
-    | _settings_class("sqp", SqpOptions),
+    | _settings_class("sqp", SqpOptions)
+    | _settings_class("fatrop", FatropOptions),
     model_tag(default=DEFAULT_SOLVER, key="solver"),
 ]
 
@@ -82,6 +97,7 @@ def make_solver(config: PlannerConfig, name: str | None = None, options=None):
         options = opt_cls(**options)
     elif options is not None and not isinstance(options, opt_cls):
         raise ValueError(f"options for {name!r} must be a {opt_cls.__name__} or a dict")
+    config = resolve_transcription(name, config)
     if config.mode == "distributed":
         return DistributedSolver(config, lambda problem: cls(problem, options))
     return cls(Problem(config), options)
@@ -90,6 +106,8 @@ def make_solver(config: PlannerConfig, name: str | None = None, options=None):
 __all__ = [
     "SOLVERS",
     "DistributedSolver",
+    "FatropOptions",
+    "FatropSolver",
     "GradientOptions",
     "GradientSolver",
     "IpoptOptions",
@@ -99,5 +117,6 @@ __all__ = [
     "ScaledGradientSolver",
     "SqpOptions",
     "SqpSolver",
+    "check_transcription",
     "make_solver",
 ]

@@ -74,6 +74,43 @@ def evaluation_failure(single: SingleShooting, plan, p, t0: float, solver: str, 
     )
 
 
+#: the solvers that can pose the problem in each transcription (``auto`` resolves to the only one)
+TRANSCRIPTIONS_OF = {
+    "ipopt": ("condensed", "lifted"),
+    "fatrop": ("lifted",),
+    "sqp": ("condensed",),
+    "gradient": ("condensed",),
+    "gradient-scaled": ("condensed",),
+}
+_WHY = {
+    "fatrop": "it needs the stage-wise layout of the lifted transcription",
+    "sqp": "its Gauss-Newton Hessian is that of the condensed cost (the lifted Lagrangian is indefinite)",
+    "gradient": "it plans by single shooting",
+    "gradient-scaled": "it plans by single shooting",
+}
+
+
+def check_transcription(solver: str, transcription: str) -> None:
+    """ValueError (naming the field and the allowed values) when ``solver`` cannot pose the problem
+    in ``planner.transcription``."""
+    allowed = TRANSCRIPTIONS_OF.get(solver, ("condensed", "lifted"))
+    if transcription != "auto" and transcription not in allowed:
+        raise ValueError(
+            f"planner.transcription = {transcription!r} cannot be solved by {solver}: {_WHY[solver]}; "
+            f"use {' or '.join(repr(t) for t in ('auto', *allowed))}"
+        )
+
+
+def resolve_transcription(solver: str, config):
+    """``config`` with ``transcription`` fixed for a solver that can use only one (``auto`` resolves
+    to it), after :func:`check_transcription`."""
+    check_transcription(solver, config.transcription)
+    allowed = TRANSCRIPTIONS_OF.get(solver, ("condensed", "lifted"))
+    if len(allowed) == 1 and config.transcription != allowed[0]:
+        return config.replace(transcription=allowed[0])
+    return config
+
+
 def bound_violation(problem: Problem, plan) -> float:
     """Largest violation of the input box by a raw plan, in units of the bounds' half-width."""
     cfg = problem.uav
@@ -106,6 +143,7 @@ def solve_multiple_shooting(
     classify: Callable[[str, dict, np.ndarray], tuple[Status, str]],
     scale_cost: bool = True,
     shift_duals: bool = False,
+    status_key: str = "return_status",
 ) -> Solution:
     """One solve of the multiple-shooting NLP ``ms`` by a CasADi ``nlpsol``.
 
@@ -114,8 +152,8 @@ def solve_multiple_shooting(
     :class:`~nmpc.solution.Duals` of a warm start the ``warm`` instance is called (else ``cold``) from
     those multipliers rescaled by the ratio of the cost scales, shifted with the plan if
     ``shift_duals``. ``classify(return_status, result, p) -> (status, message)`` maps the plugin's
-    return status; non-finite iterates or multipliers fail. A converged solve's multipliers are the
-    solution's ``duals``.
+    return status (the entry ``status_key`` of its stats); non-finite iterates or multipliers fail.
+    A converged solve's multipliers are the solution's ``duals``.
     """
     t0 = time.perf_counter()
     pb = ss.problem
@@ -143,7 +181,7 @@ def solve_multiple_shooting(
         stats = solver.stats()
     except RuntimeError as e:  # evaluation errors (NaN in the model) surface here
         return evaluation_failure(ss, plan0, p, t0, name, e)
-    status, message = classify(stats.get("return_status", "unknown"), res, p)
+    status, message = classify(str(stats.get(status_key, "unknown")), res, p)
     w = np.asarray(res["x"]).ravel()
     new = Duals(np.asarray(res["lam_x"]).ravel(), np.asarray(res["lam_g"]).ravel(), scale)
     if not all(np.all(np.isfinite(v)) for v in (w, new.lam_x, new.lam_g)):

@@ -50,7 +50,7 @@ from nmpc.jit import BufferedFunction, compile_function
 from nmpc.problem import PLANNING_MODELS, Problem, Snapshot
 from nmpc.single_shooting import SingleShooting
 from nmpc.solution import Solution, WarmStart
-from nmpc.solvers._common import bound_violation, finish, start_plan
+from nmpc.solvers._common import bound_violation, check_transcription, finish, start_plan
 
 SWITCHES = {  # option: (published, alternative)
     "criterion": ("det", "logdet"),
@@ -156,6 +156,7 @@ class GradientSolver:
     name = "gradient"
 
     def __init__(self, problem: Problem, options: GradientOptions | None = None):
+        check_transcription("gradient", problem.config.transcription)
         self.problem = problem
         self.options = o = options or GradientOptions()
         if o.model == "cv6" and problem.config.planning_model == "cv4":

@@ -26,7 +26,7 @@ from nmpc.costate import costate_gradient_function
 from nmpc.problem import Problem
 from nmpc.single_shooting import SingleShooting
 from nmpc.solution import Solution, WarmStart
-from nmpc.solvers._common import finish, start_plan
+from nmpc.solvers._common import check_transcription, finish, start_plan
 
 
 class ScaledGradientOptions(Config):
@@ -56,6 +56,7 @@ class ScaledGradientSolver:
     name = "gradient-scaled"
 
     def __init__(self, problem: Problem, options: ScaledGradientOptions | None = None):
+        check_transcription("gradient-scaled", problem.config.transcription)
         self.problem = problem
         self.options = options or ScaledGradientOptions()
         self.ss = SingleShooting(problem)

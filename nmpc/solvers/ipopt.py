@@ -25,7 +25,7 @@ from pydantic import Field
 from estimation.config import Config, PositiveFloat
 from nmpc.jit import compile_nlp, compiled_nlpsol
 from nmpc.problem import Problem
-from nmpc.shooting import MultipleShooting
+from nmpc.shooting import transcription
 from nmpc.single_shooting import SingleShooting
 from nmpc.solution import Solution, Status, WarmStart
 from nmpc.solvers._common import solve_multiple_shooting
@@ -83,7 +83,7 @@ class IpoptSolver:
         self.problem = problem
         self.options = options or IpoptOptions()
         self.ss = SingleShooting(problem)
-        self.ms = MultipleShooting(problem)
+        self.ms = transcription(problem)
         o = self.options
         base = {
             "print_level": int(o.print_level),

@@ -32,7 +32,7 @@ from nmpc.problem import Problem
 from nmpc.shooting import MultipleShooting
 from nmpc.single_shooting import SingleShooting
 from nmpc.solution import Solution, Status, WarmStart
-from nmpc.solvers._common import solve_multiple_shooting
+from nmpc.solvers._common import check_transcription, solve_multiple_shooting
 
 HESSIANS = ("gauss-newton", "limited-memory", "exact")
 
@@ -101,6 +101,7 @@ class SqpSolver:
     name = "sqp"
 
     def __init__(self, problem: Problem, options: SqpOptions | None = None):
+        check_transcription(self.name, problem.config.transcription)
         self.problem = problem
         self.options = options or SqpOptions()
         o = self.options

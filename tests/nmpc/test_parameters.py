@@ -16,12 +16,15 @@ def test_the_blocks_are_enumerated_in_order_and_tile_the_parameter_vector():
         ("target_mean", 22, 4, (4,)),
         ("target_cov", 26, 16, (4, 4)),
         ("meas_cov", 42, 0, (2, 2, 0)),
+        ("cov_scale", 42, 0, (0,)),
         ("cost_scale", 42, 1, ()),
         ("cost_offset", 43, 1, ()),
     ]
     assert lay.size == 44 and lay.fixed_xy.slice == slice(10, 22)
     with_noise = ParameterLayout.of(n_free=2, n_fixed=1, horizon=6, n_target=4, n_meas=3)
     assert with_noise.meas_cov.slice == slice(42, 54) and with_noise.cost_offset.offset == 55
+    lifted = ParameterLayout.of(n_free=2, n_fixed=1, horizon=6, n_target=4, lifted=True)
+    assert lifted.cov_scale.slice == slice(42, 46) and lifted.size == 48
 
 
 def test_unpack_inverts_pack_column_major():
@@ -43,6 +46,10 @@ def test_the_problem_packs_a_snapshot_into_its_layout(snapshot2):
     np.testing.assert_array_equal(blocks["x_init"].T, checked.uav_states)
     np.testing.assert_array_equal(blocks["target_cov"], checked.target_cov)
     assert blocks["fixed_xy"].shape == (6, 0) and blocks["cost_scale"] == 1.0 and blocks["cost_offset"] == 0.0
+    assert blocks["cov_scale"].shape == (0,)
+    lifted = Problem(small_config(planning_model="cv4", transcription="lifted"))
+    scale = lifted.layout.unpack(lifted.pack(snapshot2))["cov_scale"]
+    np.testing.assert_allclose(scale, np.sqrt(np.diag(checked.target_cov)), rtol=1e-15)
 
 
 def test_pack_names_a_missing_block_and_a_wrong_shape():

@@ -30,6 +30,7 @@ def solvers(problem2):
         "gradient": GradientSolver(problem2),
         "gradient-scaled": ScaledGradientSolver(problem2),
         "sqp": SqpSolver(problem2),
+        "fatrop": make_solver(problem2.config, "fatrop"),  # on the lifted transcription
     }
 
 
@@ -59,7 +60,7 @@ def test_every_solvers_plan_satisfies_the_bounds_and_the_dynamics(
     np.testing.assert_allclose(sol.states, uav.rollout(snap.uav_states, sol.plan, cfg), rtol=0, atol=1e-9)
     np.testing.assert_array_equal(sol.u0, sol.plan[:, 0])
     assert sol.cost == pytest.approx(single2.cost(sol.plan, problem2.pack(snap)), rel=1e-14)
-    if name in ("ipopt", "sqp"):  # the solver's own multiple-shooting trajectory met the dynamics
+    if name in ("ipopt", "sqp", "fatrop"):  # the solver's own multiple-shooting trajectory met the dynamics
         assert sol.status == "converged" and sol.violation < 1e-6
     assert sol.success and sol.wall_time > 0 and sol.iterations >= 1
 

@@ -1,0 +1,213 @@
+"""Lifted transcription of the planning problem: the horizon's covariances become stage variables.
+
+Multiple shooting (:mod:`nmpc.shooting`) lifts the UAV states but not the target covariance: step m's
+criterion ``c(P_{m|m})`` is an expression of every earlier position through the recursion
+``P_{m|m} = W(F P_{m-1|m-1} F^T + Q, A_m)`` (:func:`estimation.fim.covariance_recursion`), so the
+Hessian over the positions is dense and building and factorising it grows like N_p^2. Here each
+step's covariance is a decision variable and the recursion one equality per stage, so every stage
+couples only to its neighbours and the KKT system is banded.
+
+Decision vector, stage by stage (k = 0 .. N_p - 1), in the order a stage-wise (optimal-control)
+solver such as ``fatrop`` reads it:
+
+    w = [U_0, X_1, U_1, X_2, ..., U_{N-1}, X_N]
+    U_k     = [u~_{j,k} (2 per free UAV), s_{k+1} (the soft constraints' slacks)]
+    X_{k+1} = [x~_{j,k+1} (5 per free UAV), c_{j,k+1} (2 per free UAV, with a rate weight only),
+               vech(P~_{k+1}) (n (n + 1) / 2, the lower triangle column by column)]
+
+and per stage the constraints ``[X_{k+1} - f_k(X_k, U_k) (equalities), h_{k+1} + s_{k+1} >= 0]``.
+
+* ``u~``, ``x~``, the defects' scaling, the slacks and the cost scale and offset are those of
+  :mod:`nmpc.shooting`.
+* ``P~ = D^-1 P D^-1`` with ``D = diag(sqrt(diag(P_0)))`` the current standard deviations (parameter
+  ``cov_scale``): ``P~_0`` is the current correlation matrix and every entry is O(1) whatever the
+  units of the planning model's states. (Whitening by the Cholesky factor of ``P_0`` would make
+  ``P~_0 = I`` but every product dense: five times the instructions per stage.)
+* The covariance defect is ``P~_{k+1} - D^-1 W(D P~_k D, A_{k+1}) D^-1``, the same Woodbury step
+  as the condensed cost, with ``A_{k+1}`` the position information at the UAVs' next positions
+  ``f_k(X_k, U_k)``; the soft residuals ``h_{k+1}`` are evaluated there too, so that every constraint
+  of stage k depends on ``X_k`` and ``U_k`` alone.
+* ``c_{j,k}`` carries the previous scaled control for the rate term ``|u~_k - c_k|^2`` (``c_0`` the
+  current ``(v, omega)``), which makes the cost stage-wise; it is only there with ``rate_weight > 0``.
+* The cost is ``sum_m c(D P~_m D) + effort + rho sum s``, every term that of
+  :meth:`nmpc.problem.Problem.objective`, so at a feasible point it equals the condensed cost
+  (:func:`lifted_criterion`: ``D`` as ``log det P~ + 2 sum log D``, a quarter of the instructions).
+
+The start of a solve is the plan's rollout with the covariances of the recursion (a feasible point).
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from estimation import fim
+from nmpc import uav
+from nmpc.problem import POSITION_SCALE, Problem
+from nmpc.shooting import MultipleShooting
+from nmpc.uav import NU, NX
+
+
+def vech_index(n: int) -> list[tuple[int, int]]:
+    """``(i, j)`` of the lower triangle of an n x n matrix, column by column (the order of ``vech``)."""
+    return [(i, j) for j in range(n) for i in range(j, n)]
+
+
+def unvech(v, n: int):
+    """The symmetric n x n SX matrix whose lower triangle is ``v`` (:func:`vech_index` order)."""
+    M = ca.SX(n, n)
+    for t, (i, j) in enumerate(vech_index(n)):
+        M[i, j] = v[t]
+        M[j, i] = v[t]
+    return M
+
+
+def vech(M, n: int):
+    """The lower triangle of ``M`` as a column (:func:`vech_index` order)."""
+    return ca.vertcat(*[M[i, j] for i, j in vech_index(n)])
+
+
+def lifted_criterion(Pt, d, kind: str, pos_index):
+    """:func:`estimation.fim.criterion` of ``P = D Pt D``, ``D = diag(d)``: for ``D`` written as
+    ``log det Pt + 2 sum log d`` (the same number; the Cholesky factor of ``Pt`` alone)."""
+    if kind == "D":
+        return fim.criterion(Pt, "D") + 2.0 * ca.sum1(ca.log(d))
+    return fim.criterion(Pt * ca.mtimes(d, d.T), kind, pos_index)
+
+
+class LiftedShooting(MultipleShooting):
+    """The lifted NLP ``{x: w, p, f, g}``, with the interface of :class:`nmpc.shooting.MultipleShooting`
+    (bounds, index maps, :meth:`initial_guess`, :meth:`plan_from`, :meth:`violation`, :meth:`shift`)
+    and :attr:`equality`, the rows of ``g`` that are equalities."""
+
+    def __init__(self, problem: Problem):
+        if not problem.lifted:
+            raise ValueError("LiftedShooting needs a Problem built with transcription 'lifted'")
+        self.problem = problem
+        cfg, c = problem.uav, problem.config
+        N, nf, ns = problem.N, problem.n_free, problem.n_soft_per_step
+        model = problem.model
+        n = model.n
+        nP = n * (n + 1) // 2
+        rate = c.rate_weight > 0
+        nc = NU * nf if rate else 0
+        self.state_scale = np.array([POSITION_SCALE, POSITION_SCALE, 1.0, cfg.dv_max, cfg.omega_max])
+        S = ca.DM(self.state_scale)
+        center, half = ca.DM(cfg.u_center), ca.DM(cfg.u_halfwidth)
+        d = problem.p_cov_scale
+        DD = ca.mtimes(d, d.T)  # P = Pt * DD entrywise
+        refs = [ca.vertcat(x0[0], x0[1], x0[2], cfg.v0, 0.0) for x0 in problem.p_x_init]
+        self.nu_stage, self.nx_stage = NU * nf + ns, NX * nf + nc + nP
+        nU, nX = self.nu_stage, self.nx_stage
+        self.iu = np.zeros((nf, N, NU), dtype=int)
+        self.ix = np.zeros((nf, N, NX), dtype=int)
+        self.ic = np.zeros((nf, N, NU), dtype=int)
+        self.iP = np.zeros((N, nP), dtype=int)
+        self.is_ = np.zeros((N, ns), dtype=int)
+        self.gd = np.zeros((N, nX), dtype=int)
+        self.gs = np.zeros((N, ns), dtype=int)
+        stride, gstride = nU + nX, nX + ns
+        blocks, gs_rows, controls, states, covs, cs, slacks = [], [], [], [], [], [], []
+        for k in range(N):
+            base = k * stride
+            for j in range(nf):
+                self.iu[j, k] = base + NU * j + np.arange(NU)
+                self.ix[j, k] = base + nU + NX * j + np.arange(NX)
+                self.ic[j, k] = base + nU + NX * nf + NU * j + np.arange(NU)
+            self.is_[k] = base + NU * nf + np.arange(ns)
+            self.iP[k] = base + nU + NX * nf + nc + np.arange(nP)
+            self.gd[k] = k * gstride + np.arange(nX)
+            self.gs[k] = k * gstride + nX + np.arange(ns)
+            us = ca.SX.sym(f"u_{k}", NU * nf)
+            s = ca.SX.sym(f"s_{k + 1}", ns)
+            xs = ca.SX.sym(f"x_{k + 1}", NX * nf)
+            cv = ca.SX.sym(f"c_{k + 1}", nc)
+            Pv = ca.SX.sym(f"P_{k + 1}", nP)
+            blocks += [us, s, xs, cv, Pv]
+            controls.append([center + half * us[NU * j : NU * (j + 1)] for j in range(nf)])
+            states.append([refs[j] + S * xs[NX * j : NX * (j + 1)] for j in range(nf)])
+            cs.append(cv)
+            covs.append(Pv)
+            slacks.append(s)
+        # next states f_k(X_k, U_k) of every free UAV: A_{k+1} and h_{k+1} are evaluated there (the
+        # fixed UAVs' positions and the target means are parameters)
+        nxt = []
+        for k in range(N):
+            prev = problem.p_x_init if k == 0 else states[k - 1]
+            nxt.append([uav.step(prev[j], controls[k][j], cfg) for j in range(nf)])
+        positions_next = [ca.vertcat(*[ca.horzcat(x[j][0], x[j][1]) for x in nxt]) for j in range(nf)]
+        uav_xy = problem.uav_xy(positions_next)
+        increments = problem.information_increments(uav_xy)
+        soft = problem.soft_residuals(positions_next, uav_xy, [xm for xm, _ in increments])
+        F, Q, pos = model.F, model.Q, model.pos_index
+        J = 0.0
+        P_prev = problem.p_target_cov
+        P_free = problem.p_target_cov  # the covariance rolled out from P_0 (initial guesses)
+        defects, free_covs = [], []
+        for k in range(N):
+            A = increments[k][1]
+            P_next = fim.covariance_recursion(P_prev, [A], F, Q, pos)[0]
+            P_free = fim.covariance_recursion(P_free, [A], F, Q, pos)[0]
+            free_covs.append(vech(P_free / DD, n))
+            prev_c = (
+                ca.vertcat(*[problem.scaled_controls(ca.horzcat(x0[3], x0[4])).T for x0 in problem.p_x_init])
+                if k == 0
+                else cs[k - 1]
+            )
+            dk = [(states[k][j] - nxt[k][j]) / S for j in range(nf)]
+            if rate:
+                dk.append(cs[k] - (ca.vertcat(*[(controls[k][j] - center) / half for j in range(nf)])))
+            dk.append(covs[k] - vech(P_next / DD, n))
+            defects.append(ca.vertcat(*dk))
+            gs_rows.append(soft[k, :].T + slacks[k] if ns else ca.SX(0, 1))
+            Pt = unvech(covs[k], n)
+            J = J + lifted_criterion(Pt, d, c.criterion, pos)
+            us = ca.vertcat(*[(controls[k][j] - center) / half for j in range(nf)])
+            if c.effort_weight > 0:
+                J = J + c.effort_weight * ca.sumsqr(us)
+            if rate:
+                J = J + c.rate_weight * ca.sumsqr(us - prev_c)
+            if ns:
+                J = J + c.soft_weight * ca.sum1(slacks[k])
+            P_prev = Pt * DD
+        w = ca.vertcat(*blocks)
+        g = ca.vertcat(*[ca.vertcat(defects[k], gs_rows[k]) for k in range(N)])
+        self.positions = [ca.vertcat(*[ca.horzcat(x[j][0], x[j][1]) for x in states]) for j in range(nf)]
+        self.controls = [ca.vertcat(*[u[j].T for u in controls]) for j in range(nf)]
+        self.J_effort = None
+        self._finalise(w, g, J, ca.vec(soft))
+        self.covariance_rollout = ca.Function(
+            "covariance_rollout", [w, problem.p], [ca.horzcat(*free_covs)], ["w", "p"], ["P"]
+        )
+
+    def initial_guess(self, plan, states, p) -> np.ndarray:
+        """``w`` for a free-UAV plan ``(n_free, N, 2)`` and its rollout ``states``: the UAV states, the
+        previous controls and the covariances of the recursion (a feasible point), and the
+        smallest feasible slacks."""
+        cfg = self.problem.uav
+        x0, xs = states[:, 0, :], states[:, 1:, :]
+        ref = np.column_stack([x0[:, 0], x0[:, 1], x0[:, 2], np.full(len(x0), cfg.v0), np.zeros(len(x0))])
+        w = np.zeros(self.nw)
+        us = (plan - cfg.u_center) / cfg.u_halfwidth
+        w[self.iu] = us
+        w[self.ix] = (xs - ref[:, None, :]) / self.state_scale
+        if self.problem.config.rate_weight > 0:
+            w[self.ic] = us
+        w[self.iP] = np.asarray(self.covariance_rollout(w, p)).T
+        if self.soft_function is not None:
+            h = np.asarray(self.soft_function(w, p)).ravel()
+            w[self.is_.T.ravel()] = np.maximum(0.0, -h)
+        return w
+
+    def shift(self, lam_x, lam_g, steps: int):
+        """Multipliers shifted along the stage axis by ``steps`` (the last stage repeated)."""
+        N = self.problem.N
+        k = np.minimum(np.arange(N) + steps, N - 1)
+        lx, lg = np.array(lam_x, dtype=float).ravel(), np.array(lam_g, dtype=float).ravel()
+        nx, ng = self.nu_stage + self.nx_stage, self.nx_stage + self.problem.n_soft_per_step
+        stage_x = np.arange(N)[:, None] * nx + np.arange(nx)  # (N, variables per stage)
+        stage_g = np.arange(N)[:, None] * ng + np.arange(ng)
+        out_x, out_g = lx.copy(), lg.copy()
+        out_x[stage_x] = lx[stage_x[k]]
+        out_g[stage_g] = lg[stage_g[k]]
+        return out_x, out_g
