@@ -13,12 +13,16 @@ solver such as ``fatrop`` reads it:
     w = [U_0, X_1, U_1, X_2, ..., U_{N-1}, X_N]
     U_k     = [u~_{j,k} (2 per free UAV), s_{k+1} (the soft constraints' slacks)]
     X_{k+1} = [x~_{j,k+1} (5 per free UAV), c_{j,k+1} (2 per free UAV, with a rate weight only),
-               vech(P~_{k+1}) (n (n + 1) / 2, the lower triangle column by column)]
+               vech(P~_{k+1}) (n_b (n_b + 1) / 2, the lower triangle column by column)]
 
 and per stage the constraints ``[X_{k+1} - f_k(X_k, U_k) (equalities), h_{k+1} + s_{k+1} >= 0]``.
 
 * ``u~``, ``x~``, the defects' scaling, the slacks and the cost scale and offset are those of
   :mod:`nmpc.shooting`.
+* ``P`` is the covariance of the states :func:`nmpc.problem.lifted_block` names (``n_b`` of them):
+  the position/velocity block with the ``cv6`` model, whose acceleration is reset by every
+  prediction (``P_m = blockdiag(P_pv, Q_acc)`` exactly for m >= 1; 10 entries per stage instead of
+  21, and the criterion's constant from ``Q_acc``), every state otherwise.
 * ``P~ = D^-1 P D^-1`` with ``D = diag(sqrt(diag(P_0)))`` the current standard deviations (parameter
   ``cov_scale``): ``P~_0`` is the current correlation matrix and every entry is O(1) whatever the
   units of the planning model's states. (Whitening by the Cholesky factor of ``P_0`` would make
@@ -75,6 +79,15 @@ def lifted_criterion(Pt, d, kind: str, pos_index):
     return fim.criterion(Pt * ca.mtimes(d, d.T), kind, pos_index)
 
 
+def rest_criterion(Q_rest: np.ndarray, kind: str) -> float:
+    """The criterion's constant part from the states outside the carried block, whose covariance is
+    ``Q_rest`` at every step (:func:`nmpc.problem.lifted_block`): ``log det`` for ``D``, the trace
+    for ``A``, nothing for the position criteria."""
+    if Q_rest.size == 0 or kind.endswith("-pos"):
+        return 0.0
+    return float(np.linalg.slogdet(Q_rest)[1]) if kind == "D" else float(np.trace(Q_rest))
+
+
 class LiftedShooting(MultipleShooting):
     """The lifted NLP ``{x: w, p, f, g}``, with the interface of :class:`nmpc.shooting.MultipleShooting`
     (bounds, index maps, :meth:`initial_guess`, :meth:`plan_from`, :meth:`violation`, :meth:`shift`)
@@ -87,7 +100,9 @@ class LiftedShooting(MultipleShooting):
         cfg, c = problem.uav, problem.config
         N, nf, ns = problem.N, problem.n_free, problem.n_soft_per_step
         model = problem.model
-        n = model.n
+        idx = list(problem.lifted_index)  # the carried block, in block coordinates below
+        rest = [i for i in range(model.n) if i not in idx]
+        n = len(idx)
         nP = n * (n + 1) // 2
         rate = c.rate_weight > 0
         nc = NU * nf if rate else 0
@@ -139,10 +154,12 @@ class LiftedShooting(MultipleShooting):
         uav_xy = problem.uav_xy(positions_next)
         increments = problem.information_increments(uav_xy)
         soft = problem.soft_residuals(positions_next, uav_xy, [xm for xm, _ in increments])
-        F, Q, pos = model.F, model.Q, model.pos_index
+        F, Q = model.F[np.ix_(idx, idx)], model.Q[np.ix_(idx, idx)]
+        pos = tuple(idx.index(i) for i in model.pos_index)
+        const = rest_criterion(model.Q[np.ix_(rest, rest)], c.criterion)
         J = 0.0
-        P_prev = problem.p_target_cov
-        P_free = problem.p_target_cov  # the covariance rolled out from P_0 (initial guesses)
+        P_prev = problem.p_target_cov[idx, idx]
+        P_free = P_prev  # the covariance rolled out from P_0 (initial guesses)
         defects, free_covs = [], []
         for k in range(N):
             A = increments[k][1]
@@ -161,7 +178,7 @@ class LiftedShooting(MultipleShooting):
             defects.append(ca.vertcat(*dk))
             gs_rows.append(soft[k, :].T + slacks[k] if ns else ca.SX(0, 1))
             Pt = unvech(covs[k], n)
-            J = J + lifted_criterion(Pt, d, c.criterion, pos)
+            J = J + lifted_criterion(Pt, d, c.criterion, pos) + const
             us = ca.vertcat(*[(controls[k][j] - center) / half for j in range(nf)])
             if c.effort_weight > 0:
                 J = J + c.effort_weight * ca.sumsqr(us)

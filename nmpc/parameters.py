@@ -9,9 +9,9 @@ concatenation, in this order, of the blocks
     target_cov   (n, n)            its covariance
     meas_cov     (2, 2, n_meas)    each UAV's range/bearing noise covariance R_i (``n_meas = n_uav`` with
                                    ``measurement_noise = "localisation"``, else 0: R is then a constant)
-    cov_scale    (n_l,)            the standard deviations ``sqrt(diag(target_cov))`` (``n_l = n`` with
-                                   the lifted transcription, which measures the horizon's covariances
-                                   in them, else 0)
+    cov_scale    (n_l,)            the standard deviations ``sqrt(diag(target_cov))`` of the states the
+                                   lifted transcription carries (``Problem.lifted_index``, else 0), in
+                                   which it measures the horizon's covariances
     cost_scale   ()                the constrained solvers' objective is ``cost_scale * (J - cost_offset)``
     cost_offset  ()
 
@@ -62,12 +62,13 @@ class ParameterLayout:
 
     @classmethod
     def of(
-        cls, n_free: int, n_fixed: int, horizon: int, n_target: int, n_meas: int = 0, lifted: bool = False
+        cls, n_free: int, n_fixed: int, horizon: int, n_target: int, n_meas: int = 0, n_lifted: int = 0
     ) -> ParameterLayout:
         """The layout for ``n_free`` optimised and ``n_fixed`` fixed UAVs, horizon ``N_p``, an
         ``n_target``-state planning model, ``n_meas`` measurement covariances (0 or the number of
-        UAVs) and, if ``lifted``, the covariance's standard deviations."""
-        n_l = n_target if lifted else 0
+        UAVs) and the standard deviations of the ``n_lifted`` states the lifted transcription
+        carries (0 without it)."""
+        n_l = n_lifted
         shapes = {
             "x_init": (NX, n_free),
             "fixed_xy": (horizon, 2 * n_fixed),

@@ -164,6 +164,24 @@ class Snapshot:
         return cls(uav_states, target_mean, np.linalg.inv(Y), plan, measurement_cov)
 
 
+def lifted_block(model: models.MotionModel) -> tuple[int, ...]:
+    """The states whose covariance the lifted transcription carries (``nmpc.lifted``).
+
+    The position/velocity block when the other states are decoupled from it and reset by every
+    prediction — their rows of ``F`` zero, ``F`` and ``Q`` without cross terms, ``Q`` positive
+    definite on them (the CV model's acceleration) — so that for m >= 1 the horizon's covariance is
+    exactly ``blockdiag(P_pv,m, Q_rest)`` (in the state order); every state otherwise.
+    """
+    n = model.n
+    pv = sorted({*model.pos_index, *model.vel_index})
+    rest = [i for i in range(n) if i not in pv]
+    F, Q = model.F, model.Q
+    if rest and not F[np.ix_(pv, rest)].any() and not F[rest, :].any() and not Q[np.ix_(pv, rest)].any():
+        if np.all(np.linalg.eigvalsh(Q[np.ix_(rest, rest)]) > 0):
+            return tuple(pv)
+    return tuple(range(n))
+
+
 def shift_plan(plan, steps=1) -> np.ndarray:
     """Drop the first ``steps`` controls of ``(..., N, 2)`` and repeat the last one."""
     plan = np.asarray(plan, dtype=float)
@@ -197,7 +215,10 @@ class Problem:
         nt = self.model.n
         n_meas = n if config.measurement_noise == "localisation" else 0
         self.lifted = config.lifted
-        self.layout = lay = ParameterLayout.of(self.n_free, len(self.fixed), self.N, nt, n_meas, self.lifted)
+        self.lifted_index = lifted_block(self.model) if self.lifted else ()
+        self.layout = lay = ParameterLayout.of(
+            self.n_free, len(self.fixed), self.N, nt, n_meas, len(self.lifted_index)
+        )
         self.p = ca.SX.sym("p", lay.size)
         self.p_x_init = [self.p[lay.x_init.slice][NX * j : NX * (j + 1)] for j in range(self.n_free)]
         self.p_fixed_xy = ca.reshape(self.p[lay.fixed_xy.slice], self.N, 2 * len(self.fixed))
@@ -399,7 +420,7 @@ class Problem:
             xs = uav.rollout(snap.uav_states[list(self.fixed)], plan[list(self.fixed)], self.uav)
             fixed_xy = np.concatenate([xs[j, 1:, :2] for j in range(len(self.fixed))], axis=1)
         R = np.zeros((0, 2, 2)) if snap.measurement_cov is None else snap.measurement_cov
-        scale = np.sqrt(np.diag(snap.target_cov)) if self.lifted else np.zeros(0)
+        scale = np.sqrt(np.diag(snap.target_cov))[list(self.lifted_index)]
         return self.layout.pack(
             x_init=snap.uav_states[list(self.free)].T,
             fixed_xy=fixed_xy,

@@ -23,7 +23,7 @@ def test_the_blocks_are_enumerated_in_order_and_tile_the_parameter_vector():
     assert lay.size == 44 and lay.fixed_xy.slice == slice(10, 22)
     with_noise = ParameterLayout.of(n_free=2, n_fixed=1, horizon=6, n_target=4, n_meas=3)
     assert with_noise.meas_cov.slice == slice(42, 54) and with_noise.cost_offset.offset == 55
-    lifted = ParameterLayout.of(n_free=2, n_fixed=1, horizon=6, n_target=4, lifted=True)
+    lifted = ParameterLayout.of(n_free=2, n_fixed=1, horizon=6, n_target=4, n_lifted=4)
     assert lifted.cov_scale.slice == slice(42, 46) and lifted.size == 48
 
 

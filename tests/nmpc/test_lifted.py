@@ -1,0 +1,171 @@
+"""The lifted transcription poses the condensed problem: same optimum, a feasible start equal to the
+numpy recursion, every stage's constraints on its own variables, and every solver's answer to it."""
+
+import casadi as ca
+import numpy as np
+import pytest
+from pydantic import TypeAdapter, ValidationError
+
+from estimation import fim
+from nmpc.lifted import LiftedShooting, unvech, vech, vech_index
+from nmpc.problem import LIFTED_FROM, PlannerConfig, Problem, Snapshot
+from nmpc.shooting import MultipleShooting, transcription
+from nmpc.single_shooting import SingleShooting
+from nmpc.solvers import SOLVERS, PlannerSettings, make_solver
+
+from .conftest import fused_track, small_config
+
+TIGHT = {"tol": 1e-10, "acceptable_tol": 1e-10, "max_iter": 300}
+
+
+@pytest.fixture(scope="module")
+def snapshot3():
+    states, x, P, _ = fused_track(3, 120, seed=2)
+    return Snapshot(states, x, P)
+
+
+def _same_optimum(cfg, snap, solver="ipopt", options=TIGHT):
+    a = make_solver(cfg.replace(transcription="condensed"), "ipopt", TIGHT).solve(snap)
+    b = make_solver(cfg.replace(transcription="lifted"), solver, options).solve(snap)
+    assert a.status == b.status == "converged", (a.message, b.message)
+    assert b.cost == pytest.approx(a.cost, rel=1e-9, abs=1e-9)
+    # the criterion is flat along the speed where the turn rates saturate: compare in bound units
+    h = cfg.uav.u_halfwidth
+    assert np.max(np.abs(a.plan - b.plan) / h) < 1e-3
+    assert b.violation < 1e-6
+    return a, b
+
+
+@pytest.mark.parametrize("criterion", ["D", "A", "D-pos", "A-pos"])
+@pytest.mark.parametrize("horizon", [5, 9, 15])
+def test_lifted_and_condensed_give_the_same_plan_and_cost(criterion, horizon, turned_snapshot2):
+    _same_optimum(PlannerConfig(horizon=horizon, criterion=criterion), turned_snapshot2)
+
+
+@pytest.mark.parametrize("horizon", [5, 9, 15])
+def test_the_same_optimum_from_straight_flight_with_two_and_three_uavs(horizon, snapshot2, snapshot3):
+    _same_optimum(PlannerConfig(horizon=horizon), snapshot2)
+    _same_optimum(PlannerConfig(n_uav=3, horizon=horizon), snapshot3)
+
+
+def test_the_same_optimum_with_effort_rate_soft_constraints_cv4_and_localisation_noise(turned_snapshot2):
+    s = turned_snapshot2
+    R = np.stack([np.diag([25.0, 1e-5]), np.diag([100.0, 4e-5])])
+    snap = Snapshot(s.uav_states, s.target_mean, s.target_cov, None, R)
+    cfg = small_config(
+        effort_weight=0.3,
+        rate_weight=2.0,
+        separation=6_500.0,  # the UAVs are 6.0 km apart and 109.5 km from the target: both bind
+        standoff=109_400.0,
+        measurement_noise="localisation",
+    )
+    a, b = _same_optimum(cfg, snap)
+    _same_optimum(cfg.replace(planning_model="cv4", rate_weight=0.0), snap)
+
+
+def test_fatrop_reaches_the_same_optimum(turned_snapshot2, snapshot3):
+    tight = {"tol": 1e-10, "acceptable_tol": 1e-10, "max_iter": 300}
+    _same_optimum(PlannerConfig(horizon=9), turned_snapshot2, "fatrop", tight)
+    _same_optimum(PlannerConfig(n_uav=3, horizon=15, criterion="A-pos"), snapshot3, "fatrop", tight)
+
+
+def test_the_start_is_feasible_and_its_covariances_are_the_numpy_recursion(turned_snapshot2):
+    cfg = small_config(rate_weight=1.0, standoff=1000.0)
+    pb = Problem(cfg.replace(transcription="lifted"))
+    ss, ls = SingleShooting(pb), LiftedShooting(pb)
+    rng = np.random.default_rng(0)
+    plan = cfg.uav.u_center + cfg.uav.u_halfwidth * rng.uniform(-1, 1, (2, cfg.horizon, 2))
+    p = pb.pack(turned_snapshot2)
+    states = ss.states(plan, p)
+    w = ls.initial_guess(plan, states, p)
+    assert ls.violation(w, p) < 1e-12
+    np.testing.assert_allclose(ls.plan_from(w), plan, rtol=0, atol=1e-12)
+    # each stage's covariance variable is the numpy recursion of the plan's positions, scaled
+    snap = pb.check_snapshot(turned_snapshot2)
+    m = pb.model
+    xy = np.concatenate([states[j, 1:, :2] for j in range(2)], axis=1)
+    truth = fim.horizon_covariance(snap.target_mean, snap.target_cov, xy, m.F, m.Q, cfg.R, m.pos_index)
+    idx = list(pb.lifted_index)
+    d = np.sqrt(np.diag(snap.target_cov))[idx]
+    rows, cols = np.array(vech_index(len(idx))).T
+    for k, (_, P) in enumerate(truth):
+        Pb = P[np.ix_(idx, idx)]
+        np.testing.assert_allclose(w[ls.iP[k]] * d[rows] * d[cols], Pb[rows, cols], rtol=1e-9, atol=1e-9)
+    # and the lifted cost there is the problem's cost
+    f = ca.Function("f", [ls.w, pb.p], [ls.J])
+    assert float(f(w, p)) == pytest.approx(ss.cost(plan, p), rel=1e-12)
+
+
+def test_every_constraint_of_a_stage_involves_only_that_stage_and_the_one_before():
+    cfg = small_config(rate_weight=1.0, separation=1000.0, horizon=5)
+    ls = LiftedShooting(Problem(cfg.replace(transcription="lifted")))
+    sp = ca.jacobian(ls.g, ls.w).sparsity()
+    rows, cols = np.array(sp.get_triplet())
+    stride = ls.nu_stage + ls.nx_stage
+    g_stride = ls.nx_stage + ls.problem.n_soft_per_step
+    stage_of_row, stage_of_col = rows // g_stride, cols // stride
+    # stage k's rows touch U_k and X_{k+1} (stage k's block) and X_k (the end of block k - 1)
+    assert np.all((stage_of_col == stage_of_row) | (stage_of_col == stage_of_row - 1))
+    # the Hessian of the Lagrangian is block banded: no coupling beyond neighbouring stages
+    lam = ca.SX.sym("lam", ls.ng)
+    H = ca.hessian(ls.J + ca.dot(lam, ls.g), ls.w)[0].sparsity()
+    r, c = np.array(H.get_triplet())
+    assert np.max(np.abs(r // stride - c // stride)) <= 1
+
+
+def test_vech_round_trip():
+    rng = np.random.default_rng(1)
+    A = rng.normal(size=(4, 4))
+    A = A + A.T
+    v = vech(A, 4)
+    assert v.shape == (10, 1) and len(vech_index(4)) == 10
+    np.testing.assert_array_equal(np.asarray(ca.evalf(unvech(np.asarray(v).ravel(), 4))), A)
+
+
+def test_shifted_multipliers_move_one_stage_up(turned_snapshot2):
+    ls = LiftedShooting(Problem(small_config(transcription="lifted", separation=1000.0)))
+    lam_x, lam_g = np.arange(ls.nw, dtype=float), np.arange(ls.ng, dtype=float)
+    sx, sg = ls.shift(lam_x, lam_g, 1)
+    stride, g_stride = ls.nu_stage + ls.nx_stage, ls.nx_stage + ls.problem.n_soft_per_step
+    N = ls.problem.N
+    np.testing.assert_array_equal(sx[: (N - 1) * stride], lam_x[stride:])
+    np.testing.assert_array_equal(sx[(N - 1) * stride :], lam_x[(N - 1) * stride :])
+    np.testing.assert_array_equal(sg[: (N - 1) * g_stride], lam_g[g_stride:])
+
+
+def test_auto_lifts_from_its_threshold_and_the_factory_follows():
+    assert not PlannerConfig(horizon=LIFTED_FROM - 1).lifted and PlannerConfig(horizon=LIFTED_FROM).lifted
+    assert PlannerConfig(horizon=5, transcription="lifted").lifted
+    assert not PlannerConfig(horizon=40, transcription="condensed").lifted
+    assert isinstance(transcription(Problem(small_config(transcription="lifted"))), LiftedShooting)
+    assert type(transcription(Problem(small_config()))) is MultipleShooting
+
+
+@pytest.mark.parametrize("value", ["auto", "condensed", "lifted"])
+@pytest.mark.parametrize("name", sorted(SOLVERS))
+def test_every_solver_accepts_the_transcription_or_refuses_it_in_one_line(name, value, snapshot2):
+    cfg = PlannerConfig(horizon=4, transcription=value)
+    accepted = {
+        "ipopt": ("auto", "condensed", "lifted"),
+        "fatrop": ("auto", "lifted"),
+    }.get(name, ("auto", "condensed"))
+    if value in accepted:
+        sol = make_solver(cfg, name, {"max_iter": 3}).solve(snapshot2)
+        assert sol.plan.shape == (2, 4, 2) and np.isfinite(sol.cost)
+        lifted = name == "fatrop" or (name == "ipopt" and value == "lifted")
+        assert make_solver(cfg, name).problem.lifted == lifted
+        return
+    with pytest.raises(ValueError) as e:
+        make_solver(cfg, name)
+    msg = str(e.value)
+    assert "\n" not in msg and f"planner.transcription = {value!r}" in msg and name in msg
+    # a scenario's planner table is refused when it is loaded, naming the field
+    with pytest.raises(ValidationError, match="planner.transcription"):
+        TypeAdapter(PlannerSettings).validate_python({"solver": name, "transcription": value})
+
+
+def test_distributed_planning_on_the_lifted_transcription(snapshot2):
+    cfg = small_config(mode="distributed")
+    a = make_solver(cfg.replace(transcription="condensed"), "ipopt", TIGHT).solve(snapshot2)
+    b = make_solver(cfg.replace(transcription="lifted"), "ipopt", TIGHT).solve(snapshot2)
+    assert b.success and b.cost == pytest.approx(a.cost, rel=1e-8)
