@@ -19,6 +19,7 @@ import casadi as ca
 from pydantic import Field
 
 from estimation.config import Config, PositiveFloat
+from nmpc.jit import compile_nlp, compiled_nlpsol
 from nmpc.lifted import LiftedShooting
 from nmpc.problem import Problem
 from nmpc.single_shooting import SingleShooting
@@ -37,10 +38,17 @@ class FatropOptions(Config):
     """FATROP's acceptable tolerance."""
     mu_init: PositiveFloat = 1e-1
     """Barrier parameter of cold solves."""
-    mu_init_warm: PositiveFloat = 1e-1
-    """Barrier parameter of solves started from a warm start's plan."""
+    mu_init_warm: PositiveFloat = 1e-3
+    """Barrier parameter of solves started from a warm start's plan (measured on the 6.2(a) loop: 4-5
+    iterations instead of 6 at 0.1)."""
     print_level: Annotated[int, Field(ge=0, le=10)] = 0
     """FATROP's verbosity."""
+    jit: bool = False
+    """Compile the NLP functions to C once (needs a C compiler; :mod:`nmpc.jit`)."""
+    jit_dir: str = "jit_cache"
+    """Folder of the compiled functions."""
+    jit_flags: str = "-O1"
+    """Compiler flags of the JIT."""
 
 
 _STATUS = {"SOLVER_RET_SUCCESS": "converged", "SOLVER_RET_LIMITED": "max_iter"}
@@ -65,7 +73,7 @@ class FatropSolver:
         self.ss = SingleShooting(problem)
         self.ms = LiftedShooting(problem)
 
-        def build(name, mu):
+        def options(mu):
             fatrop = {
                 "max_iter": int(o.max_iter),
                 "tolerance": o.tol,
@@ -73,7 +81,7 @@ class FatropSolver:
                 "mu_init": mu,
                 "print_level": int(o.print_level),
             }
-            opts = {
+            return {
                 "structure_detection": "auto",
                 "equality": [bool(e) for e in self.ms.equality],
                 "expand": True,
@@ -81,7 +89,15 @@ class FatropSolver:
                 "error_on_fail": False,
                 "fatrop": fatrop,
             }
-            return ca.nlpsol(name, "fatrop", self.ms.nlp, opts)
+
+        lib = None
+        if o.jit:
+            lib = compile_nlp("fatrop", self.ms.nlp, options(o.mu_init), o.jit_dir, o.jit_flags)
+
+        def build(name, mu):
+            if lib is not None:
+                return compiled_nlpsol(name, "fatrop", lib, options(mu))
+            return ca.nlpsol(name, "fatrop", self.ms.nlp, options(mu))
 
         self._cold = build("fatrop_cold", o.mu_init)
         self._warm = build("fatrop_warm", o.mu_init_warm) if o.mu_init_warm != o.mu_init else self._cold

@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 from pydantic import TypeAdapter, ValidationError
 
-from estimation import fim
+from estimation import fim, models
+from estimation.measurement import range_bearing_noise
 from nmpc.lifted import LiftedShooting, unvech, vech, vech_index
-from nmpc.problem import LIFTED_FROM, PlannerConfig, Problem, Snapshot
+from nmpc.problem import LIFTED_FROM, PlannerConfig, Problem, Snapshot, lifted_block
 from nmpc.shooting import MultipleShooting, transcription
 from nmpc.single_shooting import SingleShooting
 from nmpc.solvers import SOLVERS, PlannerSettings, make_solver
@@ -111,6 +112,21 @@ def test_every_constraint_of_a_stage_involves_only_that_stage_and_the_one_before
     H = ca.hessian(ls.J + ca.dot(lam, ls.g), ls.w)[0].sparsity()
     r, c = np.array(H.get_triplet())
     assert np.max(np.abs(r // stride - c // stride)) <= 1
+
+
+def test_the_carried_block_is_position_velocity_only_where_the_rest_is_reset_every_step():
+    assert lifted_block(models.cv(0.5, 1e-6)) == (0, 1, 3, 4)  # the acceleration is reset
+    assert lifted_block(models.cv4(0.5, 1e-6)) == (0, 1, 2, 3)
+    assert lifted_block(models.ca(0.5, 1e-5)) == tuple(range(6))  # acceleration drives position
+    assert lifted_block(models.cv(0.5, 1e-6, acc_floor=0.0)) == tuple(range(6))  # no constant block
+    # the cv6 horizon covariance is exactly blockdiag(P_pv, Q_acc) from the first step on
+    states, x, P, _ = fused_track(2, 120)
+    m = models.cv(0.5, 1e-6)
+    xy = np.tile(states[:, :2].ravel(), (4, 1))
+    R = range_bearing_noise(5.0, np.deg2rad(0.2))
+    for _, Pm in fim.horizon_covariance(x, P, xy, m.F, m.Q, R, m.pos_index):
+        np.testing.assert_array_equal(Pm[np.ix_([0, 1, 3, 4], [2, 5])], 0.0)
+        np.testing.assert_allclose(Pm[np.ix_([2, 5], [2, 5])], m.Q[np.ix_([2, 5], [2, 5])], rtol=1e-12)
 
 
 def test_vech_round_trip():
