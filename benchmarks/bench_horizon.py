@@ -15,7 +15,8 @@
 
 Rows: ``ipopt`` condensed and lifted, ``fatrop`` (lifted), ``sqp`` (condensed). Timings are
 printed, never asserted. ``python benchmarks/bench_horizon.py [--horizons 5,9,15,20,30,40]
-[--uavs 2,3] [--window 50] [--json FILE]`` (also ``bench_nmpc.py --horizons ...``).
+[--uavs 2,3] [--window 50] [--json FILE] [--figure PNG]`` (also ``bench_nmpc.py --horizons ...``);
+``--replot FILE.json --figure PNG`` redraws the figure of an earlier run.
 """
 
 from __future__ import annotations
@@ -159,6 +160,64 @@ def print_summary(table):
         print(f"  default planner, {n_uav} UAVs: {cells}")
 
 
+def plot(table, path):
+    """Log-log median solve time against N_p, one panel per UAV count, one line per row; the default
+    choice drawn thick, and a line of slope 1 through the default at N_p = 9."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    uavs = sorted({r["n_uav"] for r in table})
+    fig, axes = plt.subplots(1, len(uavs), figsize=(5.2 * len(uavs), 4.2), sharey=True, squeeze=False)
+    styles = {
+        ("ipopt", "condensed"): ("C0", "o"),
+        ("ipopt", "lifted"): ("C1", "s"),
+        ("fatrop", "lifted"): ("C2", "^"),
+        ("sqp", "condensed"): ("C3", "v"),
+    }
+    for ax, n_uav in zip(axes[0], uavs, strict=True):
+        rows = [r for r in table if r["n_uav"] == n_uav]
+        for key in dict.fromkeys((r["solver"], r["transcription"]) for r in rows):
+            rs = sorted(
+                (r for r in rows if (r["solver"], r["transcription"]) == key), key=lambda r: r["horizon"]
+            )
+            color, marker = styles.get(key, ("k", "x"))
+            ax.loglog(
+                [r["horizon"] for r in rs],
+                [r["median_ms"] for r in rs],
+                marker=marker,
+                color=color,
+                lw=1.2,
+                label=f"{key[0]}, {key[1]}",
+            )
+        d = sorted((r for r in rows if r["default"]), key=lambda r: r["horizon"])
+        ax.loglog(
+            [r["horizon"] for r in d],
+            [r["median_ms"] for r in d],
+            color="k",
+            lw=3.5,
+            alpha=0.25,
+            label="default (transcription = auto)",
+        )
+        d9 = [r for r in d if r["horizon"] == 9]
+        if d9:
+            N = np.array([9, max(r["horizon"] for r in rows)])
+            ax.loglog(N, d9[0]["median_ms"] * N / 9, "k--", lw=1, label="linear from the default at N_p = 9")
+        ax.set_xlabel("horizon N_p (steps of 0.5 s)")
+        ax.set_title(f"{n_uav} UAVs, tracking-6.2a states, warm-chained")
+        ax.grid(True, which="both", alpha=0.3)
+        hs = sorted({r["horizon"] for r in rows})
+        ax.set_xticks(hs)
+        ax.set_xticklabels([str(h) for h in hs])
+    axes[0][0].set_ylabel("median solve time (ms, one core)")
+    axes[0][-1].legend(fontsize=8, loc="upper left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    print(f"  wrote {path}")
+
+
 def parse_ints(s: str) -> tuple[int, ...]:
     return tuple(int(x) for x in s.split(",") if x)
 
@@ -170,5 +229,17 @@ if __name__ == "__main__":
     ap.add_argument("--window", type=int, default=50, help="counted steps per window (default 50)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", metavar="FILE", help="also write the rows as JSON")
+    ap.add_argument("--figure", metavar="PNG", help="also plot solve time against N_p (log-log)")
+    ap.add_argument("--replot", metavar="JSON", help="only plot the rows of an earlier --json run")
     a = ap.parse_args()
-    main(a.horizons, a.uavs, a.window, a.seed, a.json)
+    if a.replot:
+        with open(a.replot) as f:
+            rows = json.load(f)["rows"]
+        for r in rows:  # the default is the current rule's, whatever it was when measured
+            r["default"] = is_default(r["solver"], r["transcription"], r["horizon"])
+        print_summary(rows)
+        plot(rows, a.figure or "horizon-scaling.png")
+    else:
+        table = main(a.horizons, a.uavs, a.window, a.seed, a.json)
+        if a.figure:
+            plot(table, a.figure)

@@ -22,7 +22,8 @@ Rows: ipopt (and ipopt with JIT), sqp, gradient-scaled, distributed ipopt, and t
 solver in its published setting, with each switch of SPEC section 4.1 flipped alone, and as the
 monotone log-det method (``MONOTONE_LOGDET``). The gradient rows use the compiled cost-and-gradient
 function when a C compiler is present (``--no-jit`` to switch off). Timings are printed, never
-asserted. ``python benchmarks/bench_nmpc.py [--window 20] [--json FILE]``.
+asserted. ``python benchmarks/bench_nmpc.py [--window 20] [--json FILE]``; with ``--horizons 9,30``
+the horizon-scaling benchmark instead (:mod:`bench_horizon`).
 """
 
 from __future__ import annotations
@@ -299,5 +300,15 @@ if __name__ == "__main__":
     ap.add_argument("--drivers", nargs="+", default=list(DRIVERS), choices=DRIVERS)
     ap.add_argument("--no-jit", action="store_true", help="no compiled functions (IPOPT row, gradient rows)")
     ap.add_argument("--json", metavar="FILE", help="also write the table as JSON")
+    ap.add_argument(
+        "--horizons",
+        metavar="N,N,...",
+        help="instead: solve time against the horizon, every transcription x solver (bench_horizon.py)",
+    )
     a = ap.parse_args()
-    main(a.window, a.seed, False if a.no_jit else None, tuple(a.drivers), a.json)
+    if a.horizons:
+        import bench_horizon
+
+        bench_horizon.main(bench_horizon.parse_ints(a.horizons), json_path=a.json)
+    else:
+        main(a.window, a.seed, False if a.no_jit else None, tuple(a.drivers), a.json)

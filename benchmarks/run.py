@@ -8,6 +8,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import bench_attitude  # noqa: E402
 import bench_closed_loop  # noqa: E402
+import bench_horizon  # noqa: E402
 import bench_imm  # noqa: E402
 import bench_nmpc  # noqa: E402
 
@@ -16,6 +17,8 @@ if __name__ == "__main__":
     print()
     # the IPOPT JIT row and the gradient rows compile their functions once into ./jit_cache before timing
     bench_nmpc.main(jit=shutil.which("gcc") is not None or shutil.which("cc") is not None)
+    print()
+    bench_horizon.main()
     print()
     bench_attitude.main()
     print()
