@@ -167,6 +167,7 @@ def plot(table, path):
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     uavs = sorted({r["n_uav"] for r in table})
     fig, axes = plt.subplots(1, len(uavs), figsize=(5.2 * len(uavs), 4.2), sharey=True, squeeze=False)
@@ -210,6 +211,7 @@ def plot(table, path):
         hs = sorted({r["horizon"] for r in rows})
         ax.set_xticks(hs)
         ax.set_xticklabels([str(h) for h in hs])
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     axes[0][0].set_ylabel("median solve time (ms, one core)")
     axes[0][-1].legend(fontsize=8, loc="upper left")
     fig.tight_layout()

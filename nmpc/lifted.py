@@ -26,7 +26,7 @@ and per stage the constraints ``[X_{k+1} - f_k(X_k, U_k) (equalities), h_{k+1} +
 * ``P~ = D^-1 P D^-1`` with ``D = diag(sqrt(diag(P_0)))`` the current standard deviations (parameter
   ``cov_scale``): ``P~_0`` is the current correlation matrix and every entry is O(1) whatever the
   units of the planning model's states. (Whitening by the Cholesky factor of ``P_0`` would make
-  ``P~_0 = I`` but every product dense: five times the instructions per stage.)
+  ``P~_0 = I`` but every product dense: three times the instructions per stage.)
 * The covariance defect is ``P~_{k+1} - D^-1 W(D P~_k D, A_{k+1}) D^-1``, the same Woodbury step
   as the condensed cost, with ``A_{k+1}`` the position information at the UAVs' next positions
   ``f_k(X_k, U_k)``; the soft residuals ``h_{k+1}`` are evaluated there too, so that every constraint
@@ -35,7 +35,7 @@ and per stage the constraints ``[X_{k+1} - f_k(X_k, U_k) (equalities), h_{k+1} +
   current ``(v, omega)``), which makes the cost stage-wise; it is only there with ``rate_weight > 0``.
 * The cost is ``sum_m c(D P~_m D) + effort + rho sum s``, every term that of
   :meth:`nmpc.problem.Problem.objective`, so at a feasible point it equals the condensed cost
-  (:func:`lifted_criterion`: ``D`` as ``log det P~ + 2 sum log D``, a quarter of the instructions).
+  (:func:`lifted_criterion`: ``D`` as ``log det P~ + 2 sum log d``, a tenth fewer instructions).
 
 The start of a solve is the plan's rollout with the covariances of the recursion (a feasible point).
 """

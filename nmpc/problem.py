@@ -65,8 +65,9 @@ PLANNING_MODELS = ("cv6", "cv4")
 MODES = ("joint", "distributed")
 MEASUREMENT_NOISE = ("fixed", "localisation")
 TRANSCRIPTIONS = ("auto", "condensed", "lifted")
-#: ``transcription = "auto"`` lifts the covariance from this horizon on (docs/nmpc.md, the measurements)
-LIFTED_FROM = 15
+#: ``transcription = "auto"`` lifts the covariance from this horizon on: measured on the 6.2(a) loop,
+#: lifted IPOPT is as fast as condensed at N_p = 9 and faster from 12, for 2 and 3 UAVs (docs/nmpc.md)
+LIFTED_FROM = 12
 POSITION_SCALE = 1000.0  # m: constrained solvers measure positions in km from the current state
 
 
@@ -109,7 +110,7 @@ class PlannerConfig(Config):
     """How ``ipopt`` poses the horizon: ``condensed``, the target covariance of every step an
     expression of all earlier positions (a dense Hessian); ``lifted``, each step's covariance a
     decision variable with its recursion as a constraint, so every stage couples only to its
-    neighbours (``nmpc.lifted``); ``auto``, lifted from N_p >= 15 (``LIFTED_FROM``), condensed below.
+    neighbours (``nmpc.lifted``); ``auto``, lifted from N_p >= 12 (``LIFTED_FROM``), condensed below.
     ``fatrop`` always lifts; ``sqp`` and the gradient solvers always condense; each refuses the other
     value."""
     uav: UavConfig = UavConfig()
