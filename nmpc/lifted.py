@@ -122,7 +122,7 @@ class LiftedShooting(MultipleShooting):
         self.gd = np.zeros((N, nX), dtype=int)
         self.gs = np.zeros((N, ns), dtype=int)
         stride, gstride = nU + nX, nX + ns
-        blocks, gs_rows, controls, states, covs, cs, slacks = [], [], [], [], [], [], []
+        blocks, gs_rows, scaled, controls, states, covs, cs, slacks = [], [], [], [], [], [], [], []
         for k in range(N):
             base = k * stride
             for j in range(nf):
@@ -139,6 +139,7 @@ class LiftedShooting(MultipleShooting):
             cv = ca.SX.sym(f"c_{k + 1}", nc)
             Pv = ca.SX.sym(f"P_{k + 1}", nP)
             blocks += [us, s, xs, cv, Pv]
+            scaled.append(us)
             controls.append([center + half * us[NU * j : NU * (j + 1)] for j in range(nf)])
             states.append([refs[j] + S * xs[NX * j : NX * (j + 1)] for j in range(nf)])
             cs.append(cv)
@@ -166,24 +167,18 @@ class LiftedShooting(MultipleShooting):
             P_next = fim.covariance_recursion(P_prev, [A], F, Q, pos)[0]
             P_free = fim.covariance_recursion(P_free, [A], F, Q, pos)[0]
             free_covs.append(vech(P_free / DD, n))
-            prev_c = (
-                ca.vertcat(*[problem.scaled_controls(ca.horzcat(x0[3], x0[4])).T for x0 in problem.p_x_init])
-                if k == 0
-                else cs[k - 1]
-            )
             dk = [(states[k][j] - nxt[k][j]) / S for j in range(nf)]
-            if rate:
-                dk.append(cs[k] - (ca.vertcat(*[(controls[k][j] - center) / half for j in range(nf)])))
+            if rate:  # c_{k+1} = u~_k, and the rate term |u~_k - c_k|^2 (c_0: the current v, omega)
+                dk.append(cs[k] - scaled[k])
+                prev = cs[k - 1] if k else ca.vertcat(*[(x0[3:5] - center) / half for x0 in problem.p_x_init])
+                J = J + c.rate_weight * ca.sumsqr(scaled[k] - prev)
             dk.append(covs[k] - vech(P_next / DD, n))
             defects.append(ca.vertcat(*dk))
             gs_rows.append(soft[k, :].T + slacks[k] if ns else ca.SX(0, 1))
             Pt = unvech(covs[k], n)
             J = J + lifted_criterion(Pt, d, c.criterion, pos) + const
-            us = ca.vertcat(*[(controls[k][j] - center) / half for j in range(nf)])
             if c.effort_weight > 0:
-                J = J + c.effort_weight * ca.sumsqr(us)
-            if rate:
-                J = J + c.rate_weight * ca.sumsqr(us - prev_c)
+                J = J + c.effort_weight * ca.sumsqr(scaled[k])
             if ns:
                 J = J + c.soft_weight * ca.sum1(slacks[k])
             P_prev = Pt * DD
@@ -191,7 +186,6 @@ class LiftedShooting(MultipleShooting):
         g = ca.vertcat(*[ca.vertcat(defects[k], gs_rows[k]) for k in range(N)])
         self.positions = [ca.vertcat(*[ca.horzcat(x[j][0], x[j][1]) for x in states]) for j in range(nf)]
         self.controls = [ca.vertcat(*[u[j].T for u in controls]) for j in range(nf)]
-        self.J_effort = None
         self._finalise(w, g, J, ca.vec(soft))
         self.covariance_rollout = ca.Function(
             "covariance_rollout", [w, problem.p], [ca.horzcat(*free_covs)], ["w", "p"], ["P"]
