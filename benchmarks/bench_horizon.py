@@ -8,10 +8,11 @@
    window's states in order, the first cold and every next one warm-started from the row's own
    previous solution shifted (the warm-up states are solved, not counted).
 3. **Report** per row the median and p95 wall time of the whole ``solve`` call, the median
-   iterations, the failures, the time relative to the same row at N_p = 9, and the median relative
-   cost gap ``(J - J_ref) / |J_ref|`` to IPOPT on the condensed transcription (the two
-   transcriptions pose the same problem: their gap is the solvers' tolerance). ``default`` marks the
-   row ``make_solver`` builds for a planner with the default solver and ``transcription = "auto"``.
+   iterations, the failures (and their messages), the time relative to the same row at
+   N_p = 9, and the median relative cost gap ``(J - J_ref) / |J_ref|`` to IPOPT on the condensed
+   transcription (the two transcriptions pose the same problem: their gap is the solvers'
+   tolerance). ``default`` marks the row ``make_solver`` builds for a planner with the default
+   solver and ``transcription = "auto"``.
 
 Rows: ``ipopt`` condensed and lifted, ``fatrop`` (lifted), ``sqp`` (condensed). Timings are
 printed, never asserted. ``python benchmarks/bench_horizon.py [--horizons 5,9,15,20,30,40]
@@ -24,6 +25,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from collections import Counter
 
 import numpy as np
 from bench_nmpc import WINDOWS, pin_one_core, record, replay, restore_affinity
@@ -110,6 +112,9 @@ def _main(horizons, uavs, window, seed, json_path, rows):
                         "p95_ms": float(np.percentile(t, 95)),
                         "iterations_median": float(np.median([sol.iterations for _, sol in res])),
                         "failures": int(sum(not sol.success for _, sol in res)),
+                        "failure_messages": dict(
+                            Counter(f"{sol.status}: {sol.message}" for _, sol in res if not sol.success)
+                        ),
                         "cost_gap_median": gap,
                         "build_s": build,
                         "states": len(res),
@@ -139,12 +144,15 @@ def _at9(row, table):
 
 def print_row(r, table):
     ratio = r["median_ms"] / _at9(r, table)
+    ratio = f"x{ratio:5.2f} of N_p=9" if np.isfinite(ratio) else "(no N_p=9 row)"
     print(
         f"  N_p={r['horizon']:>3} {r['solver']:<7}{r['transcription']:<10}"
         f"{r['median_ms']:>9.2f} ms median {r['p95_ms']:>9.2f} ms p95 {r['iterations_median']:>5.0f} it"
-        f"{r['failures']:>4d} fail  x{ratio:5.2f} of N_p=9  gap {r['cost_gap_median']:+.1e}"
+        f"{r['failures']:>4d} fail  {ratio}  gap {r['cost_gap_median']:+.1e}"
         f"  build {r['build_s']:.1f} s" + ("  (default)" if r["default"] else "")
     )
+    for msg, count in r.get("failure_messages", {}).items():
+        print(f"      {count} x {msg}")
 
 
 def print_summary(table):

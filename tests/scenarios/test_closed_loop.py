@@ -39,6 +39,17 @@ def test_the_loop_runs_with_every_solver_inside_the_bounds_on_the_model_rollout(
         assert out["planner/fallback"].sum() == 0
 
 
+@pytest.mark.parametrize("solver", ["ipopt", "fatrop"])
+def test_the_loop_runs_on_the_lifted_transcription_at_a_long_horizon(solver):
+    cfg = load("paper-6.2a", [*SHORT, f'planner.solver="{solver}"', "planner.horizon=20"]).config
+    assert cfg.planner.lifted  # auto lifts from N_p = 12
+    out = closed_loop.run_once(cfg, run_seed(0, 0))
+    u = out["planner/controls"]
+    box = cfg.planner.uav
+    assert np.all(u >= box.u_lower - 1e-12) and np.all(u <= box.u_upper + 1e-12)
+    assert out["planner/fallback"].sum() == 0 and out["planner/failed"].sum() == 0
+
+
 def test_fusion_beats_correction_beats_navigation():
     sc = load("paper-6.2a", ["time.duration=300", "metrics.transient_s=50", "monte_carlo.runs=2"])
     results = [closed_loop.run_once(sc.config, run_seed(sc.config.monte_carlo.seed, r)) for r in range(2)]
