@@ -13,6 +13,8 @@ from nmpc.problem import LIFTED_FROM, PlannerConfig, Problem, Snapshot, lifted_b
 from nmpc.shooting import MultipleShooting, transcription
 from nmpc.single_shooting import SingleShooting
 from nmpc.solvers import SOLVERS, PlannerSettings, make_solver
+from scenarios.experiments import tracking
+from scenarios.scenario import load
 
 from .conftest import fused_track, small_config
 
@@ -35,6 +37,27 @@ def _same_optimum(cfg, snap, solver="ipopt", options=TIGHT):
     assert np.max(np.abs(a.plan - b.plan) / h) < 1e-3
     assert b.violation < 1e-6
     return a, b
+
+
+@pytest.fixture(scope="module")
+def recorded():
+    """The planner's inputs at t = 5 s and 20 s of the tracking-6.2a closed loop (IPOPT, N_p = 9):
+    the UAVs turning apart, then flying across their lines of sight."""
+    cfg = load("tracking-6.2a", ["time.duration=20", "metrics.transient_s=0"]).config
+    kept = {}
+
+    def on_step(k, states, filt, plan):
+        if k in (10, 40):
+            kept[k] = Snapshot(states.copy(), filt.x.copy(), filt.P.copy())
+
+    tracking.run_once(cfg, 0, on_step=on_step)
+    return [kept[10], kept[40]]
+
+
+@pytest.mark.parametrize("horizon", [5, 9, 15])
+def test_the_same_optimum_on_states_recorded_in_the_closed_loop(horizon, recorded):
+    for snap in recorded:
+        _same_optimum(PlannerConfig(horizon=horizon), snap)
 
 
 @pytest.mark.parametrize("criterion", ["D", "A", "D-pos", "A-pos"])
