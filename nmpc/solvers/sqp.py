@@ -95,6 +95,34 @@ def gauss_newton_hessian(
     )
 
 
+def sqpmethod_options(problem: Problem, ms: MultipleShooting, o: SqpOptions) -> dict:
+    """sqpmethod's options for ``o``: qrqp, quiet, expanded, and the Hessian :func:`gauss_newton_hessian`
+    (or BFGS, or the exact one). Also what :mod:`nmpc.codegen` generates C from."""
+    opts = {
+        "qpsol": "qrqp",
+        "qpsol_options": {
+            "print_iter": False,
+            "print_header": False,
+            "print_info": False,
+            "error_on_fail": False,
+        },
+        "print_time": False,
+        "print_header": False,
+        "print_iteration": False,
+        "print_status": False,
+        "expand": True,
+        "max_iter": int(o.max_iter),
+        "tol_pr": o.tol_pr,
+        "tol_du": o.tol_du,
+        "error_on_fail": False,
+    }
+    if o.hessian == "gauss-newton":
+        opts["hess_lag"] = gauss_newton_hessian(problem, ms, o.regularization)
+    elif o.hessian == "limited-memory":
+        opts["hessian_approximation"] = "limited-memory"
+    return opts
+
+
 class SqpSolver:
     """sqpmethod + qrqp on the multiple-shooting NLP with a Gauss-Newton-type Hessian."""
 
@@ -107,29 +135,7 @@ class SqpSolver:
         o = self.options
         self.ss = SingleShooting(problem)
         self.ms = MultipleShooting(problem)
-        opts = {
-            "qpsol": "qrqp",
-            "qpsol_options": {
-                "print_iter": False,
-                "print_header": False,
-                "print_info": False,
-                "error_on_fail": False,
-            },
-            "print_time": False,
-            "print_header": False,
-            "print_iteration": False,
-            "print_status": False,
-            "expand": True,
-            "max_iter": int(o.max_iter),
-            "tol_pr": o.tol_pr,
-            "tol_du": o.tol_du,
-            "error_on_fail": False,
-        }
-        if o.hessian == "gauss-newton":
-            opts["hess_lag"] = gauss_newton_hessian(problem, self.ms, o.regularization)
-        elif o.hessian == "limited-memory":
-            opts["hessian_approximation"] = "limited-memory"
-        self._solver = ca.nlpsol("sqp", "sqpmethod", self.ms.nlp, opts)
+        self._solver = ca.nlpsol("sqp", "sqpmethod", self.ms.nlp, sqpmethod_options(problem, self.ms, o))
 
     def _classify(self, ret: str, res, p) -> tuple[Status, str]:
         """sqpmethod's return status as a status and a message."""

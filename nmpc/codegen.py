@@ -1,0 +1,268 @@
+"""C code generation of the planner for embedded MPC: self-contained C, no Python, CasADi or IPOPT.
+
+:func:`generate` writes, for one planner configuration (joint mode), a folder that a C compiler and
+libm turn into a library:
+
+* ``{name}_casadi.c/.h`` — the functions CasADi generates from the problem of :mod:`nmpc.shooting`:
+  ``{name}_step``, one iteration of ``sqpmethod`` + ``qrqp`` with the Gauss-Newton-type Hessian of
+  :mod:`nmpc.solvers.sqp`; ``{name}_kkt``, the dual and primal infeasibility of an iterate;
+  ``{name}_cost_grad``, the problem cost and its gradient (the cost every solver reports, and the
+  per-solve scaling); ``{name}_rollout``, the UAV model's rollout of a plan; ``{name}_soft``, the
+  soft constraints' residuals (with stand-off or separation only);
+* ``{name}_data.h`` — every constant the solve needs: dimensions, the parameter layout
+  (:class:`nmpc.parameters.ParameterLayout`, the object Python packs with, so the two cannot drift),
+  the index maps of the decision vector, the bounds and the tolerances;
+* ``{name}.h`` / ``{name}.c`` — the entry point ``{name}_solve`` (from the templates in ``nmpc/c/``,
+  ``pfx`` standing for ``name``):
+  the same solve as :func:`nmpc.solvers._common.solve_multiple_shooting` — validate, pack, start from
+  the warm plan or straight flight, scale, re-simulate, iterate, project, report;
+* ``Makefile`` — ``make`` builds ``lib{name}.so`` and ``lib{name}.a``.
+
+The C driver runs the SQP iterations itself (one generated ``sqpmethod`` iteration per call) so it
+can count them, stop on its own test and report a status; the iterations and tolerances are those of
+:class:`nmpc.solvers.sqp.SqpOptions`.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from nmpc.problem import PlannerConfig, Problem
+from nmpc.shooting import MultipleShooting
+from nmpc.single_shooting import SingleShooting
+from nmpc.solvers.sqp import SqpOptions, sqpmethod_options
+from nmpc.uav import NU, NX
+
+TEMPLATE_DIR = Path(__file__).with_name("c")
+NAME = re.compile(r"^[a-z][a-z0-9_]{0,30}$")
+#: a vanishing step at a point this close to a KKT point counts as converged (as ``sqp``'s Python path)
+ACCEPTABLE_PR = 1e-6
+
+
+def _c_double(x: float) -> str:
+    if np.isinf(x):
+        return "INFINITY" if x > 0 else "-INFINITY"
+    return repr(float(x))
+
+
+def _c_array(name: str, values, ctype: str = "double") -> str:
+    v = np.asarray(values).ravel()
+    if v.size == 0:
+        return f"/* {name}: empty */\n"
+    if ctype == "int":
+        body = ", ".join(str(int(x)) for x in v)
+    else:
+        body = ", ".join(
+            "INFINITY" if x == np.inf else "-INFINITY" if x == -np.inf else repr(float(x)) for x in v
+        )
+    return f"static const {ctype} {name}[{v.size}] = {{{body}}};\n"
+
+
+def layout_defines(problem: Problem, prefix: str) -> str:
+    """``#define``s of the parameter layout: per block its offset, size and shape (column-major)."""
+    P = prefix.upper()
+    out = [f"#define {P}_NP {problem.layout.size} /* length of the parameter vector p */\n"]
+    for b in problem.layout.blocks:
+        shape = "x".join(str(s) for s in b.shape) or "scalar"
+        out.append(
+            f"#define {P}_P_{b.name.upper()}_OFFSET {b.offset} /* {b.name}: {shape}, column-major */\n"
+        )
+        out.append(f"#define {P}_P_{b.name.upper()}_SIZE {b.size}\n")
+    return "".join(out)
+
+
+def _kkt_function(ms: MultipleShooting, name: str) -> ca.Function:
+    """``(w, p, lam_x, lam_g) -> (du, pr)``: the infinity norms of the scaled NLP's Lagrangian gradient
+    and of its constraint and bound violations."""
+    w, p = ms.w, ms.problem.p
+    lam_x = ca.SX.sym("lam_x", ms.nw)
+    lam_g = ca.SX.sym("lam_g", ms.ng)
+    grad = ca.gradient(ms.nlp["f"] + ca.dot(lam_g, ms.g), w) + lam_x
+    viol = [ca.fmax(0.0, ca.DM(ms.lbg) - ms.g), ca.fmax(0.0, ms.g - ca.DM(np.minimum(ms.ubg, 1e300)))]
+    lbx, ubx = np.maximum(ms.lbx, -1e300), np.minimum(ms.ubx, 1e300)
+    viol += [ca.fmax(0.0, ca.DM(lbx) - w), ca.fmax(0.0, w - ca.DM(ubx))]
+    du = ca.norm_inf(grad)
+    pr = ca.norm_inf(ca.vertcat(*viol))
+    return ca.Function(
+        f"{name}_kkt", [w, p, lam_x, lam_g], [du, pr], ["w", "p", "lam_x", "lam_g"], ["du", "pr"]
+    )
+
+
+def check_config(config: PlannerConfig) -> PlannerConfig:
+    """The configuration the generator supports: a PlannerConfig in joint mode (ValueError otherwise)."""
+    if not isinstance(config, PlannerConfig):
+        raise ValueError(f"config must be a PlannerConfig or planner settings, got {type(config).__name__}")
+    if config.mode != "joint":
+        raise ValueError("codegen generates the joint planner: planner.mode must be 'joint'")
+    return PlannerConfig.model_validate(config.model_dump(include=set(PlannerConfig.model_fields))).replace(
+        transcription="condensed"
+    )
+
+
+def generate(config: PlannerConfig, out_dir, name: str = "ctp", options: SqpOptions | None = None) -> Path:
+    """Write the C planner for ``config`` into ``out_dir`` (created); returns the folder.
+
+    ``name``: the C prefix of every symbol and file (lower case, ``[a-z][a-z0-9_]*``). ``options``:
+    the SQP's iterations and tolerances (:class:`~nmpc.solvers.sqp.SqpOptions`; its ``hessian`` must
+    be ``gauss-newton``, the convex one).
+    """
+    if not NAME.match(name):
+        raise ValueError(f"name must match [a-z][a-z0-9_]{{0,30}}, got {name!r}")
+    o = options or SqpOptions()
+    if o.hessian != "gauss-newton":
+        raise ValueError("codegen needs options.hessian = 'gauss-newton' (qrqp needs a convex QP)")
+    config = check_config(config)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    pb = Problem(config)
+    ss, ms = SingleShooting(pb), MultipleShooting(pb)
+    step = ca.nlpsol(f"{name}_step", "sqpmethod", ms.nlp, dict(sqpmethod_options(pb, ms, o), max_iter=1))
+    U = ss.U
+    J, g = ss.cost_gradient(U, pb.p)
+    functions = [
+        step,
+        _kkt_function(ms, name),
+        ca.Function(f"{name}_cost_grad", [U, pb.p], [J, g], ["U", "p"], ["J", "g"]),
+        ca.Function(f"{name}_rollout", [U, pb.p], [ss.rollout_function(U, pb.p)], ["U", "p"], ["X"]),
+    ]
+    if ms.soft_function is not None:
+        functions.append(ca.Function(f"{name}_soft", [ms.w, pb.p], [ms.soft_function(ms.w, pb.p)]))
+    cg = ca.CodeGenerator(f"{name}_casadi.c", {"with_header": True})
+    for f in functions:
+        cg.add(f)
+    cg.generate(str(out) + "/")
+    _write_data(out / f"{name}_data.h", name, pb, ms, o)
+    for template in ("pfx.h", "pfx.c", "Makefile"):
+        text = (TEMPLATE_DIR / template).read_text().replace("PFX", name.upper()).replace("pfx", name)
+        (out / template.replace("pfx", name)).write_text(text)
+    return out
+
+
+def _write_data(path: Path, name: str, pb: Problem, ms: MultipleShooting, o: SqpOptions) -> None:
+    c, cfg = pb.config, pb.uav
+    P = name.upper()
+    nt = pb.model.n
+    target_index = [0, 1, 3, 4] if nt == 4 else list(range(6))
+    ns = pb.n_soft_per_step
+    text = [
+        f"/* Constants of the generated planner {name} (nmpc.codegen; do not edit). SI units. */\n",
+        f"#ifndef {P}_DATA_H\n#define {P}_DATA_H\n#include <math.h>\n\n",
+        f"#define {P}_N_UAV {c.n_uav} /* UAVs, all planned (joint) */\n",
+        f"#define {P}_HORIZON {pb.N} /* N_p, steps of T_s = {cfg.T_s:g} s */\n",
+        f"#define {P}_NX {NX} /* UAV state [x, y, psi, v, omega] (m, m, rad, m/s, rad/s) */\n",
+        f"#define {P}_NU {NU} /* control [u_v, u_omega] (m/s, rad/s) */\n",
+        f"#define {P}_N_TARGET_IN 6 /* the estimate's layout [x, vx, ax, y, vy, ay] */\n",
+        f"#define {P}_NT {nt} /* the planning model's states ({c.planning_model}) */\n",
+        f"#define {P}_LOCALISATION {int(c.measurement_noise == 'localisation')}"
+        " /* 1: the solve takes each UAV's 2x2 range/bearing covariance */\n",
+        f"#define {P}_NW {ms.nw} /* decision variables of the scaled NLP */\n",
+        f"#define {P}_NG {ms.ng} /* constraints of the scaled NLP */\n",
+        f"#define {P}_NS {ns} /* soft constraints per step */\n",
+        f"#define {P}_SQP_MAX_ITER {int(o.max_iter)}\n",
+        f"#define {P}_SQP_TOL_PR {o.tol_pr!r}\n",
+        f"#define {P}_SQP_TOL_DU {o.tol_du!r}\n",
+        f"#define {P}_SQP_ACCEPTABLE_DU {o.acceptable_du!r}\n",
+        f"#define {P}_SQP_ACCEPTABLE_PR {ACCEPTABLE_PR!r}\n",
+        f"#define {P}_V0 {cfg.v0!r}\n",
+        layout_defines(pb, P),
+        _c_array(f"{name}_target_index", target_index, "int"),
+        _c_array(f"{name}_iu", ms.iu, "int"),
+        _c_array(f"{name}_ix", ms.ix, "int"),
+        _c_array(f"{name}_is", ms.is_.T, "int"),
+        _c_array(f"{name}_lbx", ms.lbx),
+        _c_array(f"{name}_ubx", ms.ubx),
+        _c_array(f"{name}_lbg", ms.lbg),
+        _c_array(f"{name}_ubg", ms.ubg),
+        _c_array(f"{name}_u_center", cfg.u_center),
+        _c_array(f"{name}_u_half", cfg.u_halfwidth),
+        _c_array(f"{name}_state_scale", ms.state_scale),
+        "\n#endif\n",
+    ]
+    path.write_text("".join(text))
+
+
+STATUSES = ("converged", "max_iter", "failed", "bad_input")  # the C enum's values, in order
+
+
+class GeneratedPlanner:
+    """The generated planner's library loaded with ctypes: ``solve`` calls ``{name}_solve`` on one
+    workspace (its previous converged multipliers are reused with a warm plan, as in C)."""
+
+    def __init__(self, library, config: PlannerConfig, name: str = "ctp"):
+        import ctypes
+
+        self.config = check_config(config)
+        self.lib = lib = ctypes.CDLL(str(library))
+        self._solve = getattr(lib, f"{name}_solve")
+        self._solve.restype = ctypes.c_int
+        dbl = ctypes.POINTER(ctypes.c_double)
+        self._solve.argtypes = [
+            ctypes.c_void_p,
+            dbl,
+            dbl,
+            dbl,
+            dbl,
+            dbl,
+            dbl,
+            dbl,
+            dbl,
+            ctypes.POINTER(ctypes.c_int),
+        ]
+        size = getattr(lib, f"{name}_work_size")
+        size.restype = ctypes.c_size_t
+        self._work = (ctypes.c_double * (size() // 8 + 1))()
+        self._release = getattr(lib, f"{name}_release")
+        if getattr(lib, f"{name}_init")(self._work) != 0:
+            raise RuntimeError(
+                f"{name}_init: no solver memory left (one workspace per CASADI_MAX_NUM_THREADS)"
+            )
+        self._ctypes = ctypes
+
+    def close(self):
+        if self._work is not None:
+            self._release(self._work)
+            self._work = None
+
+    def __del__(self):
+        self.close()
+
+    def solve(self, uav_states, target_mean, target_cov, warm_plan=None, measurement_cov=None) -> dict:
+        """``{"status", "u0", "plan", "cost", "iterations"}`` for one snapshot (numpy arrays in, out)."""
+        ct = self._ctypes
+        c = self.config
+        n, N = c.n_uav, c.horizon
+
+        def arr(a, shape):
+            if a is None:
+                return None
+            a = np.ascontiguousarray(np.asarray(a, dtype=float).reshape(shape))
+            return a
+
+        ins = [
+            arr(uav_states, (n, NX)),
+            arr(target_mean, (6,)),
+            arr(target_cov, (6, 6)),
+            arr(warm_plan, (n, N, NU)),
+            arr(measurement_cov, (n, 2, 2)),
+        ]
+        u0, plan = np.zeros((n, NU)), np.zeros((n, N, NU))
+        cost, it = ct.c_double(), ct.c_int()
+
+        def ptr(a):
+            return None if a is None else a.ctypes.data_as(ct.POINTER(ct.c_double))
+
+        status = self._solve(
+            self._work, *[ptr(a) for a in ins], ptr(u0), ptr(plan), ct.byref(cost), ct.byref(it)
+        )
+        return {
+            "status": STATUSES[status],
+            "u0": u0,
+            "plan": plan,
+            "cost": cost.value,
+            "iterations": it.value,
+            "_keep": ins,
+        }

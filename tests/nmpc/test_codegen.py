@@ -1,0 +1,118 @@
+"""The generated C planner: built with a C compiler and libm only, it solves like the Python sqp
+solver (same status, iterations, plan and cost on states recorded in the closed loop), refuses bad
+input with a status and finite outputs, and its header carries Python's parameter layout."""
+
+import re
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from nmpc import codegen
+from nmpc.problem import PlannerConfig, Problem, Snapshot, shift_plan
+from nmpc.solution import WarmStart
+from nmpc.solvers import make_solver
+from scenarios.experiments import tracking
+from scenarios.scenario import load
+
+pytestmark = pytest.mark.skipif(
+    shutil.which("cc") is None and shutil.which("gcc") is None, reason="no C compiler"
+)
+
+
+def _config(**kw):
+    cfg = load("tracking-6.2a").config.planner
+    base = PlannerConfig.model_validate(cfg.model_dump(include=set(PlannerConfig.model_fields)))
+    return base.replace(horizon=4, **kw)
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    cfg = _config()
+    out = codegen.generate(cfg, tmp_path_factory.mktemp("ctp"), "ctp")
+    subprocess.run(["make", "-s", "-C", str(out), "CFLAGS=-O1"], check=True, capture_output=True)
+    return cfg, out
+
+
+@pytest.fixture(scope="module")
+def recorded():
+    """Every third planner input of the first 30 s of the tracking-6.2a closed loop."""
+    cfg = load("tracking-6.2a", ["time.duration=30", "metrics.transient_s=0"]).config
+    snaps = []
+    tracking.run_once(
+        cfg, 0, on_step=lambda k, s, f, p: snaps.append(Snapshot(s.copy(), f.x.copy(), f.P.copy()))
+    )
+    return snaps[::3]
+
+
+def test_the_library_needs_only_libc_and_libm(built):
+    _, out = built
+    assert (out / "libctp.a").exists()
+    if sys.platform.startswith("linux") and shutil.which("ldd"):
+        libs = subprocess.run(["ldd", str(out / "libctp.so")], capture_output=True, text=True).stdout
+        names = {line.split()[0] for line in libs.splitlines() if line.strip()}
+        assert not {n for n in names if not re.match(r"(linux-vdso|libm\.|libc\.|/lib.*ld-linux)", n)}, names
+
+
+def test_the_generated_planner_solves_like_the_python_sqp_solver(built, recorded):
+    cfg, out = built
+    py = make_solver(cfg, "sqp")
+    gen = codegen.GeneratedPlanner(out / "libctp.so", cfg)
+    prev, plan, statuses = None, None, []
+    for snap in recorded:
+        a = py.solve(snap, WarmStart.from_solution(prev) if prev is not None and prev.success else None)
+        b = gen.solve(
+            snap.uav_states, snap.target_mean, snap.target_cov, None if plan is None else shift_plan(plan)
+        )
+        assert b["status"] == a.status and b["iterations"] == a.iterations
+        np.testing.assert_allclose(b["plan"], a.plan, rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(b["u0"], b["plan"][:, 0])
+        assert b["cost"] == pytest.approx(a.cost, rel=1e-12)
+        statuses.append(b["status"])
+        prev, plan = a, (b["plan"] if b["status"] == "converged" else None)
+    assert statuses.count("converged") >= len(statuses) - 3  # the first steps turn apart at the bounds
+    gen.close()
+
+
+def test_bad_input_gives_a_status_and_finite_outputs(built, recorded):
+    cfg, out = built
+    gen = codegen.GeneratedPlanner(out / "libctp.so", cfg)
+    s = recorded[-1]
+    nan_state = s.uav_states.copy()
+    nan_state[0, 1] = np.nan
+    singular = np.zeros((6, 6))
+    for args in [(nan_state, s.target_mean, s.target_cov), (s.uav_states, s.target_mean, singular)]:
+        r = gen.solve(*args)
+        assert r["status"] == "bad_input" and r["iterations"] == 0 and r["cost"] == 0.0
+        np.testing.assert_array_equal(r["plan"], np.tile(cfg.uav.u_nominal, (2, 4, 1)))
+    # a UAV over the target: the information is bounded there (estimation.fim), the solve finite
+    over = s.uav_states.copy()
+    over[0, :2] = s.target_mean[[0, 3]]
+    r = gen.solve(over, s.target_mean, s.target_cov)
+    assert np.all(np.isfinite(r["plan"])) and np.isfinite(r["cost"]) and r["status"] in codegen.STATUSES
+    lo, hi = cfg.uav.u_lower, cfg.uav.u_upper
+    assert np.all(r["plan"] >= lo - 1e-12) and np.all(r["plan"] <= hi + 1e-12)
+    gen.close()
+
+
+def test_the_header_carries_the_python_parameter_layout(built):
+    cfg, out = built
+    text = (out / "ctp_data.h").read_text()
+    defines = dict(re.findall(r"#define (CTP_\w+) (\S+)", text))
+    layout = Problem(cfg.replace(transcription="condensed")).layout
+    assert int(defines["CTP_NP"]) == layout.size
+    for b in layout.blocks:
+        assert int(defines[f"CTP_P_{b.name.upper()}_OFFSET"]) == b.offset
+        assert int(defines[f"CTP_P_{b.name.upper()}_SIZE"]) == b.size
+    assert int(defines["CTP_N_UAV"]) == 2 and int(defines["CTP_HORIZON"]) == 4
+
+
+def test_the_generator_refuses_what_it_cannot_generate(tmp_path):
+    with pytest.raises(ValueError, match="planner.mode must be 'joint'"):
+        codegen.generate(_config(mode="distributed"), tmp_path)
+    with pytest.raises(ValueError, match="name must match"):
+        codegen.generate(_config(), tmp_path, name="Bad-Name")
+    with pytest.raises(ValueError, match="gauss-newton"):
+        codegen.generate(_config(), tmp_path, options=codegen.SqpOptions(hessian="exact"))
