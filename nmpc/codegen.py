@@ -16,7 +16,9 @@ libm turn into a library:
   ``pfx`` standing for ``name``):
   the same solve as :func:`nmpc.solvers._common.solve_multiple_shooting` — validate, pack, start from
   the warm plan or straight flight, scale, re-simulate, iterate, project, report;
-* ``Makefile`` — ``make`` builds ``lib{name}.so`` and ``lib{name}.a``.
+* ``main.c`` — an example program: it solves the instances of a text file (one per line,
+  :func:`write_instances`) and prints each result and its solve time;
+* ``Makefile`` — ``make`` builds ``lib{name}.so``, ``lib{name}.a`` and ``example``.
 
 The C driver runs the SQP iterations itself (one generated ``sqpmethod`` iteration per call) so it
 can count them, stop on its own test and report a status; the iterations and tolerances are those of
@@ -136,7 +138,7 @@ def generate(config: PlannerConfig, out_dir, name: str = "ctp", options: SqpOpti
         cg.add(f)
     cg.generate(str(out) + "/")
     _write_data(out / f"{name}_data.h", name, pb, ms, o)
-    for template in ("pfx.h", "pfx.c", "Makefile"):
+    for template in ("pfx.h", "pfx.c", "main.c", "Makefile"):
         text = (TEMPLATE_DIR / template).read_text().replace("PFX", name.upper()).replace("pfx", name)
         (out / template.replace("pfx", name)).write_text(text)
     return out
@@ -186,6 +188,48 @@ def _write_data(path: Path, name: str, pb: Problem, ms: MultipleShooting, o: Sqp
 
 
 STATUSES = ("converged", "max_iter", "failed", "bad_input")  # the C enum's values, in order
+
+
+def write_instances(path, config: PlannerConfig, snapshots, warm_plans=None) -> None:
+    """Write planning instances in the example program's text format (``main.c``): per line the UAV
+    states, the 6-state estimate, its covariance, a warm flag and plan, and with localisation noise
+    each UAV's measurement covariance (``Snapshot.measurement_cov``), all row-major."""
+    config = check_config(config)
+    warm_plans = [None] * len(snapshots) if warm_plans is None else list(warm_plans)
+    if len(warm_plans) != len(snapshots):
+        raise ValueError(
+            f"warm_plans must have one entry per snapshot ({len(snapshots)}), got {len(warm_plans)}"
+        )
+    n, N = config.n_uav, config.horizon
+    lines = [f"# {len(snapshots)} instances: {n} UAVs, N_p = {N} (nmpc.codegen.write_instances)"]
+    for snap, warm in zip(snapshots, warm_plans, strict=True):
+        parts = [np.ravel(snap.uav_states), np.ravel(snap.target_mean), np.ravel(snap.target_cov)]
+        parts += [[0.0]] if warm is None else [[1.0], np.ravel(warm)]
+        if config.measurement_noise == "localisation":
+            parts.append(np.ravel(snap.measurement_cov))
+        lines.append(
+            " ".join(repr(float(x)) for x in np.concatenate([np.asarray(p, dtype=float) for p in parts]))
+        )
+    Path(path).write_text("\n".join(lines) + "\n")
+
+
+def parse_results(text: str) -> list[dict]:
+    """The example program's output, one dict per line: ``status``, ``iterations``, ``cost``,
+    ``time_us``, ``u0`` (n_uav, 2) and, with ``--plan``, ``plan`` (flat, row-major)."""
+    out = []
+    for line in text.splitlines():
+        fields = dict(kv.split("=", 1) for kv in line.split())
+        r = {
+            "status": fields["status"],
+            "iterations": int(fields["iterations"]),
+            "cost": float(fields["cost"]),
+            "time_us": float(fields["time_us"]),
+            "u0": np.array([[float(v) for v in u.split(",")] for u in fields["u0"].split(";")]),
+        }
+        if "plan" in fields:
+            r["plan"] = np.array([float(v) for v in fields["plan"].split(",")])
+        out.append(r)
+    return out
 
 
 class GeneratedPlanner:

@@ -116,3 +116,56 @@ def test_the_generator_refuses_what_it_cannot_generate(tmp_path):
         codegen.generate(_config(), tmp_path, name="Bad-Name")
     with pytest.raises(ValueError, match="gauss-newton"):
         codegen.generate(_config(), tmp_path, options=codegen.SqpOptions(hessian="exact"))
+
+
+def test_the_example_program_solves_an_instance_file_like_the_library(built, recorded, tmp_path):
+    cfg, out = built
+    snaps = recorded[-4:]
+    gen = codegen.GeneratedPlanner(out / "libctp.so", cfg)  # one workspace at a time (see ctp.h)
+    warm = [None] + [
+        shift_plan(gen.solve(s.uav_states, s.target_mean, s.target_cov)["plan"]) for s in snaps[:-1]
+    ]
+    gen.close()
+    gen = codegen.GeneratedPlanner(out / "libctp.so", cfg)  # a fresh workspace, as the example's
+    expected = [
+        gen.solve(s.uav_states, s.target_mean, s.target_cov, w) for s, w in zip(snaps, warm, strict=True)
+    ]
+    gen.close()
+    codegen.write_instances(tmp_path / "instances.txt", cfg, snaps, warm)
+    cmd = [str(out / "example"), str(tmp_path / "instances.txt"), "--plan"]
+    run = subprocess.run(cmd, capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    results = codegen.parse_results(run.stdout)
+    assert len(results) == len(snaps)
+    for r, e in zip(results, expected, strict=True):
+        assert r["status"] == e["status"] and r["iterations"] == e["iterations"]
+        np.testing.assert_allclose(r["plan"], e["plan"].ravel(), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(r["u0"], e["u0"], rtol=0, atol=1e-12)
+        assert r["cost"] == pytest.approx(e["cost"], rel=1e-14) and r["time_us"] > 0
+
+
+def test_the_example_runs_clean_under_address_and_undefined_behaviour_sanitizers(built, recorded, tmp_path):
+    cfg, out = built
+    flags = "-O1 -g -fno-omit-frame-pointer -fsanitize=address,undefined -fno-sanitize-recover=all"
+    asan = tmp_path / "asan"
+    shutil.copytree(out, asan, ignore=shutil.ignore_patterns("*.o", "*.so", "*.a", "example"))
+    build = subprocess.run(
+        ["make", "-s", "-C", str(asan), "example", f"CFLAGS={flags}"], capture_output=True, text=True
+    )
+    if build.returncode != 0 and any(w in build.stderr for w in ("sanitize", "asan", "ubsan")):
+        pytest.skip("the compiler has no address/undefined sanitizers")
+    assert build.returncode == 0, build.stderr[-2000:]
+    s = recorded[-1]
+    bad_state = s.uav_states.copy()
+    bad_state[1, 2] = np.inf
+    bad = [
+        Snapshot(bad_state, s.target_mean, s.target_cov),
+        Snapshot(s.uav_states, s.target_mean, -s.target_cov),
+    ]
+    codegen.write_instances(tmp_path / "i.txt", cfg, [*recorded[-3:], *bad], [None, None, None, None, None])
+    run = subprocess.run([str(asan / "example"), str(tmp_path / "i.txt")], capture_output=True, text=True)
+    assert run.returncode == 0 and "runtime error" not in run.stderr and "Sanitizer" not in run.stderr, (
+        run.stderr
+    )
+    statuses = [r["status"] for r in codegen.parse_results(run.stdout)]
+    assert statuses[-2:] == ["bad_input", "bad_input"]
