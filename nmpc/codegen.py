@@ -18,7 +18,8 @@ libm turn into a library:
   the warm plan or straight flight, scale, re-simulate, iterate, project, report;
 * ``main.c`` — an example program: it solves the instances of a text file (one per line,
   :func:`write_instances`) and prints each result and its solve time;
-* ``Makefile`` — ``make`` builds ``lib{name}.so``, ``lib{name}.a`` and ``example``.
+* ``Makefile`` — ``make`` builds ``lib{name}.so``, ``lib{name}.a`` and ``example``;
+* ``README.md`` — inputs, outputs, units, status codes, memory, threads, and the configuration.
 
 The C driver runs the SQP iterations itself (one generated ``sqpmethod`` iteration per call) so it
 can count them, stop on its own test and report a status; the iterations and tolerances are those of
@@ -27,6 +28,7 @@ can count them, stop on its own test and report a status; the iterations and tol
 
 from __future__ import annotations
 
+import json
 import re
 from pathlib import Path
 
@@ -138,10 +140,37 @@ def generate(config: PlannerConfig, out_dir, name: str = "ctp", options: SqpOpti
         cg.add(f)
     cg.generate(str(out) + "/")
     _write_data(out / f"{name}_data.h", name, pb, ms, o)
-    for template in ("pfx.h", "pfx.c", "main.c", "Makefile"):
+    fill = {
+        "@N_UAV@": str(config.n_uav),
+        "@HORIZON@": str(config.horizon),
+        "@T_S@": f"{config.uav.T_s:g}",
+        "@CRITERION@": config.criterion,
+        "@MODEL@": config.planning_model,
+        "@NOISE@": config.measurement_noise,
+        "@CONFIG@": _toml(config, o),
+    }
+    for template in ("pfx.h", "pfx.c", "main.c", "Makefile", "README.md"):
         text = (TEMPLATE_DIR / template).read_text().replace("PFX", name.upper()).replace("pfx", name)
+        for key, value in fill.items():
+            text = text.replace(key, value)
         (out / template.replace("pfx", name)).write_text(text)
     return out
+
+
+def _toml(config: PlannerConfig, o: SqpOptions) -> str:
+    """The planner configuration and the SQP options, as the ``[planner]`` tables of a scenario file."""
+
+    def value(v):
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        return json.dumps(v) if isinstance(v, str) else repr(v)
+
+    d = config.model_dump()
+    uav = d.pop("uav")
+    lines = ["[planner]", 'solver = "sqp"', *(f"{k} = {value(v)}" for k, v in d.items())]
+    lines += ["", "[planner.uav]", *(f"{k} = {value(v)}" for k, v in uav.items())]
+    lines += ["", "[planner.options]", *(f"{k} = {value(v)}" for k, v in o.model_dump().items())]
+    return "\n".join(lines)
 
 
 def _write_data(path: Path, name: str, pb: Problem, ms: MultipleShooting, o: SqpOptions) -> None:

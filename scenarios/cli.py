@@ -7,6 +7,7 @@
     cooptrack reproduce attitude|tracking [options]  every section 6.1 / 6.2 scenario and a report
     cooptrack demo [options]                         paper-6.2a, a few runs: the main job
     cooptrack plot DIR                               redraw the figures of a finished run folder
+    cooptrack codegen SCENARIO --out DIR [--set ...]  the scenario's planner as self-contained C
 
 options: --runs N, --seed S, --workers W, --out DIR, --set key=value (repeatable), --quiet.
 Bad input is one line naming the key and exits with status 2; a failed run exits with 1.
@@ -101,6 +102,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     pl = sub.add_parser("plot", help="redraw the figures of a finished run folder from its saved runs")
     pl.add_argument("folder", type=Path, help="a folder written by run, demo or reproduce")
+
+    cg = sub.add_parser(
+        "codegen", help="generate the scenario's planner as self-contained C (build it with `make -C DIR`)"
+    )
+    cg.add_argument("scenario", help="a shipped scenario name or a TOML file with a [planner] table")
+    cg.add_argument("--out", type=Path, required=True, help="folder of the generated sources")
+    cg.add_argument("--solver", choices=["sqp"], default="sqp", help="the generated solver (default sqp)")
+    cg.add_argument("--name", default="ctp", help="C prefix of every symbol and file (default ctp)")
+    _set_option(cg)
     return p
 
 
@@ -136,6 +146,25 @@ def _run(name: str, args, default_out: Path | None = None) -> int:
     print((out / "table.md").read_text())
     print(f"written: {out / 'summary.json'}, {out / 'table.md'}")
     print("figures: " + ", ".join(str(out / f) for f in summary["figures"]))
+    return 0
+
+
+def _codegen(args) -> int:
+    from nmpc import codegen
+    from nmpc.solvers import SqpOptions
+    from scenarios.scenario import load
+
+    sc = load(args.scenario, args.overrides)
+    planner = getattr(sc.config, "planner", None)
+    if planner is None:
+        return _error(f"{sc.name} has no [planner] table to generate")
+    options = planner.options if planner.solver == args.solver else SqpOptions()
+    try:
+        out = codegen.generate(planner, args.out, args.name, options)
+    except ValueError as e:
+        return _error(str(e))
+    print(f"written: {out} ({', '.join(sorted(p.name for p in out.iterdir()))})")
+    print(f"build:   make -C {out}   (a C compiler and libm; see {out / 'README.md'})")
     return 0
 
 
@@ -181,6 +210,8 @@ def main(argv=None) -> int:
             ]
             reproduce(out, overrides, make_executor(args.workers), not args.quiet, labels)
             return 0
+        if args.command == "codegen":
+            return _codegen(args)
         if args.command == "plot":
             from scenarios.runner import replot
 

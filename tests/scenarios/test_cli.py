@@ -145,3 +145,25 @@ def test_plot_redraws_the_figures_from_saved_runs(tmp_path, capsys):
     os.remove(out / "runs" / "run-00001.npz")
     assert main(["plot", str(out)]) == 2
     assert "1 of 2 run files missing or unusable" in capsys.readouterr().err
+
+
+def test_codegen_writes_the_scenarios_planner_as_c(tmp_path, capsys):
+    out = tmp_path / "planner"
+    argv = ["codegen", "tracking-6.2a", "--out", str(out), "--set", "planner.horizon=3", "--name", "uavplan"]
+    assert main(argv) == 0
+    names = {p.name for p in out.iterdir()}
+    assert {
+        "uavplan.h",
+        "uavplan.c",
+        "uavplan_casadi.c",
+        "uavplan_data.h",
+        "main.c",
+        "Makefile",
+        "README.md",
+    } <= names
+    data = (out / "uavplan_data.h").read_text()
+    assert "#define UAVPLAN_HORIZON 3 " in data and "#define UAVPLAN_N_UAV 2 " in data
+    assert "horizon = 3" in (out / "README.md").read_text()
+    assert f"make -C {out}" in capsys.readouterr().out
+    assert main(["codegen", "paper-6.1a", "--out", str(tmp_path / "x")]) == 2
+    assert "paper-6.1a has no [planner] table" in capsys.readouterr().err
