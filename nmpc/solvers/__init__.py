@@ -5,7 +5,9 @@
 * ``gradient-scaled`` (:mod:`nmpc.solvers.gradient_scaled`): projected spectral gradient on the box;
 * ``sqp`` (:mod:`nmpc.solvers.sqp`): sqpmethod + qrqp with a Gauss-Newton-type Hessian;
 * ``fatrop`` (:mod:`nmpc.solvers.fatrop`): structure-exploiting interior point on the lifted
-  transcription (:mod:`nmpc.lifted`).
+  transcription (:mod:`nmpc.lifted`);
+* ``codegen`` (:mod:`nmpc.solvers.codegen`): the ``sqp`` solver generated as self-contained C
+  (:mod:`nmpc.codegen`), built once and called through ctypes.
 
 ``ipopt`` poses the problem in the configuration's ``transcription``; fatrop always lifts, the others
 always condense, and refuse the other choice with a one-line error (:func:`check_transcription`, also
@@ -27,6 +29,7 @@ from pydantic import Field, Tag, create_model, model_validator
 from estimation.config import model_tag
 from nmpc.problem import PlannerConfig, Problem
 from nmpc.solvers._common import check_transcription, resolve_transcription
+from nmpc.solvers.codegen import CodegenOptions, CodegenSolver
 from nmpc.solvers.distributed import DistributedSolver
 from nmpc.solvers.fatrop import FatropOptions, FatropSolver
 from nmpc.solvers.gradient import GradientOptions, GradientSolver
@@ -40,6 +43,7 @@ SOLVERS = {
     "gradient-scaled": (ScaledGradientSolver, ScaledGradientOptions),
     "sqp": (SqpSolver, SqpOptions),
     "fatrop": (FatropSolver, FatropOptions),
+    "codegen": (CodegenSolver, CodegenOptions),
 }
 DEFAULT_SOLVER = "ipopt"
 
@@ -74,7 +78,8 @@ PlannerSettings = Annotated[
     | _settings_class("gradient", GradientOptions)
     | _settings_class("gradient-scaled", ScaledGradientOptions)
     | _settings_class("sqp", SqpOptions)
-    | _settings_class("fatrop", FatropOptions),
+    | _settings_class("fatrop", FatropOptions)
+    | _settings_class("codegen", CodegenOptions),
     model_tag(default=DEFAULT_SOLVER, key="solver"),
 ]
 
@@ -105,6 +110,8 @@ def make_solver(config: PlannerConfig, name: str | None = None, options=None):
 
 __all__ = [
     "SOLVERS",
+    "CodegenOptions",
+    "CodegenSolver",
     "DistributedSolver",
     "FatropOptions",
     "FatropSolver",

@@ -81,12 +81,14 @@ TRANSCRIPTIONS_OF = {
     "sqp": ("condensed",),
     "gradient": ("condensed",),
     "gradient-scaled": ("condensed",),
+    "codegen": ("condensed",),
 }
 _WHY = {
     "fatrop": "it needs the stage-wise layout of the lifted transcription",
     "sqp": "its Gauss-Newton Hessian is that of the condensed cost (the lifted Lagrangian is indefinite)",
     "gradient": "it plans by single shooting",
     "gradient-scaled": "it plans by single shooting",
+    "codegen": "it is the sqp solver generated as C",
 }
 
 

@@ -9,11 +9,12 @@ import sys
 
 import numpy as np
 import pytest
+from pydantic import TypeAdapter, ValidationError
 
 from nmpc import codegen
 from nmpc.problem import PlannerConfig, Problem, Snapshot, shift_plan
 from nmpc.solution import WarmStart
-from nmpc.solvers import make_solver
+from nmpc.solvers import PlannerSettings, make_solver
 from scenarios.experiments import tracking
 from scenarios.scenario import load
 
@@ -169,3 +170,25 @@ def test_the_example_runs_clean_under_address_and_undefined_behaviour_sanitizers
     )
     statuses = [r["status"] for r in codegen.parse_results(run.stdout)]
     assert statuses[-2:] == ["bad_input", "bad_input"]
+
+
+def test_the_codegen_solver_refuses_what_it_cannot_plan():
+    with pytest.raises(ValueError, match="planner.transcription = 'lifted' cannot be solved by codegen"):
+        make_solver(_config(transcription="lifted"), "codegen")
+    with pytest.raises(ValidationError, match="planner.transcription"):
+        TypeAdapter(PlannerSettings).validate_python({"solver": "codegen", "transcription": "lifted"})
+    with pytest.raises(ValueError, match="planner.mode must be 'joint'"):
+        make_solver(_config(mode="distributed"), "codegen")
+
+
+def test_the_closed_loop_flies_the_same_controls_with_the_generated_planner_as_with_sqp():
+    """planner.solver = "codegen" builds the planner once (C, ctypes) and solves as sqp does."""
+    base = ["time.duration=30", "metrics.transient_s=0", "planner.horizon=4"]
+    runs = {}
+    for solver, extra in (("sqp", []), ("codegen", ['planner.options.cflags="-O1"'])):
+        cfg = load("tracking-6.2a", [*base, f'planner.solver="{solver}"', *extra]).config
+        runs[solver] = tracking.run_once(cfg, 0)
+    a, b = runs["sqp"], runs["codegen"]
+    np.testing.assert_allclose(b["controls"], a["controls"], rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(b["iterations"], a["iterations"])
+    np.testing.assert_allclose(b["est_xy"], a["est_xy"], rtol=0, atol=1e-6)

@@ -181,7 +181,7 @@ def test_auto_lifts_from_its_threshold_and_the_factory_follows():
 
 
 @pytest.mark.parametrize("value", ["auto", "condensed", "lifted"])
-@pytest.mark.parametrize("name", sorted(SOLVERS))
+@pytest.mark.parametrize("name", sorted(set(SOLVERS) - {"codegen"}))  # codegen: test_codegen.py
 def test_every_solver_accepts_the_transcription_or_refuses_it_in_one_line(name, value, snapshot2):
     cfg = PlannerConfig(horizon=4, transcription=value)
     accepted = {

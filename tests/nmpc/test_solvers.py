@@ -19,7 +19,7 @@ from nmpc.solvers import (
     make_solver,
 )
 
-NAMES = tuple(SOLVERS)
+NAMES = tuple(n for n in SOLVERS if n != "codegen")  # the generated C planner: test_codegen.py
 
 
 @pytest.fixture(scope="module")

@@ -19,7 +19,7 @@ def _numbers(summary):
 
 
 @pytest.mark.parametrize("scenario", ["paper-6.2a", "paper-6.2c"])  # 2 and 3 UAVs
-@pytest.mark.parametrize("solver", sorted(SOLVERS))
+@pytest.mark.parametrize("solver", sorted(set(SOLVERS) - {"codegen"}))  # codegen: tests/nmpc/test_codegen.py
 def test_the_loop_runs_with_every_solver_inside_the_bounds_on_the_model_rollout(scenario, solver):
     extra = ["planner.options.max_iter=60"] if solver.startswith("gradient") else []  # a short test
     cfg = load(scenario, [*SHORT, f'planner.solver="{solver}"', *extra]).config

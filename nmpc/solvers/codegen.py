@@ -1,0 +1,134 @@
+"""``codegen``: the generated C planner (:mod:`nmpc.codegen`) behind the solver protocol.
+
+At construction the planner of the problem's configuration is generated, built with ``make`` (a C
+compiler and libm) into ``build_dir`` under the SHA-256 of its sources and flags, and loaded with
+ctypes; a build already in the cache is reused, so the compiler runs once per configuration and
+machine, never inside a solve. A solve is one call of the C entry point, which solves like the
+``sqp`` solver, iteration for iteration; the workspace keeps the multipliers of its last converged
+solve for the next warm start (they are not returned as ``duals``). Joint mode only.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+from typing import Annotated
+
+import casadi as ca
+import numpy as np
+from pydantic import Field
+
+from estimation.config import Config, PositiveFloat
+from nmpc import codegen
+from nmpc.problem import Problem
+from nmpc.single_shooting import SingleShooting
+from nmpc.solution import Solution, WarmStart
+from nmpc.solvers._common import check_transcription, finish
+from nmpc.solvers.sqp import SqpOptions
+
+#: generated solver memories per loaded library: several solvers of one configuration in a process
+MAX_WORKSPACES = 16
+
+
+class CodegenOptions(Config):
+    """The generated SQP's iterations and tolerances (those of ``sqp``) and its build."""
+
+    max_iter: Annotated[int, Field(ge=0)] = 50
+    """SQP iterations."""
+    tol_pr: PositiveFloat = 1e-8
+    """Primal stopping tolerance (scaled problem)."""
+    tol_du: PositiveFloat = 1e-6
+    """Dual stopping tolerance (scaled problem)."""
+    acceptable_du: PositiveFloat = 1e-4
+    """A vanishing step or the iteration limit counts as converged below this dual infeasibility."""
+    regularization: Annotated[float, Field(ge=0)] = 1e-6
+    """delta, the Hessian's regularisation of directions the cost does not see."""
+    build_dir: str = "codegen_cache"
+    """Folder of the built planners."""
+    cflags: str = "-O2"
+    """Compiler flags."""
+
+    def sqp(self) -> SqpOptions:
+        return SqpOptions(
+            max_iter=self.max_iter,
+            tol_pr=self.tol_pr,
+            tol_du=self.tol_du,
+            acceptable_du=self.acceptable_du,
+            regularization=self.regularization,
+        )
+
+
+def build(config, options: CodegenOptions, name: str = "ctp") -> Path:
+    """The folder of the built planner for ``config`` (generated and compiled unless cached)."""
+    cache = Path(options.build_dir)
+    cache.mkdir(parents=True, exist_ok=True)
+    flags = f"{options.cflags} -DCASADI_MAX_NUM_THREADS={MAX_WORKSPACES}"
+    with tempfile.TemporaryDirectory(dir=cache) as tmp:
+        src = codegen.generate(config, Path(tmp) / "src", name, options.sqp())
+        digest = hashlib.sha256(flags.encode() + ca.__version__.encode())
+        for path in sorted(src.iterdir()):
+            digest.update(path.name.encode() + path.read_bytes())
+        target = cache / f"{name}_{digest.hexdigest()[:16]}"
+        if not (target / f"lib{name}.so").exists():
+            if shutil.which("make") is None:
+                raise RuntimeError("codegen needs make and a C compiler")
+            cmd = ["make", "-s", "-C", str(src), f"CFLAGS={flags}"]
+            run = subprocess.run(cmd, capture_output=True, text=True)
+            if run.returncode != 0:
+                raise RuntimeError(f"building the generated planner failed: {run.stderr.strip()[-500:]}")
+            try:
+                os.replace(src, target)  # atomic: a concurrent build of the same sources may win
+            except OSError:
+                if not (target / f"lib{name}.so").exists():
+                    raise
+    return target
+
+
+class CodegenSolver:
+    """The generated C planner of the problem's configuration; build once, call :meth:`solve`."""
+
+    name = "codegen"
+
+    def __init__(self, problem: Problem, options: CodegenOptions | None = None):
+        check_transcription(self.name, problem.config.transcription)
+        if problem.fixed:
+            raise ValueError("codegen generates the joint planner: planner.mode must be 'joint'")
+        self.problem = problem
+        self.options = o = options or CodegenOptions()
+        self.ss = SingleShooting(problem)
+        self.folder = build(problem.config, o)
+        self.planner = codegen.GeneratedPlanner(self.folder / "libctp.so", problem.config)
+
+    def solve(self, snapshot, warm_start: WarmStart | None = None) -> Solution:
+        t0 = time.perf_counter()
+        pb = self.problem
+        snap = pb.check_snapshot(snapshot)
+        mean = np.asarray(snapshot.target_mean, dtype=float)
+        cov = np.asarray(snapshot.target_cov, dtype=float)
+        if mean.shape != (6,):
+            raise ValueError(f"codegen takes the 6-state estimate [x, vx, ax, y, vy, ay], got {mean.shape}")
+        warm = None
+        if warm_start is not None and warm_start.plan is not None:
+            warm = np.asarray(warm_start.plan, dtype=float)
+            if warm.shape != (pb.n_free, pb.N, 2):
+                raise ValueError(
+                    f"warm_start.plan must have shape ({pb.n_free}, {pb.N}, 2), got {warm.shape}"
+                )
+        r = self.planner.solve(snap.uav_states, mean, cov, warm, snap.measurement_cov)
+        status = {"converged": "converged", "max_iter": "max_iter"}.get(r["status"], "failed")
+        return finish(
+            self.ss,
+            r["plan"],
+            pb.pack(snap, checked=True),
+            t0=t0,
+            iterations=r["iterations"],
+            status=status,
+            success=status == "converged",
+            solver=self.name,
+            message=r["status"],
+        )
