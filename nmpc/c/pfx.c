@@ -286,7 +286,9 @@ int pfx_solve(void *work, const double *uav_states, const double *target_mean, c
     if (status != PFX_FAILED) status = PFX_FAILED;
     J = 0.0;
   }
-  m->have_duals = status == PFX_CONVERGED;
+  /* a converged solve's multipliers, or the last iterate's at the iteration limit (a real-time
+   * iteration scheme, one or two SQP iterations per step, carries them over) */
+  m->have_duals = status == PFX_CONVERGED || status == PFX_MAX_ITER;
   if (m->have_duals) {
     memcpy(m->lam_x_prev, m->lam_x, sizeof m->lam_x);
     memcpy(m->lam_g_prev, m->lam_g, sizeof m->lam_g);

@@ -1,0 +1,187 @@
+"""The generated C planner (``nmpc.codegen``) against the Python IPOPT and SQP paths, on the same states.
+
+1. **Record** the closed loop of ``tracking-6.2a`` (IPOPT, N_p = 9), with its two UAVs and with a
+   third one between them, keeping the planner's inputs in the four windows of ``bench_nmpc``
+   (``window`` steps each after five warm-up steps).
+2. **Build** the generated planner for each configuration (2 UAVs at N_p = 9 and 15, 3 UAVs at 9):
+   generation and compile time, the size of the generated C and of the library, the workspace bytes.
+3. **Replay** every window, on one core, in the same run, through the C planner (called through
+   ctypes: the time is that of the C call), the Python ``sqp`` and ``ipopt`` solvers; each chain
+   starts cold and warm-starts every next state from the row's own previous plan, shifted.
+4. **Report** median, p95 and p99 solve time, median iterations, failures, and the share of IPOPT's
+   cost improvement over straight flight, ``(J_U0 - J) / (J_U0 - J_ipopt)``: its median and the
+   fraction of states where it reaches 95 %.
+
+Extra rows for 2 UAVs at N_p = 9: ``-O1``, and a real-time-iteration style limit of 1 and 2 SQP
+iterations per step. Timings are printed, never asserted. ``python benchmarks/bench_codegen.py
+[--window 50] [--json FILE]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+from bench_nmpc import pin_one_core, record, restore_affinity
+
+from nmpc import codegen
+from nmpc.problem import PlannerConfig, Problem, shift_plan
+from nmpc.single_shooting import SingleShooting
+from nmpc.solution import WarmStart
+from nmpc.solvers import CodegenOptions, make_solver
+from nmpc.solvers.codegen import build
+
+CONFIGS = ((2, 9), (2, 15), (3, 9))
+EXTRA = (
+    ("-O1", {"cflags": "-O1"}),
+    ("RTI, 1 iteration", {"max_iter": 1}),
+    ("RTI, 2 iterations", {"max_iter": 2}),
+)
+
+
+def recorded(n_uav: int, window: int, seed: int):
+    cfg, windows, _, wall = record("ipopt", window, seed, third_uav=n_uav == 3)
+    cfg = PlannerConfig.model_validate(cfg.model_dump(include=set(PlannerConfig.model_fields)))
+    print(f"  recorded the {n_uav}-UAV loop ({wall:.0f} s)")
+    chains = {}
+    for name, items in windows.items():
+        n_warm = len(items) - window
+        chains[name] = [(snap, i - n_warm) for i, (snap, _) in enumerate(items)]
+    return cfg, chains
+
+
+def chain_python(solver, windows):
+    out = []
+    for items in windows.values():
+        prev = None
+        for snap, i in items:
+            warm = WarmStart.from_solution(prev) if prev is not None and prev.success else None
+            t0 = time.perf_counter()
+            sol = solver.solve(snap, warm)
+            dt = time.perf_counter() - t0
+            prev = sol
+            if i >= 0:
+                out.append((dt, sol.cost, sol.iterations, sol.success))
+    return out
+
+
+def chain_c(planner, ss, pb, windows):
+    out = []
+    for items in windows.values():
+        plan = None
+        for snap, i in items:
+            warm = None if plan is None else shift_plan(plan)
+            t0 = time.perf_counter()
+            r = planner.solve(snap.uav_states, snap.target_mean, snap.target_cov, warm)
+            dt = time.perf_counter() - t0
+            plan = r["plan"] if r["status"] in ("converged", "max_iter") else None
+            if i >= 0:
+                ok = r["status"] == "converged"
+                out.append((dt, ss.cost(r["plan"], pb.pack(snap)), r["iterations"], ok))
+    return out
+
+
+def row(label, res, J_u0, J_ref, extra=None):
+    t = np.array([r[0] for r in res]) * 1e3
+    J = np.array([r[1] for r in res])
+    gain = J_u0 - J_ref
+    ok = gain > 1e-9 * np.abs(J_u0)
+    share = (J_u0[ok] - J[ok]) / gain[ok]
+    return {
+        "row": label,
+        "median_ms": float(np.median(t)),
+        "p95_ms": float(np.percentile(t, 95)),
+        "p99_ms": float(np.percentile(t, 99)),
+        "iterations_median": float(np.median([r[2] for r in res])),
+        "failures": int(sum(not r[3] for r in res)),
+        "share_median": float(np.median(share)),
+        "share_95_fraction": float(np.mean(share >= 0.95)),
+        "states": len(res),
+        **(extra or {}),
+    }
+
+
+def built(cfg, opts: CodegenOptions):
+    t0 = time.perf_counter()
+    folder = build(cfg, opts)
+    took = time.perf_counter() - t0
+    planner = codegen.GeneratedPlanner(folder / "libctp.so", cfg)
+    size = planner.lib.ctp_work_size
+    size.restype = ctypes.c_size_t
+    info = {
+        "build_s": took,
+        "c_bytes": (folder / "ctp_casadi.c").stat().st_size + (folder / "ctp.c").stat().st_size,
+        "lib_bytes": (folder / "libctp.so").stat().st_size,
+        "work_bytes": int(size()),
+    }
+    return planner, info
+
+
+def main(window: int = 50, seed: int = 0, json_path=None, build_dir: str = "codegen_cache"):
+    before = pin_one_core()
+    try:
+        return _main(window, seed, json_path, build_dir)
+    finally:
+        restore_affinity(before)
+
+
+def _main(window, seed, json_path, build_dir):
+    rows, states = [], {}
+    for n_uav, N in CONFIGS:
+        if n_uav not in states:
+            states[n_uav] = recorded(n_uav, window, seed)
+        base, windows = states[n_uav]
+        cfg = base.replace(horizon=N, transcription="condensed")
+        pb = Problem(cfg)
+        ss = SingleShooting(pb)
+        counted = [snap for items in windows.values() for snap, i in items if i >= 0]
+        J_u0 = np.array([ss.cost(pb.straight_plan(), pb.pack(s)) for s in counted])
+        ipopt = chain_python(make_solver(cfg, "ipopt"), windows)
+        J_ref = np.array([r[1] for r in ipopt])
+        print(f"\n{n_uav} UAVs, N_p = {N}: {len(counted)} warm-chained states; one core")
+        variants = [("codegen", {})] + (list(EXTRA) if (n_uav, N) == (2, 9) else [])
+        sqp = chain_python(make_solver(cfg, "sqp"), windows)
+        table = [row("python ipopt", ipopt, J_u0, J_ref), row("python sqp", sqp, J_u0, J_ref)]
+        for label, kw in variants:
+            planner, info = built(cfg, CodegenOptions(build_dir=build_dir, **kw))
+            name = "C " + ("sqp" if not kw else label)
+            table.append(row(name, chain_c(planner, ss, pb, windows), J_u0, J_ref, info))
+            planner.close()
+        for r in table:
+            r.update(n_uav=n_uav, horizon=N)
+            print_row(r)
+        rows += table
+    if json_path:
+        Path(json_path).write_text(json.dumps({"rows": rows}, indent=1))
+        print(f"  wrote {json_path}")
+    return rows
+
+
+def print_row(r):
+    build = ""
+    if "build_s" in r:
+        build = (
+            f"  build {r['build_s']:.0f} s, C {r['c_bytes'] / 1e6:.1f} MB,"
+            f" lib {r['lib_bytes'] / 1e6:.1f} MB,"
+            f" workspace {r['work_bytes'] / 1e3:.0f} kB"
+        )
+    print(
+        f"  {r['row']:<22}{r['median_ms']:>8.3f} ms median {r['p95_ms']:>8.3f} p95"
+        f" {r['p99_ms']:>8.3f} p99"
+        f"{r['iterations_median']:>5.0f} it{r['failures']:>4d} fail  share {100 * r['share_median']:6.2f} %,"
+        f" >= 95 % on {100 * r['share_95_fraction']:5.1f} % of states" + build
+    )
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--window", type=int, default=50, help="counted steps per window (default 50)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--json", metavar="FILE", help="also write the rows as JSON")
+    ap.add_argument("--build-dir", default="codegen_cache", help="folder of the built planners")
+    a = ap.parse_args()
+    main(a.window, a.seed, a.json, a.build_dir)
