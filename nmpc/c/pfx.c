@@ -77,6 +77,37 @@ static int positive_definite(const double *A, int n) {
   return 1;
 }
 
+int pfx_covariance_from_information(const double *Y, double *P) {
+  double L[36];
+  memset(P, 0, sizeof(double) * 36);
+  if (!all_finite(Y, 36)) return PFX_BAD_INPUT;
+  for (int j = 0; j < 6; ++j) /* lower Cholesky factor of the symmetrised Y, L L' = Y */
+    for (int i = j; i < 6; ++i) {
+      double s = 0.5 * (Y[6 * i + j] + Y[6 * j + i]);
+      for (int k = 0; k < j; ++k) s -= L[6 * i + k] * L[6 * j + k];
+      if (i == j) {
+        if (!(s > 0.0)) return PFX_BAD_INPUT;
+        L[6 * j + j] = sqrt(s);
+      } else {
+        L[6 * i + j] = s / L[6 * j + j];
+      }
+    }
+  for (int c = 0; c < 6; ++c) { /* column c of Y^-1: solve L z = e_c, then L' x = z */
+    double z[6];
+    for (int i = 0; i < 6; ++i) {
+      double s = i == c ? 1.0 : 0.0;
+      for (int k = 0; k < i; ++k) s -= L[6 * i + k] * z[k];
+      z[i] = s / L[6 * i + i];
+    }
+    for (int i = 5; i >= 0; --i) {
+      double s = z[i];
+      for (int k = i + 1; k < 6; ++k) s -= L[6 * k + i] * P[6 * k + c];
+      P[6 * i + c] = s / L[6 * i + i];
+    }
+  }
+  return 0;
+}
+
 static double clip(double x, double lo, double hi) { return x < lo ? lo : (x > hi ? hi : x); }
 
 static void straight(double *plan) {

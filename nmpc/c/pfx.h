@@ -52,6 +52,11 @@ int pfx_solve(void *work, const double *uav_states, const double *target_mean, c
               const double *warm_plan, const double *meas_cov, double *u0, double *plan, double *cost,
               int *iterations);
 
+/* The covariance P = Y^-1 of an information matrix Y [6][6] (symmetrised), for callers that keep the
+ * estimate in information form. Returns 0, or PFX_BAD_INPUT (P zeroed) when Y is not finite and
+ * positive definite. */
+int pfx_covariance_from_information(const double *Y, double *P);
+
 #ifdef __cplusplus
 }
 #endif

@@ -98,6 +98,22 @@ def test_bad_input_gives_a_status_and_finite_outputs(built, recorded):
     gen.close()
 
 
+def test_the_covariance_from_an_information_matrix_is_its_inverse(built, recorded):
+    import ctypes
+
+    _, out = built
+    lib = ctypes.CDLL(str(out / "libctp.so"))
+    fn = lib.ctp_covariance_from_information
+    Y = np.linalg.inv(recorded[-1].target_cov)
+    P = np.zeros((6, 6))
+    as_ptr = [a.ctypes.data_as(ctypes.POINTER(ctypes.c_double)) for a in (Y, P)]
+    assert fn(*as_ptr) == 0
+    np.testing.assert_allclose(P, recorded[-1].target_cov, rtol=1e-9, atol=1e-9 * np.abs(P).max())
+    singular = np.diag([1.0, 1.0, 1.0, 1.0, 1.0, 0.0])
+    assert fn(singular.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), as_ptr[1]) == 3
+    np.testing.assert_array_equal(P, 0.0)
+
+
 def test_the_header_carries_the_python_parameter_layout(built):
     cfg, out = built
     text = (out / "ctp_data.h").read_text()
