@@ -12,8 +12,8 @@
    cost improvement over straight flight, ``(J_U0 - J) / (J_U0 - J_ipopt)``: its median and the
    fraction of states where it reaches 95 %.
 
-Extra rows for 2 UAVs at N_p = 9: ``-O1``, and a real-time-iteration style limit of 1 and 2 SQP
-iterations per step. Timings are printed, never asserted. ``python benchmarks/bench_codegen.py
+Extra rows: a real-time-iteration style limit of 2 SQP iterations per step; for 2 UAVs at
+N_p = 9 also of 1, and ``-O1``. Timings are printed, never asserted. ``python benchmarks/bench_codegen.py
 [--window 50] [--json FILE]``.
 """
 
@@ -121,17 +121,17 @@ def built(cfg, opts: CodegenOptions):
     return planner, info
 
 
-def main(window: int = 50, seed: int = 0, json_path=None, build_dir: str = "codegen_cache"):
+def main(window: int = 50, seed: int = 0, json_path=None, build_dir: str = "codegen_cache", configs=CONFIGS):
     before = pin_one_core()
     try:
-        return _main(window, seed, json_path, build_dir)
+        return _main(window, seed, json_path, build_dir, configs)
     finally:
         restore_affinity(before)
 
 
-def _main(window, seed, json_path, build_dir):
+def _main(window, seed, json_path, build_dir, configs):
     rows, states = [], {}
-    for n_uav, N in CONFIGS:
+    for n_uav, N in configs:
         if n_uav not in states:
             states[n_uav] = recorded(n_uav, window, seed)
         base, windows = states[n_uav]
@@ -143,7 +143,7 @@ def _main(window, seed, json_path, build_dir):
         ipopt = chain_python(make_solver(cfg, "ipopt"), windows)
         J_ref = np.array([r[1] for r in ipopt])
         print(f"\n{n_uav} UAVs, N_p = {N}: {len(counted)} warm-chained states; one core")
-        variants = [("codegen", {})] + (list(EXTRA) if (n_uav, N) == (2, 9) else [])
+        variants = [("codegen", {})] + (list(EXTRA) if (n_uav, N) == (2, 9) else [EXTRA[-1]])
         sqp = chain_python(make_solver(cfg, "sqp"), windows)
         table = [row("python ipopt", ipopt, J_u0, J_ref), row("python sqp", sqp, J_u0, J_ref)]
         for label, kw in variants:
@@ -183,5 +183,11 @@ if __name__ == "__main__":
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", metavar="FILE", help="also write the rows as JSON")
     ap.add_argument("--build-dir", default="codegen_cache", help="folder of the built planners")
+    ap.add_argument(
+        "--configs",
+        default=",".join(f"{n}x{N}" for n, N in CONFIGS),
+        help="UAVs x horizon, comma-separated (default 2x9,2x15,3x9)",
+    )
     a = ap.parse_args()
-    main(a.window, a.seed, a.json, a.build_dir)
+    configs = tuple(tuple(int(v) for v in c.split("x")) for c in a.configs.split(","))
+    main(a.window, a.seed, a.json, a.build_dir, configs)
