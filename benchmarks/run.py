@@ -8,6 +8,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import bench_attitude  # noqa: E402
 import bench_closed_loop  # noqa: E402
+import bench_codegen  # noqa: E402
 import bench_horizon  # noqa: E402
 import bench_imm  # noqa: E402
 import bench_nmpc  # noqa: E402
@@ -19,6 +20,9 @@ if __name__ == "__main__":
     bench_nmpc.main(jit=shutil.which("gcc") is not None or shutil.which("cc") is not None)
     print()
     bench_horizon.main()
+    if shutil.which("make") and (shutil.which("gcc") or shutil.which("cc")):
+        print()
+        bench_codegen.main()  # builds the generated planners once into ./codegen_cache
     print()
     bench_attitude.main()
     print()

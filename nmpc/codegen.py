@@ -66,15 +66,28 @@ def _c_array(name: str, values, ctype: str = "double") -> str:
     return f"static const {ctype} {name}[{v.size}] = {{{body}}};\n"
 
 
+#: what each block of the parameter vector holds, and its units (nmpc.parameters)
+BLOCK_NOTES = {
+    "x_init": "the UAVs' states [x, y, psi, v, omega] (m, m, rad, m/s, rad/s), one column per UAV",
+    "fixed_xy": "the fixed UAVs' planned positions (m)",
+    "target_mean": "the target mean in the planning model's layout (m, m/s, m/s^2)",
+    "target_cov": "its covariance (SI)",
+    "meas_cov": "each UAV's range/bearing covariance (m^2, m rad, rad^2)",
+    "cov_scale": "the lifted transcription's standard deviations",
+    "cost_scale": "the objective's per-solve scale",
+    "cost_offset": "the objective's per-solve offset (the start's cost)",
+}
+
+
 def layout_defines(problem: Problem, prefix: str) -> str:
-    """``#define``s of the parameter layout: per block its offset, size and shape (column-major)."""
+    """``#define``s of the parameter layout: per block its offset, size, shape (column-major) and
+    what it holds, with units."""
     P = prefix.upper()
     out = [f"#define {P}_NP {problem.layout.size} /* length of the parameter vector p */\n"]
     for b in problem.layout.blocks:
         shape = "x".join(str(s) for s in b.shape) or "scalar"
-        out.append(
-            f"#define {P}_P_{b.name.upper()}_OFFSET {b.offset} /* {b.name}: {shape}, column-major */\n"
-        )
+        note = f"/* {b.name} ({shape}, column-major): {BLOCK_NOTES[b.name]} */"
+        out.append(f"#define {P}_P_{b.name.upper()}_OFFSET {b.offset} {note}\n")
         out.append(f"#define {P}_P_{b.name.upper()}_SIZE {b.size}\n")
     return "".join(out)
 

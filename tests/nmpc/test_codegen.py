@@ -124,6 +124,7 @@ def test_the_header_carries_the_python_parameter_layout(built):
         assert int(defines[f"CTP_P_{b.name.upper()}_OFFSET"]) == b.offset
         assert int(defines[f"CTP_P_{b.name.upper()}_SIZE"]) == b.size
     assert int(defines["CTP_N_UAV"]) == 2 and int(defines["CTP_HORIZON"]) == 4
+    assert "x_init (5x2, column-major): the UAVs' states [x, y, psi, v, omega] (m, m, rad, m/s" in text
 
 
 def test_the_generator_refuses_what_it_cannot_generate(tmp_path):
