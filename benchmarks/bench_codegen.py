@@ -38,8 +38,8 @@ from nmpc.solvers.codegen import build
 CONFIGS = ((2, 9), (2, 15), (3, 9))
 EXTRA = (
     ("-O1", {"cflags": "-O1"}),
-    ("RTI, 1 iteration", {"max_iter": 1}),
-    ("RTI, 2 iterations", {"max_iter": 2}),
+    ("RTI, 1 iteration", {"max_iter": 1, "warm_after_max_iter": True}),
+    ("RTI, 2 iterations", {"max_iter": 2, "warm_after_max_iter": True}),
 )
 
 

@@ -120,12 +120,20 @@ def check_config(config: PlannerConfig) -> PlannerConfig:
     )
 
 
-def generate(config: PlannerConfig, out_dir, name: str = "ctp", options: SqpOptions | None = None) -> Path:
+def generate(
+    config: PlannerConfig,
+    out_dir,
+    name: str = "ctp",
+    options: SqpOptions | None = None,
+    warm_after_max_iter: bool = False,
+) -> Path:
     """Write the C planner for ``config`` into ``out_dir`` (created); returns the folder.
 
     ``name``: the C prefix of every symbol and file (lower case, ``[a-z][a-z0-9_]*``). ``options``:
     the SQP's iterations and tolerances (:class:`~nmpc.solvers.sqp.SqpOptions`; its ``hessian`` must
-    be ``gauss-newton``, the convex one).
+    be ``gauss-newton``, the convex one). ``warm_after_max_iter``: keep the multipliers of a solve
+    stopped at the iteration limit for the next warm start (real-time iterations, ``max_iter`` 1 or
+    2); by default only a converged solve's are kept, as the Python ``sqp`` solver does.
     """
     if not NAME.match(name):
         raise ValueError(f"name must match [a-z][a-z0-9_]{{0,30}}, got {name!r}")
@@ -152,7 +160,7 @@ def generate(config: PlannerConfig, out_dir, name: str = "ctp", options: SqpOpti
     for f in functions:
         cg.add(f)
     cg.generate(str(out) + "/")
-    _write_data(out / f"{name}_data.h", name, pb, ms, o)
+    _write_data(out / f"{name}_data.h", name, pb, ms, o, warm_after_max_iter)
     fill = {
         "@N_UAV@": str(config.n_uav),
         "@HORIZON@": str(config.horizon),
@@ -186,7 +194,7 @@ def _toml(config: PlannerConfig, o: SqpOptions) -> str:
     return "\n".join(lines)
 
 
-def _write_data(path: Path, name: str, pb: Problem, ms: MultipleShooting, o: SqpOptions) -> None:
+def _write_data(path: Path, name: str, pb: Problem, ms: MultipleShooting, o: SqpOptions, warm_max: bool):
     c, cfg = pb.config, pb.uav
     P = name.upper()
     nt = pb.model.n
@@ -211,6 +219,7 @@ def _write_data(path: Path, name: str, pb: Problem, ms: MultipleShooting, o: Sqp
         f"#define {P}_SQP_TOL_DU {o.tol_du!r}\n",
         f"#define {P}_SQP_ACCEPTABLE_DU {o.acceptable_du!r}\n",
         f"#define {P}_SQP_ACCEPTABLE_PR {ACCEPTABLE_PR!r}\n",
+        f"#define {P}_WARM_AFTER_MAX_ITER {int(warm_max)} /* 1: keep the multipliers at the limit */\n",
         f"#define {P}_V0 {cfg.v0!r}\n",
         layout_defines(pb, P),
         _c_array(f"{name}_target_index", target_index, "int"),
@@ -323,10 +332,7 @@ class GeneratedPlanner:
         n, N = c.n_uav, c.horizon
 
         def arr(a, shape):
-            if a is None:
-                return None
-            a = np.ascontiguousarray(np.asarray(a, dtype=float).reshape(shape))
-            return a
+            return None if a is None else np.ascontiguousarray(np.asarray(a, dtype=float).reshape(shape))
 
         ins = [
             arr(uav_states, (n, NX)),
@@ -350,5 +356,4 @@ class GeneratedPlanner:
             "plan": plan,
             "cost": cost.value,
             "iterations": it.value,
-            "_keep": ins,
         }

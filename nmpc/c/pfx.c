@@ -317,9 +317,9 @@ int pfx_solve(void *work, const double *uav_states, const double *target_mean, c
     if (status != PFX_FAILED) status = PFX_FAILED;
     J = 0.0;
   }
-  /* a converged solve's multipliers, or the last iterate's at the iteration limit (a real-time
-   * iteration scheme, one or two SQP iterations per step, carries them over) */
-  m->have_duals = status == PFX_CONVERGED || status == PFX_MAX_ITER;
+  /* a converged solve's multipliers; with PFX_WARM_AFTER_MAX_ITER also the last iterate's at the
+   * iteration limit (real-time iterations, one or two SQP iterations per step, carry them over) */
+  m->have_duals = status == PFX_CONVERGED || (PFX_WARM_AFTER_MAX_ITER && status == PFX_MAX_ITER);
   if (m->have_duals) {
     memcpy(m->lam_x_prev, m->lam_x, sizeof m->lam_x);
     memcpy(m->lam_g_prev, m->lam_g, sizeof m->lam_g);

@@ -39,7 +39,7 @@ void pfx_release(void *work);
  *   target_cov  [6][6]                  its covariance P = Y^-1 (symmetrised; must be positive definite)
  *   warm_plan   [PFX_N_UAV][PFX_HORIZON][2] or NULL: the previous plan shifted by one step; with it the
  *                                       multipliers of the workspace's previous solve are reused (if it
- *                                       converged or stopped at the iteration limit)
+ *                                       converged; with PFX_WARM_AFTER_MAX_ITER also at the limit)
  *   meas_cov    [PFX_N_UAV][2][2] or NULL: each UAV's range/bearing covariance (m^2, m rad, rad^2),
  *                                       required when PFX_LOCALISATION is 1, ignored otherwise
  * Outputs (any may not be NULL):

@@ -48,6 +48,9 @@ class CodegenOptions(Config):
     """A vanishing step or the iteration limit counts as converged below this dual infeasibility."""
     regularization: Annotated[float, Field(ge=0)] = 1e-6
     """delta, the Hessian's regularisation of directions the cost does not see."""
+    warm_after_max_iter: bool = False
+    """Keep the multipliers of a solve stopped at ``max_iter`` for the next one (real-time
+    iterations with ``max_iter`` 1 or 2; the default keeps a converged solve's only, as ``sqp``)."""
     build_dir: str = "codegen_cache"
     """Folder of the built planners."""
     cflags: str = "-O2"
@@ -69,7 +72,7 @@ def build(config, options: CodegenOptions, name: str = "ctp") -> Path:
     cache.mkdir(parents=True, exist_ok=True)
     flags = f"{options.cflags} -DCASADI_MAX_NUM_THREADS={MAX_WORKSPACES}"
     with tempfile.TemporaryDirectory(dir=cache) as tmp:
-        src = codegen.generate(config, Path(tmp) / "src", name, options.sqp())
+        src = codegen.generate(config, Path(tmp) / "src", name, options.sqp(), options.warm_after_max_iter)
         digest = hashlib.sha256(flags.encode() + ca.__version__.encode())
         for path in sorted(src.iterdir()):
             digest.update(path.name.encode() + path.read_bytes())
