@@ -327,6 +327,8 @@ class GeneratedPlanner:
 
     def solve(self, uav_states, target_mean, target_cov, warm_plan=None, measurement_cov=None) -> dict:
         """``{"status", "u0", "plan", "cost", "iterations"}`` for one snapshot (numpy arrays in, out)."""
+        if self._work is None:
+            raise RuntimeError("this GeneratedPlanner was closed")
         ct = self._ctypes
         c = self.config
         n, N = c.n_uav, c.horizon

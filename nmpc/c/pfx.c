@@ -201,8 +201,8 @@ int pfx_solve(void *work, const double *uav_states, const double *target_mean, c
   double J0, J, du, pr, scale = 1.0;
   int status = PFX_FAILED, it = 0, warm = 0;
 
-  if (!uav_states || !target_mean || !target_cov ||
-      pack(m, uav_states, target_mean, target_cov, meas_cov)) {
+  if (m->mem < 0 || !uav_states || !target_mean || !target_cov ||
+      pack(m, uav_states, target_mean, target_cov, meas_cov)) { /* also: a released workspace */
     straight(m->U);
     outputs(m->U, 0.0, 0, u0, plan, cost, iterations);
     m->have_duals = 0;
@@ -268,8 +268,8 @@ int pfx_solve(void *work, const double *uav_states, const double *target_mean, c
       status = PFX_CONVERGED;
       break;
     }
-    if (it >= PFX_SQP_MAX_ITER) {
-      status = (pr <= PFX_SQP_ACCEPTABLE_PR && du <= PFX_SQP_ACCEPTABLE_DU) ? PFX_CONVERGED : PFX_MAX_ITER;
+    if (it >= PFX_SQP_MAX_ITER) { /* as sqpmethod: the limit is max_iter, whatever the residuals */
+      status = PFX_MAX_ITER;
       break;
     }
     m->arg[0] = m->w;

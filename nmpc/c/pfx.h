@@ -19,7 +19,7 @@ enum pfx_status {
   PFX_CONVERGED = 0, /* a KKT point within the tolerances: the plan is the optimum */
   PFX_MAX_ITER = 1,  /* the iteration limit: the plan is the last iterate (feasible, not optimal) */
   PFX_FAILED = 2,    /* the solve broke down: the plan is the start (warm plan, else straight flight) */
-  PFX_BAD_INPUT = 3  /* a non-finite or invalid input: the plan is straight flight, cost 0 */
+  PFX_BAD_INPUT = 3  /* a non-finite or invalid input, or a released workspace: straight flight, cost 0 */
 };
 
 /* Bytes of the workspace pfx_solve needs (no allocation happens inside a solve). */

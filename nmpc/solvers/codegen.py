@@ -45,7 +45,7 @@ class CodegenOptions(Config):
     tol_du: PositiveFloat = 1e-6
     """Dual stopping tolerance (scaled problem)."""
     acceptable_du: PositiveFloat = 1e-4
-    """A vanishing step or the iteration limit counts as converged below this dual infeasibility."""
+    """A vanishing step counts as converged below this dual infeasibility."""
     regularization: Annotated[float, Field(ge=0)] = 1e-6
     """delta, the Hessian's regularisation of directions the cost does not see."""
     warm_after_max_iter: bool = False
