@@ -14,7 +14,8 @@ from pydantic import TypeAdapter, ValidationError
 from nmpc import codegen
 from nmpc.problem import PlannerConfig, Problem, Snapshot, shift_plan
 from nmpc.solution import WarmStart
-from nmpc.solvers import PlannerSettings, make_solver
+from nmpc.solvers import CodegenOptions, PlannerSettings, make_solver
+from nmpc.solvers.codegen import build
 from scenarios.experiments import tracking
 from scenarios.scenario import load
 
@@ -31,10 +32,12 @@ def _config(**kw):
 
 @pytest.fixture(scope="module")
 def built(tmp_path_factory):
+    """The generated planner of tracking-6.2a's planner at N_p = 4, built (-O1) as the codegen solver
+    builds it, in a cache the closed-loop test shares."""
     cfg = _config()
-    out = codegen.generate(cfg, tmp_path_factory.mktemp("ctp"), "ctp")
-    subprocess.run(["make", "-s", "-C", str(out), "CFLAGS=-O1"], check=True, capture_output=True)
-    return cfg, out
+    cache = tmp_path_factory.mktemp("codegen_cache")
+    folder = build(cfg, CodegenOptions(cflags="-O1", build_dir=str(cache)))
+    return cfg, folder
 
 
 @pytest.fixture(scope="module")
@@ -198,11 +201,13 @@ def test_the_codegen_solver_refuses_what_it_cannot_plan():
         make_solver(_config(mode="distributed"), "codegen")
 
 
-def test_the_closed_loop_flies_the_same_controls_with_the_generated_planner_as_with_sqp():
+def test_the_closed_loop_flies_the_same_controls_with_the_generated_planner_as_with_sqp(built):
     """planner.solver = "codegen" builds the planner once (C, ctypes) and solves as sqp does."""
+    cache = built[1].parent  # the fixture's build: found in the cache, not compiled again
     base = ["time.duration=30", "metrics.transient_s=0", "planner.horizon=4"]
+    codegen_options = ['planner.options.cflags="-O1"', f'planner.options.build_dir="{cache}"']
     runs = {}
-    for solver, extra in (("sqp", []), ("codegen", ['planner.options.cflags="-O1"'])):
+    for solver, extra in (("sqp", []), ("codegen", codegen_options)):
         cfg = load("tracking-6.2a", [*base, f'planner.solver="{solver}"', *extra]).config
         runs[solver] = tracking.run_once(cfg, 0)
     a, b = runs["sqp"], runs["codegen"]
