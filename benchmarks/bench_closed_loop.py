@@ -16,7 +16,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bench_nmpc import pin_one_core, restore_affinity  # noqa: E402
+from bench_nmpc import one_core  # noqa: E402
 
 from scenarios.experiments import closed_loop  # noqa: E402
 from scenarios.runner import run_seed  # noqa: E402
@@ -24,15 +24,12 @@ from scenarios.scenario import load  # noqa: E402
 
 
 def main(scenario="paper-6.2a", overrides=(), seed_run=0):
-    before = pin_one_core()
-    try:
+    with one_core():
         cfg = load(scenario, list(overrides)).config
         timings = {}
         t0 = time.perf_counter()
         closed_loop.run_once(cfg, run_seed(cfg.monte_carlo.seed, seed_run), timings)
         wall = time.perf_counter() - t0
-    finally:
-        restore_affinity(before)
     steps = cfg.time.steps + 1
     print(
         f"closed loop {scenario} {' '.join(overrides)}: {len(cfg.uavs)} UAVs, {steps} steps, "

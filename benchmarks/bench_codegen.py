@@ -26,12 +26,12 @@ import time
 from pathlib import Path
 
 import numpy as np
-from bench_nmpc import pin_one_core, record, restore_affinity
+from bench_horizon import recorded
+from bench_nmpc import WINDOWS, one_core, replay
 
 from nmpc import codegen
-from nmpc.problem import PlannerConfig, Problem, shift_plan
+from nmpc.problem import Problem, shift_plan
 from nmpc.single_shooting import SingleShooting
-from nmpc.solution import WarmStart
 from nmpc.solvers import CodegenOptions, make_solver
 from nmpc.solvers.codegen import build
 
@@ -43,29 +43,22 @@ EXTRA = (
 )
 
 
-def recorded(n_uav: int, window: int, seed: int):
-    cfg, windows, _, wall = record("ipopt", window, seed, third_uav=n_uav == 3)
-    cfg = PlannerConfig.model_validate(cfg.model_dump(include=set(PlannerConfig.model_fields)))
-    print(f"  recorded the {n_uav}-UAV loop ({wall:.0f} s)")
-    chains = {}
-    for name, items in windows.items():
-        n_warm = len(items) - window
-        chains[name] = [(snap, i - n_warm) for i, (snap, _) in enumerate(items)]
-    return cfg, chains
+def chains(states):
+    """Per window, its ``[(snapshot, index in window)]`` in order (warm-ups < 0)."""
+    return {w: [(snap, i) for name, i, snap in states if name == w] for w in WINDOWS}
 
 
 def chain_python(solver, windows):
+    """Each window's states through ``solver`` (``bench_nmpc.replay``); the counted ones'
+    ``(seconds, cost, iterations, success)``."""
     out = []
     for items in windows.values():
-        prev = None
-        for snap, i in items:
-            warm = WarmStart.from_solution(prev) if prev is not None and prev.success else None
-            t0 = time.perf_counter()
-            sol = solver.solve(snap, warm)
-            dt = time.perf_counter() - t0
-            prev = sol
-            if i >= 0:
-                out.append((dt, sol.cost, sol.iterations, sol.success))
+        results = replay(solver, [(snap, None) for snap, _ in items])
+        out += [
+            (dt, s.cost, s.iterations, s.success)
+            for (dt, s), (_, i) in zip(results, items, strict=True)
+            if i >= 0
+        ]
     return out
 
 
@@ -122,18 +115,16 @@ def built(cfg, opts: CodegenOptions):
 
 
 def main(window: int = 50, seed: int = 0, json_path=None, build_dir: str = "codegen_cache", configs=CONFIGS):
-    before = pin_one_core()
-    try:
+    with one_core():
         return _main(window, seed, json_path, build_dir, configs)
-    finally:
-        restore_affinity(before)
 
 
 def _main(window, seed, json_path, build_dir, configs):
     rows, states = [], {}
     for n_uav, N in configs:
         if n_uav not in states:
-            states[n_uav] = recorded(n_uav, window, seed)
+            base, flat = recorded(n_uav, window, seed)
+            states[n_uav] = base, chains(flat)
         base, windows = states[n_uav]
         cfg = base.replace(horizon=N, transcription="condensed")
         pb = Problem(cfg)

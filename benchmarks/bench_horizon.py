@@ -28,7 +28,7 @@ import time
 from collections import Counter
 
 import numpy as np
-from bench_nmpc import WINDOWS, pin_one_core, record, replay, restore_affinity
+from bench_nmpc import WINDOWS, one_core, record, replay
 
 from nmpc.problem import PlannerConfig
 from nmpc.solvers import DEFAULT_SOLVER, make_solver
@@ -76,11 +76,8 @@ def is_default(solver: str, transcription: str, horizon: int) -> bool:
 
 
 def main(horizons=HORIZONS, uavs=UAVS, window: int = 50, seed: int = 0, json_path=None, rows=ROWS):
-    before = pin_one_core()
-    try:
+    with one_core():
         return _main(horizons, uavs, window, seed, json_path, rows)
-    finally:
-        restore_affinity(before)
 
 
 def _main(horizons, uavs, window, seed, json_path, rows):

@@ -33,6 +33,7 @@ import json
 import os
 import shutil
 import time
+from contextlib import contextmanager
 
 import numpy as np
 
@@ -51,19 +52,19 @@ WARMUP = 5
 SHARES = ("share_median", "share_p10", "share_shift_median", "share_shift_p10")
 
 
-def pin_one_core():
-    """Run on a single core where the OS allows it; returns the previous affinity (or None)."""
+@contextmanager
+def one_core():
+    """Run the block on a single core where the OS allows it, then restore the previous affinity."""
     try:
         before = os.sched_getaffinity(0)
         os.sched_setaffinity(0, {min(before)})
-        return before
     except (AttributeError, OSError):
-        return None
-
-
-def restore_affinity(before):
-    if before is not None:
-        os.sched_setaffinity(0, before)
+        before = None
+    try:
+        yield
+    finally:
+        if before is not None:
+            os.sched_setaffinity(0, before)
 
 
 def have_compiler() -> bool:
@@ -226,11 +227,8 @@ def first_steps(cfg, measured, settings):
 def main(window: int = 20, seed: int = 0, jit: bool | None = None, drivers=DRIVERS, json_path=None):
     """Record the driving loops, replay their windows through every row, print (and write) the table."""
     jit = have_compiler() if jit is None else jit
-    before = pin_one_core()
-    try:
+    with one_core():
         return _main(window, seed, jit, drivers, json_path)
-    finally:
-        restore_affinity(before)
 
 
 def _main(window, seed, jit, drivers, json_path):
