@@ -18,6 +18,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.linalg import block_diag
 
+from estimation.checks import finite
 from estimation.measurement import LinearPosition, RangeAzimuthElevation, RangeBearing
 from estimation.models import MotionModel
 
@@ -57,9 +58,11 @@ class BiasedMeasurement:
     def dim(self) -> int:
         return self.model.dim
 
-    def h(self, x, sensor=None):
+    def h(self, x, sensor=None, check=True):
         """``(..., n + n_b)`` augmented states -> ``(..., m)``."""
-        return self.model.h(x[..., : self.n], sensor) + x[..., self.n :] @ np.asarray(self.G).T
+        if check:
+            x = finite(x, "x", "BiasedMeasurement.h")
+        return self.model.h(x[..., : self.n], sensor, check) + x[..., self.n :] @ np.asarray(self.G).T
 
 
 def bias_std_ratio(P_a, B, n: int = 6) -> np.ndarray:

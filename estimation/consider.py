@@ -31,15 +31,26 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from estimation.cubature import measurement_moments, predict
+from estimation.checks import InvalidInputError, covariance, finite
+from estimation.cubature import checked_estimate, measurement_moments, predict
 from estimation.frames import wrap_angle
 from estimation.linalg import NotPositiveDefiniteError, gaussian_loglik, sym
-from estimation.measurement import Observation
+from estimation.measurement import Observation, as_observations
 
 
-def consider_predict(x, P, C, F, Q):
+def _checked_cross(x, C, step):
+    C = finite(C, "C", step)
+    if C.ndim < 2 or C.shape[:-1] != x.shape:
+        raise InvalidInputError(f"{step}: C must have shape {x.shape} + (n_b,), got {C.shape}")
+    return C
+
+
+def consider_predict(x, P, C, F, Q, check=True):
     """Linear prediction with constant biases: :func:`estimation.cubature.predict` and ``F C``."""
-    return (*predict(x, P, F, Q), F @ C)
+    if check:
+        x, P = checked_estimate(x, P, "consider_predict")
+        C = _checked_cross(x, C, "consider_predict")
+    return (*predict(x, P, F, Q, check=check), F @ C)
 
 
 def _block_diagonal(blocks):
@@ -55,17 +66,23 @@ def _block_diagonal(blocks):
     return out
 
 
-def consider_update(x, P, C, B, observations: Sequence[Observation]):
+def consider_update(x, P, C, B, observations: Sequence[Observation], check=True):
     """One consider update of stacked predictions with every observation of a step.
 
     ``B`` (n_b, n_b) is the biases' covariance; every observation carries its bias Jacobian ``G``
     (m_s, n_b). Returns ``(x+, P+, C+, loglik (...), innovations)`` with ``innovations`` the list
     of ``(nu_s, S_ss)`` per observation (``S_ss`` the diagonal block of the joint ``S``).
     """
+    step = "consider_update"
+    if check:
+        x, P = checked_estimate(x, P, step)
+        C = _checked_cross(x, C, step)
+        B = covariance(B, "B", step, semidefinite=True)
+        observations = as_observations(observations, step)
     B = np.asarray(B, dtype=float)
     n_b = B.shape[-1]
     if C.shape[-1] != n_b:
-        raise ValueError(f"C has {C.shape[-1]} bias columns for a B of size {n_b}")
+        raise InvalidInputError(f"{step}: C has {C.shape[-1]} bias columns for a B of size {n_b}")
     try:  # a P that is not SPD fails, named, in measurement_moments; a singular one here
         Y = sym(np.linalg.inv(P))
     except np.linalg.LinAlgError:
@@ -73,16 +90,18 @@ def consider_update(x, P, C, B, observations: Sequence[Observation]):
     H, PHt, nu, Rt, G = [], [], [], [], []
     for obs in observations:
         if obs.G is None:
-            raise ValueError("every observation of a consider update needs its bias Jacobian G")
-        Gs = np.asarray(obs.G, dtype=float)
+            raise InvalidInputError(f"{step}: every observation needs its bias Jacobian G")
+        Gs = obs.G
         if Gs.shape != (obs.model.dim, n_b):
-            raise ValueError(f"observation G has shape {Gs.shape}, expected {(obs.model.dim, n_b)}")
-        zbar, Pzz, Pxz = measurement_moments(x, P, obs.model, obs.sensor)
+            raise InvalidInputError(
+                f"{step}: observation G has shape {Gs.shape}, expected {(obs.model.dim, n_b)}"
+            )
+        zbar, Pzz, Pxz = measurement_moments(x, P, obs.model, obs.sensor, check=False)
         Hs = (Y @ Pxz).swapaxes(-1, -2)
         H.append(Hs)
         PHt.append(Pxz)
-        nu.append(wrap_angle(np.asarray(obs.z, dtype=float) - zbar, obs.model.angle_mask))
-        Rt.append(np.asarray(obs.R, dtype=float) + Pzz - Hs @ Pxz)
+        nu.append(wrap_angle(obs.z - zbar, obs.model.angle_mask))
+        Rt.append(obs.R + Pzz - Hs @ Pxz)
         G.append(Gs)
     if not H:
         return x, P, C, np.zeros(x.shape[:-1]), []

@@ -26,12 +26,15 @@ therefore computes ``x- = F x``, ``P- = F P F^T + Q`` directly (``predict_cubatu
 rule, kept for nonlinear transitions and to test that the two agree).
 
 All functions work on stacks: ``x (..., n)``, ``P (..., n, n)`` (e.g. the models of an IMM at once).
+They check their arguments (:mod:`estimation.checks`); ``check=False`` is for a caller that has
+(the IMM checks its prior once and each observation when it is made).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from estimation.checks import InvalidInputError, covariance, finite
 from estimation.frames import wrap_angle
 from estimation.linalg import chol, gaussian_loglik, inv_small, inv_spd, sym
 
@@ -43,8 +46,29 @@ def _mv(A, x):
     return (A @ x[..., None])[..., 0]
 
 
-def cubature_points(x, P, what="covariance P"):
+def checked_estimate(x, P, step, x_name="x", P_name="P"):
+    """``(x, P)`` as float arrays after checking ``x (..., n)`` is finite and ``P (..., n, n)`` a
+    symmetric positive definite stack of the same leading shape (``step`` names the caller)."""
+    x = finite(x, x_name, step)
+    if x.ndim < 1:
+        raise InvalidInputError(f"{step}: {x_name} must be a state vector (n,), got a scalar")
+    P = covariance(P, P_name, step, x.shape[-1])
+    if P.shape[:-2] != x.shape[:-1]:
+        raise InvalidInputError(f"{step}: {x_name} {x.shape} and {P_name} {P.shape} stack differently")
+    return x, P
+
+
+def _checked_transition(F, Q, n, step):
+    F = finite(F, "F", step)
+    if F.shape[-2:] != (n, n):
+        raise InvalidInputError(f"{step}: F must be ({n}, {n}), got {F.shape}")
+    return F, covariance(Q, "Q", step, n, semidefinite=True)
+
+
+def cubature_points(x, P, what="covariance P", check=True):
     """Points ``(..., 2n, n)`` and their offsets from the mean, for ``x (..., n)``, ``P (..., n, n)``."""
+    if check:
+        x, P = checked_estimate(x, P, "cubature_points", P_name=what)
     n = x.shape[-1]
     S = chol(P, what)
     off = np.sqrt(n) * S.swapaxes(-1, -2)  # row j = sqrt(n) * column j of S
@@ -52,27 +76,39 @@ def cubature_points(x, P, what="covariance P"):
     return x[..., None, :] + off, off
 
 
-def predict(x, P, F, Q):
+def predict(x, P, F, Q, check=True):
     """Linear prediction (exact cubature for linear f): ``F x``, ``sym(F P F^T + Q)``."""
+    if check:
+        x, P = checked_estimate(x, P, "predict")
+        F, Q = _checked_transition(F, Q, x.shape[-1], "predict")
     x = _mv(F, x)
     P = sym(F @ P @ F.swapaxes(-1, -2) + Q)
     return x, P
 
 
-def predict_cubature(x, P, f, Q):
+def predict_cubature(x, P, f, Q, check=True):
     """General cubature prediction through a vectorised transition ``f((..., n)) -> (..., n)``."""
-    pts, _ = cubature_points(x, P)
+    if check:
+        x, P = checked_estimate(x, P, "predict_cubature")
+        Q = covariance(Q, "Q", "predict_cubature", x.shape[-1], semidefinite=True)
+    pts, _ = cubature_points(x, P, check=False)
     fp = f(pts)
+    if check:
+        finite(fp, "f(points)", "predict_cubature")
     xm = fp.mean(axis=-2)
     d = fp - xm[..., None, :]
     P = sym(np.swapaxes(d, -1, -2) @ d / d.shape[-2] + Q)
     return xm, P
 
 
-def measurement_moments(x, P, model, sensor, what="predicted covariance P"):
+def measurement_moments(x, P, model, sensor, what="predicted covariance P", check=True):
     """Cubature ``(z_bar, Pzz, Pxz)`` of ``model.h(., sensor)`` under ``N(x, P)``."""
-    pts, dX = cubature_points(x, P, what)
-    Z = model.h(pts, sensor)
+    if check:
+        x, P = checked_estimate(x, P, "measurement_moments")
+        if sensor is not None:
+            sensor = finite(sensor, "sensor", "measurement_moments")
+    pts, dX = cubature_points(x, P, what, check=False)
+    Z = model.h(pts, sensor, check=False)
     mask = model.angle_mask
     w = 1.0 / Z.shape[-2]
     if any(mask):  # average angles as offsets from the first point, so +-pi is no edge
@@ -89,39 +125,57 @@ def measurement_moments(x, P, model, sensor, what="predicted covariance P"):
     return zbar, Pzz, Pxz
 
 
+def _checked_measurement(x, P, z, R, model, sensor, step):
+    x, P = checked_estimate(x, P, step)
+    m = model.dim
+    z = finite(z, "z", step, (m,))
+    R = covariance(R, "R", step, m)
+    if sensor is not None:
+        sensor = finite(sensor, "sensor", step)
+    return x, P, z, R, sensor
+
+
 def ckf_update(x, P, z, R, model, sensor=None):
     """CKF update. Returns ``(x+, P+, nu, S, loglik)`` with ``nu`` the wrapped innovation."""
-    zbar, Pzz, Pxz = measurement_moments(x, P, model, sensor)
+    x, P, z, R, sensor = _checked_measurement(x, P, z, R, model, sensor, "ckf_update")
+    zbar, Pzz, Pxz = measurement_moments(x, P, model, sensor, check=False)
     S = Pzz + R
-    nu = wrap_angle(np.asarray(z, dtype=float) - zbar, model.angle_mask)
+    nu = wrap_angle(z - zbar, model.angle_mask)
     K = np.swapaxes(np.linalg.solve(S, np.swapaxes(Pxz, -1, -2)), -1, -2)
     x = x + _mv(K, nu)
     P = sym(P - K @ S @ np.swapaxes(K, -1, -2))
     return x, P, nu, S, gaussian_loglik(nu, S)
 
 
-def cif_contribution(x, P, Y, z, R, model, sensor=None, noise="effective", what="predicted P"):
+def cif_contribution(x, P, Y, z, R, model, sensor=None, noise="effective", what="predicted P", check=True):
     """One sensor's information contribution ``(i, I)`` and its innovation ``(nu, S, loglik)``.
 
     ``x, P, Y`` are the predicted mean, covariance and information (``Y = P^-1``, passed in so that
     several sensors share one inversion).
     """
     if noise not in NOISE_FORMS:
-        raise ValueError(f"noise must be one of {NOISE_FORMS}, got {noise!r}")
-    zbar, Pzz, Pxz = measurement_moments(x, P, model, sensor, what)
-    R = np.asarray(R, dtype=float)
+        raise InvalidInputError(f"cif_contribution: noise must be one of {NOISE_FORMS}, got {noise!r}")
+    if check:
+        x, P, z, R, sensor = _checked_measurement(x, P, z, R, model, sensor, "cif_contribution")
+        Y = covariance(Y, "Y", "cif_contribution", x.shape[-1])
+    zbar, Pzz, Pxz = measurement_moments(x, P, model, sensor, what, check=False)
     S = Pzz + R
-    nu = wrap_angle(np.asarray(z, dtype=float) - zbar, model.angle_mask)
+    nu = wrap_angle(z - zbar, model.angle_mask)
     Ht = Y @ Pxz  # H^T = Y Pxz, (..., n, m)
     H = Ht.swapaxes(-1, -2)
     Rt = S - H @ Pxz if noise == "effective" else R  # H P H^T = Pxz^T Y Pxz = H Pxz
     HtRi = Ht @ inv_small(sym(Rt))  # H^T R~^-1
     I = HtRi @ H  # symmetric up to rounding; the updated P is symmetrised
     i = _mv(HtRi, nu + _mv(H, x))
-    return i, I, nu, S, gaussian_loglik(nu, S)
+    # S = Pzz + R and R~ = R + (Pzz - H P H^T) (a Schur complement, PSD) are SPD because R is
+    return i, I, nu, S, gaussian_loglik(nu, S, check=False)
 
 
-def information_to_moments(Y, y, what="updated information Y"):
+def information_to_moments(Y, y, what="updated information Y", check=True):
     """``(x, P)`` from ``(Y, y)``: ``P = Y^-1`` (SPD-checked), ``x = P y``."""
-    P = inv_spd(Y, what)
+    if check:
+        y, Y = checked_estimate(y, Y, "information_to_moments", "y", "Y")
+        P = inv_spd(Y, what)
+    else:  # the CIF's Y+ = Y- + sum H^T R~^-1 H is SPD by construction (R~ SPD, see cif_contribution)
+        P = sym(np.linalg.inv(Y))
     return _mv(P, y), P

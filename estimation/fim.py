@@ -36,7 +36,8 @@ Criteria (all *minimised*; they are functions of the posterior covariance ``P = 
 
 Shapes: ``x0 (n,)``, ``P0``/``Y0`` ``(n, n)``, ``uav_xy (N_p, 2 n_uav)`` with columns
 ``[x_1, y_1, x_2, y_2, ...]`` (m), ``R`` one ``(2, 2)`` or a sequence of one per UAV. With CasADi
-arguments ``x0`` is n x 1 and ``uav_xy`` an N_p x 2 n_uav matrix.
+arguments ``x0`` is n x 1 and ``uav_xy`` an N_p x 2 n_uav matrix. Numeric arguments are checked
+(:mod:`estimation.checks`: finite, covariances SPD); symbols are the caller's to get right.
 """
 
 from __future__ import annotations
@@ -44,7 +45,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from estimation.backend import ops
+from estimation.backend import is_symbolic, ops
+from estimation.checks import InvalidInputError, covariance, finite
 from estimation.measurement import range_bearing_jacobian_xy
 
 CRITERIA = ("D", "A", "D-pos", "A-pos")
@@ -59,26 +61,31 @@ def _selector(n, pos_index):
     return E
 
 
-def _per_uav_R(R, n_uav):
+def _per_uav_R(R, n_uav, step="fim"):
     R = [R] if (hasattr(R, "shape") and len(R.shape) == 2) else list(R)
     if len(R) == 1:
         R = R * n_uav
     if len(R) != n_uav:
-        raise ValueError(f"R must be one 2x2 matrix or one per UAV ({n_uav}), got {len(R)}")
+        raise InvalidInputError(f"{step}: R must be one 2x2 matrix or one per UAV ({n_uav}), got {len(R)}")
+    if not is_symbolic(*R):
+        R = [covariance(Ri, "R" if len(R) == 1 else f"R[{i}]", step, 2) for i, Ri in enumerate(R)]
     return R
 
 
-def _n_uav(uav_xy):
-    cols = uav_xy.shape[1]
-    if cols % 2:
-        raise ValueError(f"uav_xy must have 2 columns per UAV, got {cols}")
-    return cols // 2
+def _n_uav(uav_xy, step="fim"):
+    if len(uav_xy.shape) != 2 or uav_xy.shape[1] % 2:
+        raise InvalidInputError(f"{step}: uav_xy must be (N_p, 2 n_uav), got shape {uav_xy.shape}")
+    return uav_xy.shape[1] // 2
 
 
 def _bounded_jacobian(dx, dy, floor):
     """The range/bearing Jacobian with the range softened to ``s = sqrt(r^2 + floor^2)``:
     ``[[dx/s, dy/s], [-dy/s^2, dx/s^2]]``; the exact one (:func:`range_bearing_jacobian_xy`) for 0."""
     if floor == 0:
+        if not is_symbolic(dx, dy) and np.any(np.asarray(dx * dx + dy * dy) == 0.0):
+            raise InvalidInputError(
+                "position_information: a UAV at the target position (zero range) with range_floor = 0"
+            )
         return range_bearing_jacobian_xy(dx, dy)
     o = ops(dx, dy)
     s2 = dx * dx + dy * dy + floor * floor
@@ -108,9 +115,13 @@ def _target_xy(x, pos_index):
 
 def horizon_position_information(x0, uav_xy, F, R, pos_index):
     """Predicted target means and the position information all UAVs add: ``[(x_m, A_m)]``, m = 1..N_p."""
+    step = "horizon_position_information"
+    if not is_symbolic(x0, uav_xy):
+        x0 = finite(x0, "x0", step, (F.shape[0],))
+        uav_xy = finite(uav_xy, "uav_xy", step)
     o = ops(x0, uav_xy)
     F = o.const(F)
-    R_inv = [o.inv(o.const(Ri)) for Ri in _per_uav_R(R, _n_uav(uav_xy))]
+    R_inv = [o.inv(o.const(Ri)) for Ri in _per_uav_R(R, _n_uav(uav_xy, step), step)]
     idx = list(pos_index)
     x = x0
     out = []
@@ -124,6 +135,10 @@ def covariance_recursion(P0, A_seq, F, Q, pos_index):
     """Posterior covariances ``[P_{m|m}]`` from ``P0`` given each step's 2x2 position information
     ``A_m`` (the Woodbury form of the module docstring). Solvers that need the criterion as a
     function of the ``A_m`` (e.g. a generalised Gauss-Newton Hessian) call this directly."""
+    step = "covariance_recursion"
+    if not is_symbolic(P0, *A_seq):
+        P0 = covariance(P0, "P0", step, F.shape[0])
+        A_seq = [covariance(A, f"A[{m}]", step, 2, semidefinite=True) for m, A in enumerate(A_seq)]
     o = ops(P0, *A_seq)
     F, Q = o.const(F), o.const(Q)
     idx = list(pos_index)
@@ -149,11 +164,14 @@ def horizon_covariance(x0, P0, uav_xy, F, Q, R, pos_index):
 
 def horizon_information(x0, Y0, uav_xy, F, Q, R, pos_index):
     """The literal information recursion: ``[Y_{m|m}]`` for m = 1..N_p (reference form)."""
+    step, n = "horizon_information", F.shape[0]
+    if not is_symbolic(x0, Y0, uav_xy):
+        x0, uav_xy = finite(x0, "x0", step, (n,)), finite(uav_xy, "uav_xy", step)
+        Y0 = covariance(Y0, "Y0", step, n)
     o = ops(x0, Y0, uav_xy)
-    n = F.shape[0]
     F, Q = o.const(F), o.const(Q)
     E = o.const(_selector(n, pos_index))
-    R_inv = [o.inv(o.const(Ri)) for Ri in _per_uav_R(R, _n_uav(uav_xy))]
+    R_inv = [o.inv(o.const(Ri)) for Ri in _per_uav_R(R, _n_uav(uav_xy, step), step)]
     x, Y = x0, Y0
     out = []
     for m in range(uav_xy.shape[0]):
@@ -168,7 +186,9 @@ def horizon_information(x0, Y0, uav_xy, F, Q, R, pos_index):
 def criterion(P, kind="D", pos_index=(0, 3)):
     """Scalar criterion of a posterior covariance (to be minimised); see the module docstring."""
     if kind not in CRITERIA:
-        raise ValueError(f"criterion must be one of {CRITERIA}, got {kind!r}")
+        raise InvalidInputError(f"criterion: kind must be one of {CRITERIA}, got {kind!r}")
+    if not is_symbolic(P):
+        P = covariance(P, "P", "criterion")
     o = ops(P)
     if kind.endswith("-pos"):
         idx = list(pos_index)

@@ -15,6 +15,14 @@ section 11.6.6; paper eq. 18-22):
 
 All models are processed together as numpy stacks ``(M, n)`` and ``(M, n, n)``.
 
+**Checks.** The prior, the Markov chain and the models are checked when the IMM is built, and each
+observation when it is made (:mod:`estimation.checks`), so a cycle does no further input checks. A
+``transition``/``mu0`` pair under which a mode can get zero predicted probability ``c_j`` is refused
+(``c_j > 0`` after the first step for every mode is the same as: every mode can be reached in one
+step from a mode with ``mu0 > 0``; then ``c_j > 0`` at every later step); a mode whose probability
+underflows to 0 later (an extreme likelihood ratio) is mixed with the weights ``mu`` instead of
+``0/0``.
+
 **Consider mode** (``bias_cov`` given): the observations carry bias Jacobians and step 3 is the
 consider update of :mod:`estimation.consider`; every model also keeps the cross-covariance ``C_j``
 of its error with the biases, mixed as ``C0_j = sum_i mu_{i|j} C_i`` (the biases' mean is zero in
@@ -27,11 +35,12 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from estimation.checks import InvalidInputError, covariance, finite, show
 from estimation.consider import consider_predict, consider_update
 from estimation.cubature import NOISE_FORMS, predict
 from estimation.fusion import cif_update
-from estimation.linalg import check_spd, inv_spd, sym
-from estimation.measurement import Observation
+from estimation.linalg import inv_spd, sym
+from estimation.measurement import Observation, as_observations
 from estimation.models import MotionModel
 
 
@@ -66,24 +75,35 @@ class IMM:
         bias_cov=None,
         C0=None,
     ):
+        step = "IMM"
         M = len(models)
         if M < 1:
-            raise ValueError("models must contain at least one MotionModel")
+            raise InvalidInputError(f"{step}: models must contain at least one MotionModel")
         n = models[0].n
         if any(m.n != n for m in models):
-            raise ValueError(f"all models must share the state size; got {[m.n for m in models]}")
-        Pi = np.asarray(transition, dtype=float)
-        if Pi.shape != (M, M) or np.any(Pi < 0) or not np.allclose(Pi.sum(axis=1), 1.0):
-            raise ValueError(f"transition must be ({M}, {M}), non-negative, rows summing to 1")
-        mu0 = np.asarray(mu0, dtype=float)
-        if mu0.shape != (M,) or np.any(mu0 < 0) or not np.isclose(mu0.sum(), 1.0):
-            raise ValueError(f"mu0 must be ({M},), non-negative and sum to 1, got {mu0}")
+            raise InvalidInputError(
+                f"{step}: all models must share the state size; got {[m.n for m in models]}"
+            )
+        Pi = finite(transition, "transition", step, (M, M))
+        if np.any(Pi < 0) or not np.allclose(Pi.sum(axis=1), 1.0):
+            raise InvalidInputError(
+                f"{step}: transition must be non-negative with rows summing to 1, got {show(Pi)}"
+            )
+        mu0 = finite(mu0, "mu0", step, (M,))
+        if np.any(mu0 < 0) or not np.isclose(mu0.sum(), 1.0):
+            raise InvalidInputError(f"{step}: mu0 must be non-negative and sum to 1, got {show(mu0)}")
+        names = [m.name for m in models]
+        unreachable = [names[j] for j in np.flatnonzero(((mu0 > 0) @ (Pi > 0)) == 0)]
+        if unreachable:
+            raise InvalidInputError(
+                f"{step}: transition and mu0 give mode {', '.join(unreachable)} zero predicted probability "
+                "(no mode with mu0 > 0 can switch to it), and a mode of zero probability has no mixed "
+                "estimate; give it mu0 > 0 or a transition into it"
+            )
         if noise not in NOISE_FORMS:
-            raise ValueError(f"noise must be one of {NOISE_FORMS}, got {noise!r}")
-        x0 = np.asarray(x0, dtype=float)
-        if x0.shape != (n,):
-            raise ValueError(f"x0 must have shape ({n},), got {x0.shape}")
-        P0 = check_spd(np.asarray(P0, dtype=float), "initial covariance P0")
+            raise InvalidInputError(f"{step}: noise must be one of {NOISE_FORMS}, got {noise!r}")
+        x0 = finite(x0, "x0", step, (n,))
+        P0 = covariance(P0, "P0", step, n)
         self.models = tuple(models)
         self.names = tuple(m.name for m in models)
         self.transition = Pi
@@ -100,15 +120,11 @@ class IMM:
         self.bias_cov = self.C_models = None
         if bias_cov is not None:
             if noise != "effective":
-                raise ValueError(f"consider mode (bias_cov) needs noise = 'effective', got {noise!r}")
-            B = np.asarray(bias_cov, dtype=float)
-            if B.ndim != 2 or B.shape[0] != B.shape[1] or not np.allclose(B, B.T):
-                raise ValueError(f"bias_cov must be a symmetric (n_b, n_b) matrix, got shape {B.shape}")
-            if np.linalg.eigvalsh(B).min() < -1e-12 * max(1.0, np.abs(B).max()):
-                raise ValueError("bias_cov must be positive semi-definite")
-            C0 = np.zeros((n, B.shape[0])) if C0 is None else np.asarray(C0, dtype=float)
-            if C0.shape != (n, B.shape[0]):
-                raise ValueError(f"C0 must have shape {(n, B.shape[0])}, got {C0.shape}")
+                raise InvalidInputError(
+                    f"{step}: consider mode (bias_cov) needs noise = 'effective', got {noise!r}"
+                )
+            B = covariance(bias_cov, "bias_cov", step, semidefinite=True)
+            C0 = np.zeros((n, B.shape[0])) if C0 is None else finite(C0, "C0", step, (n, B.shape[0]))
             self.bias_cov = B
             self.C_models = np.repeat(C0[None], M, axis=0)
 
@@ -116,35 +132,46 @@ class IMM:
     def predict(self):
         """Mixing and model-matched prediction; combined output is the predicted mixture."""
         c_bar = self.mu @ self.transition
-        weights = (self.transition * self.mu[:, None]).T / c_bar[:, None]  # [j, i] = mu_{i|j}
+        weights = (self.transition * self.mu[:, None]).T  # [j, i] = pi_ij mu_i
+        if min(c_bar.tolist()) > 0.0:
+            weights /= c_bar[:, None]  # mu_{i|j}
+        else:  # a mode whose probability underflowed to 0: mix it like the combined estimate
+            alive = c_bar > 0
+            weights[alive] /= c_bar[alive, None]
+            weights[~alive] = self.mu
         x0, P0 = _mix(self.x_models, self.P_models, weights)
         if self.bias_cov is None:
-            self.x_models, self.P_models = predict(x0, P0, self._F, self._Q)
+            self.x_models, self.P_models = predict(x0, P0, self._F, self._Q, check=False)
         else:
             M, n, n_b = self.C_models.shape
             C0 = (weights @ self.C_models.reshape(M, n * n_b)).reshape(-1, n, n_b)
-            self.x_models, self.P_models, self.C_models = consider_predict(x0, P0, C0, self._F, self._Q)
+            self.x_models, self.P_models, self.C_models = consider_predict(
+                x0, P0, C0, self._F, self._Q, check=False
+            )
         self.c_bar = c_bar
         self.mu = c_bar
         self._combine()
 
     def update(self, observations: Observation | Sequence[Observation]):
         """Fuse all observations (one list per time step) model by model; update mode probabilities."""
-        if isinstance(observations, Observation):
-            observations = (observations,)
+        observations = as_observations(observations, "IMM.update")
         if len(observations) == 0:
             self.innovations = []
             return
         if self.bias_cov is None:
             self.x_models, self.P_models, loglik, self.innovations = cif_update(
-                self.x_models, self.P_models, observations, self.noise
+                self.x_models, self.P_models, observations, self.noise, check=False
             )
         else:
             self.x_models, self.P_models, self.C_models, loglik, self.innovations = consider_update(
-                self.x_models, self.P_models, self.C_models, self.bias_cov, observations
+                self.x_models, self.P_models, self.C_models, self.bias_cov, observations, check=False
             )
         self.loglik = loglik
-        a = np.log(self.c_bar) + loglik
+        if min(self.c_bar.tolist()) > 0.0:
+            a = np.log(self.c_bar) + loglik
+        else:  # log 0 = -inf: a mode of zero probability stays there
+            with np.errstate(divide="ignore"):
+                a = np.log(self.c_bar) + loglik
         a -= a.max()
         mu = np.exp(a)
         self.mu = mu / mu.sum()

@@ -1,8 +1,9 @@
 """Small, guarded linear algebra for covariance and information matrices.
 
 Filters keep every covariance ``P`` and information matrix ``Y = P^-1`` symmetric positive
-definite: results are symmetrised, and factorisations go through :func:`chol`, which raises a
-:class:`NotPositiveDefiniteError` naming the matrix instead of numpy's bare ``LinAlgError``.
+definite: results are symmetrised, and factorisations and inverses go through :func:`chol`, which
+raises a :class:`~estimation.checks.NotPositiveDefiniteError` naming the matrix instead of numpy's
+bare ``LinAlgError`` (or, for NaN, nothing at all).
 All functions accept stacks ``(..., n, n)``.
 """
 
@@ -10,9 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from estimation.checks import NotPositiveDefiniteError, smallest_eigenvalue
 
-class NotPositiveDefiniteError(np.linalg.LinAlgError):
-    """A matrix that must be symmetric positive definite is not (filter divergence or bad input)."""
+__all__ = ["NotPositiveDefiniteError", "chol", "check_spd", "gaussian_loglik", "inv_small", "inv_spd", "sym"]
 
 
 def sym(A):
@@ -21,10 +22,9 @@ def sym(A):
 
 
 def _describe(A, what):
-    A = np.asarray(A)
-    if not np.all(np.isfinite(A)):
+    lam = smallest_eigenvalue(A)
+    if np.isnan(lam):
         return f"{what} has non-finite entries"
-    lam = np.linalg.eigvalsh(sym(A)).min()
     return f"{what} is not positive definite (smallest eigenvalue {lam:.3e})"
 
 
@@ -43,14 +43,10 @@ def chol(A, what="matrix"):
 
 
 def inv_spd(A, what="matrix"):
-    """Inverse of a stack of SPD matrices, symmetrised; raises if one is not SPD."""
-    if not np.all(np.isfinite(A)):
-        raise NotPositiveDefiniteError(_describe(A, what))
-    try:
-        Ai = np.linalg.inv(A)
-    except np.linalg.LinAlgError:
-        raise NotPositiveDefiniteError(_describe(A, what)) from None
-    return sym(Ai)
+    """Inverse of a stack of SPD matrices, symmetrised; raises if one is not SPD (by its Cholesky
+    factor: an indefinite matrix has an inverse, but not one that is a covariance)."""
+    chol(A, what)
+    return sym(np.linalg.inv(A))
 
 
 def check_spd(A, what="matrix"):
@@ -77,16 +73,20 @@ def inv_small(A):
     return out
 
 
-def gaussian_loglik(nu, S):
-    """``log N(nu; 0, S)`` for stacks ``nu (..., m)``, ``S (..., m, m)`` (S SPD)."""
+def gaussian_loglik(nu, S, what="innovation covariance S", check=True):
+    """``log N(nu; 0, S)`` for stacks ``nu (..., m)``, ``S (..., m, m)``; raises
+    :class:`NotPositiveDefiniteError` naming ``what`` if an ``S`` is not SPD (``check=False``: the
+    caller knows it is, e.g. ``S = Pzz + R`` with ``R`` checked; then only the 2x2 case skips it)."""
     m = nu.shape[-1]
     if m == 2:  # closed form, the range/bearing case
         a, b, d = S[..., 0, 0], S[..., 0, 1], S[..., 1, 1]  # S symmetric
         det = a * d - b * b
+        if check and not ((a > 0) & (det > 0)).all():
+            raise NotPositiveDefiniteError(_describe(S, what))
         n0, n1 = nu[..., 0], nu[..., 1]
         quad = (d * n0 * n0 + n1 * (a * n1 - 2.0 * b * n0)) / det
         return -0.5 * (quad + np.log(det)) - _LOG_2PI
-    L = np.linalg.cholesky(S)
+    L = chol(S, what)
     u = np.linalg.solve(L, nu[..., None])[..., 0]
     logdet = 2.0 * np.sum(np.log(np.diagonal(L, axis1=-2, axis2=-1)), axis=-1)
     return -0.5 * (np.sum(u * u, axis=-1) + logdet + m * np.log(2.0 * np.pi))

@@ -14,14 +14,15 @@ import numpy as np
 
 from estimation.attitude.covariance import METHODS, covariance_functions
 from estimation.attitude.problem import CorrectionProblem
+from estimation.checks import InvalidInputError, finite
 from estimation.frames import rotation, spherical_to_cartesian
 
 
 def localise(uav_pos, attitude, z_target):
     """``X_t = X* + M(theta) s(z_t)`` for ``(K, 3)`` arrays (any of the three methods)."""
-    M = rotation(np.asarray(attitude, dtype=float))
-    s = spherical_to_cartesian(np.asarray(z_target, dtype=float))
-    return np.asarray(uav_pos, dtype=float) + np.einsum("...ij,...j->...i", M, s)
+    M = rotation(finite(attitude, "attitude", "localise"))
+    s = spherical_to_cartesian(finite(z_target, "z_target", "localise"))
+    return finite(uav_pos, "uav_pos", "localise") + np.einsum("...ij,...j->...i", M, s)
 
 
 @dataclass(frozen=True)
@@ -58,17 +59,28 @@ class Localiser:
         ``z_target`` (K, 3); ``var_target`` (3,) or one row per call (K, 3). ``jacobian`` also
         returns ``J`` (for :class:`SystematicSplit`).
         """
+        step = "Localiser.localise"
         if method not in METHODS:
-            raise ValueError(f"method must be one of {METHODS}, got {method!r}")
-        z_target = np.asarray(z_target, dtype=float)
+            raise InvalidInputError(f"{step}: method must be one of {METHODS}, got {method!r}")
+        z_target = finite(z_target, "z_target", step)
+        if z_target.ndim != 2 or z_target.shape[1] != 3:
+            raise InvalidInputError(f"{step}: z_target must be (K, 3), got {z_target.shape}")
         K = z_target.shape[0]
+        attitude_used = finite(attitude_used, "attitude_used", step, (K, 3))
+        P = finite(P, "P", step)
+        if P.shape != (self._functions[method].size1_in(1), K):
+            raise InvalidInputError(
+                f"{step}: P must be (n_par, K) = {(self._functions[method].size1_in(1), K)}, got {P.shape}"
+            )
+        vt = finite(var_target, "var_target", step)
+        if np.any(vt <= 0):
+            raise InvalidInputError(f"{step}: var_target must be > 0, got {vt}")
         key = (f"{method}/jacobian" if jacobian else method, K)
         f = self._mapped.get(key)
         if f is None:
             f = self._mapped[key] = self._functions[key[0]].map(K)
-        vt = np.asarray(var_target, dtype=float)
         vt = np.broadcast_to(vt.T if vt.ndim == 2 else vt.reshape(3, 1), (3, K))
-        X, S, z, R, *J = f(np.asarray(attitude_used, dtype=float).T, P, z_target.T, vt)
+        X, S, z, R, *J = f(attitude_used.T, P, z_target.T, vt)
         X = np.array(X).T
         S = np.array(S).reshape(3, K, 3).transpose(1, 0, 2)
         z = np.array(z).T

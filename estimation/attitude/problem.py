@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from estimation.checks import InvalidInputError, finite
 from estimation.frames import cartesian_jacobian, rotation, spherical_to_cartesian
 
 #: The parameter vector's entries in order: (name, whether the size is per platform, size).
@@ -139,14 +140,30 @@ def pack_params(uav_pos, att_nav, z_platform, platform_pos, errors: ErrorModel, 
 
     ``uav_pos``, ``att_nav``: (K, 3); ``z_platform``, ``platform_pos``: (K, n_p, 3).
     """
-    uav_pos = np.atleast_2d(np.asarray(uav_pos, dtype=float))
+    step = "pack_params"
+    uav_pos = np.atleast_2d(finite(uav_pos, "uav_pos", step))
     K = uav_pos.shape[0]
-    att_nav = np.broadcast_to(np.asarray(att_nav, dtype=float), (K, 3))
-    zp = np.asarray(z_platform, dtype=float).reshape(K, -1)
-    n_p = zp.shape[1] // 3
-    Xc = np.broadcast_to(np.asarray(platform_pos, dtype=float).reshape(-1, 3 * n_p), (K, 3 * n_p))
+    if uav_pos.shape != (K, 3):
+        raise InvalidInputError(f"{step}: uav_pos must be (K, 3), got {uav_pos.shape}")
+    try:
+        att_nav = np.broadcast_to(finite(att_nav, "att_nav", step), (K, 3))
+        zp = finite(z_platform, "z_platform", step).reshape(K, -1)
+        n_p = zp.shape[1] // 3
+        Xc = np.broadcast_to(finite(platform_pos, "platform_pos", step).reshape(-1, 3 * n_p), (K, 3 * n_p))
+    except ValueError as e:
+        if isinstance(e, InvalidInputError):
+            raise
+        raise InvalidInputError(
+            f"{step}: att_nav (K, 3), z_platform and platform_pos (K, n_p, 3) "
+            f"do not match uav_pos (K = {K}): {e}"
+        ) from None
     if errors.var_platform.shape[0] != n_p:
-        raise ValueError(f"errors.var_platform has {errors.var_platform.shape[0]} rows for {n_p} platforms")
+        raise InvalidInputError(
+            f"{step}: errors.var_platform has {errors.var_platform.shape[0]} rows for {n_p} platforms"
+        )
+    weight = float(finite(weight, "weight", step, ()))
+    if weight < 0:
+        raise InvalidInputError(f"{step}: weight must be >= 0, got {weight}")
     cols = [
         uav_pos,
         att_nav,
@@ -155,6 +172,6 @@ def pack_params(uav_pos, att_nav, z_platform, platform_pos, errors: ErrorModel, 
         np.broadcast_to(errors.var_platform.reshape(1, -1), (K, 3 * n_p)),
         np.broadcast_to(errors.var_rtk, (K, 3)),
         np.broadcast_to(errors.var_att, (K, 3)),
-        np.full((K, 1), float(weight)),
+        np.full((K, 1), weight),
     ]
     return np.ascontiguousarray(np.hstack(cols).T)

@@ -28,6 +28,7 @@ import numpy as np
 from pydantic import Field
 
 from estimation.attitude.problem import CorrectionProblem
+from estimation.checks import InvalidInputError, finite
 from estimation.config import Config, PositiveFloat
 
 
@@ -224,11 +225,21 @@ class AttitudeCorrector:
     def correct(self, params) -> Correction:
         """Solve for one parameter column ``params (n_par,)`` (see
         :func:`~estimation.attitude.problem.pack_params`)."""
-        p = np.asarray(params, dtype=float).reshape(-1)
+        p = finite(params, "params", "AttitudeCorrector.correct").reshape(-1)
+        if p.size != self.problem.n_par:
+            raise InvalidInputError(
+                f"AttitudeCorrector.correct: params must have {self.problem.n_par} entries "
+                f"(pack_params), got {p.size}"
+            )
         t0 = time.perf_counter()
         theta, f, iterations, status = self.solver.solve(p)
         return Correction(theta, f, iterations, status, time.perf_counter() - t0)
 
     def correct_many(self, P) -> np.ndarray:
         """Attitudes ``(K, 3)`` for parameter columns ``P (n_par, K)``; one mapped call on the fast path."""
-        return self.solver.solve_many(np.asarray(P, dtype=float))
+        P = finite(P, "P", "AttitudeCorrector.correct_many")
+        if P.ndim != 2 or P.shape[0] != self.problem.n_par:
+            raise InvalidInputError(
+                f"AttitudeCorrector.correct_many: P must be (n_par = {self.problem.n_par}, K), got {P.shape}"
+            )
+        return self.solver.solve_many(P)

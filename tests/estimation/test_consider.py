@@ -139,8 +139,8 @@ def test_consider_update_rejects_an_observation_without_its_bias_jacobian():
     C, B = np.zeros((6, 2)), np.eye(2)
     with pytest.raises(ValueError, match="bias Jacobian G"):
         consider_update(x, P, C, B, [Observation(np.zeros(2), np.eye(2), None, lin)])
-    with pytest.raises(ValueError, match="expected"):
-        consider_update(x, P, C, B, [Observation(np.zeros(2), np.eye(2), None, lin, G=np.eye(3))])
+    with pytest.raises(ValueError, match="expected"):  # 3 bias columns for 2 biases
+        consider_update(x, P, C, B, [Observation(np.zeros(2), np.eye(2), None, lin, G=np.ones((2, 3)))])
 
 
 def _augmented_imm(models_, Pi, mu, xa, Pa, n, B, steps, Ha, Ra):

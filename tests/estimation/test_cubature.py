@@ -3,6 +3,7 @@ import pytest
 from filterpy.kalman import JulierSigmaPoints, UnscentedKalmanFilter
 
 from estimation import models
+from estimation.checks import NonFiniteError, NotPositiveDefiniteError
 from estimation.cubature import (
     cif_contribution,
     ckf_update,
@@ -12,7 +13,6 @@ from estimation.cubature import (
     predict_cubature,
 )
 from estimation.frames import wrap_angle
-from estimation.linalg import NotPositiveDefiniteError
 from estimation.measurement import LinearPosition, RangeBearing, range_bearing_noise
 
 RB = RangeBearing()
@@ -173,5 +173,5 @@ def test_non_positive_definite_covariance_gives_a_clear_error():
     P = np.diag([1.0, -1.0, 1, 1, 1, 1])
     with pytest.raises(NotPositiveDefiniteError, match="smallest eigenvalue"):
         ckf_update(np.zeros(6) + 100, P, np.zeros(2), R_RB, RB, np.zeros(2))
-    with pytest.raises(NotPositiveDefiniteError, match="non-finite"):
+    with pytest.raises(NonFiniteError, match="ckf_update: P has non-finite"):
         ckf_update(np.zeros(6), np.full((6, 6), np.nan), np.zeros(2), R_RB, RB, np.zeros(2))
