@@ -28,6 +28,15 @@ from estimation.measurement import RangeBearing
 
 Probability = Annotated[float, Field(ge=0.0, le=1.0)]
 Probabilities3 = Annotated[tuple[Probability, Probability, Probability], BeforeValidator(as_tuple)]
+Stay = Annotated[float, Field(gt=0.0, le=1.0)]
+
+
+def _per_mode(v):
+    """One number for every mode, or one per mode."""
+    return (v, v, v) if isinstance(v, int | float) and not isinstance(v, bool) else as_tuple(v)
+
+
+StayProbabilities = Annotated[tuple[Stay, Stay, Stay], BeforeValidator(_per_mode)]
 
 
 class _Start(Config):
@@ -85,20 +94,26 @@ class CvFilter(_Start):
 
 
 class ImmFilter(_Start):
-    """The IMM-CIF over CV, CA and CT(|Omega|)."""
+    """The IMM-CIF over CV, CA and CT(|Omega|). The defaults of ``acc_floor``, ``q_ca``, ``q_ct`` and
+    ``p_stay`` are those of the consistency study in docs/estimation.md."""
 
     model: Literal["imm"] = "imm"
     """The interacting multiple model filter (the other choice is ``"cv"``)."""
     q: PositiveFloat = 1e-6
     """CV white acceleration variance (m^2/s^4)."""
+    acc_floor: PositiveFloat = 1e-3
+    """CV acceleration floor (m^2/s^4): the variance of the CV model's (zeroed) acceleration. The
+    mixing hands it to CA and CT as the acceleration a CV target may start a manoeuvre with, so it
+    should be of the order of the manoeuvres' acceleration squared (1e-3: 0.03 m/s^2)."""
     q_ca: PositiveFloat = 1e-6
     """CA white jerk variance (m^2/s^6)."""
     q_ct: PositiveFloat = 1e-6
     """CT white jerk variance (m^2/s^6)."""
     ct_rate: Annotated[float, Field(gt=0.0, le=math.pi / 2), ANGLE] = math.radians(0.2)
     """|turn rate| Omega of the CT model (rad/s)."""
-    p_stay: Annotated[float, Field(gt=0.0, le=1.0)] = 0.95
-    """Probability of keeping the mode over one step (the rest is shared equally by the others)."""
+    p_stay: StayProbabilities = (0.998, 0.97, 0.97)
+    """Probability of keeping the mode over one step (the rest is shared equally by the other two
+    modes): one value for all modes, or one per mode (CV, CA, CT)."""
     mu0: Probabilities3 = (1 / 3, 1 / 3, 1 / 3)
     """Initial mode probabilities of (CV, CA, CT); they sum to 1."""
 
@@ -111,11 +126,16 @@ class ImmFilter(_Start):
         return self
 
     def motion_models(self, T: float):
-        return [models.cv(T, self.q), models.ca(T, self.q_ca), models.ct(T, self.ct_rate, self.q_ct)]
+        return [
+            models.cv(T, self.q, self.acc_floor),
+            models.ca(T, self.q_ca),
+            models.ct(T, self.ct_rate, self.q_ct),
+        ]
 
     def transition(self) -> np.ndarray:
-        off = (1.0 - self.p_stay) / 2
-        return np.full((3, 3), off) + np.eye(3) * (self.p_stay - off)
+        stay = np.asarray(self.p_stay, dtype=float)
+        off = (1.0 - stay) / 2
+        return off[:, None] * (1.0 - np.eye(3)) + np.diag(stay)
 
 
 def filter_config(default: str = "cv"):

@@ -31,6 +31,7 @@ def test_every_shipped_scenario_loads_and_converts_degrees():
     expected = {
         "tracking-1uav",
         "tracking-6.2a",
+        "tracking-6.2c",
         "paper-6.1a",
         "paper-6.1c",
         "paper-6.2a",

@@ -3,6 +3,7 @@ import pytest
 
 from nmpc import uav
 from scenarios.experiments import common, tracking
+from scenarios.experiments.closed_loop import nees_band
 from scenarios.runner import run_scenario, run_seed
 from scenarios.scenario import load
 
@@ -95,3 +96,55 @@ def test_the_planner_takes_each_uavs_sensor_noise_when_asked():
     own = tracking.run_once(cfg, run_seed(0, 0))
     np.testing.assert_allclose(own["controls"], fixed["controls"], rtol=0, atol=1e-6)
     assert own["fallback"].sum() == 0
+
+
+# The IMM's consistency through the turns at long range (docs/estimation.md, "Consistency through
+# the turns"): the demo geometry up to the end of the straight after the right turn, 8 seeded runs.
+_OLD_IMM = ["filter.q_ca=1e-5", "filter.q_ct=1e-5", "filter.p_stay=0.95", "filter.acc_floor=1e-6"]
+
+
+def _segment_nees_and_rmse(overrides, runs=8, duration=850):
+    cfg = load("tracking-1uav", [f"time.duration={duration}", *overrides]).config
+    results = [tracking.run_once(cfg, run_seed(cfg.monte_carlo.seed, r)) for r in range(runs)]
+    keep = cfg.time.times >= cfg.metrics.transient_s
+    nees = np.stack([r["nees"] for r in results])
+    pos2 = np.stack([r["pos2"] for r in results])
+    out = {}
+    for label, a, _, sel in common.segment_masks(cfg):
+        s = sel & keep
+        out[(label, a)] = (nees[:, s].mean(), np.sqrt(pos2[:, s].mean()))
+    return out
+
+
+@pytest.fixture(scope="module")
+def shipped_and_old_imm():
+    return _segment_nees_and_rmse([]), _segment_nees_and_rmse(_OLD_IMM)
+
+
+def test_imm_nees_stays_within_twice_nominal_through_the_turn_with_the_shipped_settings(shipped_and_old_imm):
+    shipped, old = shipped_and_old_imm
+    nees_turn, _ = shipped[("right turn", 350.0)]
+    assert nees_turn <= 2 * 4.0
+    assert old[("right turn", 350.0)][0] > 2 * 4.0  # negative control: the old settings fail it
+
+
+def test_imm_is_not_overconfident_on_the_straight_segments_and_no_less_accurate(shipped_and_old_imm):
+    shipped, old = shipped_and_old_imm
+    _, upper = nees_band(8)
+    for key in (("straight", 0.0), ("straight", 650.0)):
+        nees_s, rmse_s = shipped[key]
+        assert nees_s <= upper
+        assert rmse_s <= 1.05 * old[key][1]
+
+
+@pytest.mark.slow
+def test_imm_nees_in_both_turns_of_the_whole_demo_over_twenty_runs():
+    shipped = _segment_nees_and_rmse([], runs=20, duration=1500)
+    old = _segment_nees_and_rmse(_OLD_IMM, runs=20, duration=1500)
+    _, upper = nees_band(20)
+    for key, (nees_s, rmse_s) in shipped.items():
+        if key[0] == "straight":
+            assert nees_s <= upper and rmse_s <= 1.05 * old[key][1]
+        else:
+            assert nees_s <= 2 * 4.0
+    assert old[("right turn", 350.0)][0] > 2 * 4.0
