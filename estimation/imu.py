@@ -19,7 +19,7 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import Field
 
-from estimation.config import ANGLE, PositiveVec3
+from estimation.config import ANGLE, NonNegativeFloat, PositiveVec3
 from estimation.frames import (
     ENU_NED,
     FLU_FRD,
@@ -54,6 +54,25 @@ class ImuAttitudeErrors(SensorErrors):
     """Madgwick gain beta (1/s)."""
     prior_std: Annotated[PositiveVec3, ANGLE] = (math.radians(0.1),) * 3
     """Std of the attitude error (yaw, pitch, roll) assumed by the correction and covariances (rad)."""
+    init: Literal["truth", "ecompass"] = "truth"
+    """Where the Madgwick filter starts: at the true attitude (a navigation system running before
+    the window) or at the first accelerometer/magnetometer sample."""
+    gyro_bias_std: Annotated[NonNegativeFloat, ANGLE] = ImuSpec().gyro_bias_std
+    """Constant gyro bias per axis, drawn once per run (rad/s)."""
+    gyro_bias_rw_density: Annotated[NonNegativeFloat, ANGLE] = ImuSpec().gyro_bias_rw_density
+    """Gyro bias random walk (rad/s/sqrt(s)); 0 switches the drift off."""
+    mag_noise_std: NonNegativeFloat = ImuSpec().mag_noise_std
+    """Magnetometer noise per axis and sample (T)."""
+
+    @property
+    def spec(self) -> ImuSpec:
+        """The MARG sensor these settings describe (the other figures: :class:`ImuSpec`'s defaults)."""
+        return ImuSpec(
+            rate_hz=self.imu_rate_hz,
+            gyro_bias_std=self.gyro_bias_std,
+            gyro_bias_rw_density=self.gyro_bias_rw_density,
+            mag_noise_std=self.mag_noise_std,
+        )
 
     @property
     def systematic(self) -> np.ndarray:

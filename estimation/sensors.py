@@ -9,8 +9,11 @@
 
 * **RTK position**: ``X* = X + diag(sigma_rtk) n``.
 * **Navigation attitude**: ``theta* = theta + s_theta + diag(sigma_theta) n`` (constant offset plus
-  white error), or ``theta + e(t)`` with a time-varying error series ``e`` (e.g. from
-  :mod:`estimation.imu`).
+  a random error, white or held for the run: :attr:`AttitudeErrors.random_model`), or
+  ``theta + e(t)`` with a time-varying error series ``e`` (e.g. from :mod:`estimation.imu`).
+
+The systematic offsets are added with the sign they are given: a scenario file's ``systematic``
+values are signed, and the shipped ones are all positive, as the paper lists them.
 
 Every draw comes from the ``numpy.random.Generator`` passed in. Functions are vectorised over a
 leading axis (time steps, or several UAVs at once): points and positions ``(K, 3)``, attitudes
@@ -75,7 +78,10 @@ class AttitudeErrors(SensorErrors):
     systematic: Annotated[Vec3, ANGLE] = (math.radians(0.05),) * 3
     """Constant offset of (yaw, pitch, roll) (rad)."""
     random_std: Annotated[NonNegativeVec3, ANGLE] = (math.radians(0.05),) * 3
-    """Standard deviation of the white error of (yaw, pitch, roll) (rad)."""
+    """Standard deviation of the random error of (yaw, pitch, roll) (rad)."""
+    random_model: Literal["white", "per-run"] = "white"
+    """How the random error evolves: ``white``, drawn afresh at every step; ``per-run``, drawn once
+    and held for the whole run (a second, unknown offset). The paper does not say which."""
 
 
 def _std3(name, v):
@@ -113,6 +119,14 @@ def observe(points, uav_pos, attitude, errors: SphericalErrors, rng: np.random.G
     """Measured body-frame spherical observations ``(K, 3)``: truth + systematic + random."""
     z = true_spherical(points, uav_pos, attitude)
     return z + errors.systematic + rng.standard_normal(z.shape) * errors.random_std
+
+
+def hold_first_error(measured, truth):
+    """``truth + (measured[0] - truth[0])``: the error of the first row held over all rows ``(K, 3)``
+    (the ``per-run`` random model of :class:`AttitudeErrors`: the draws are made as for ``white``,
+    so every other stream of the run stays the same)."""
+    measured, truth = np.asarray(measured, dtype=float), np.asarray(truth, dtype=float)
+    return truth + (measured[0] - truth[0])
 
 
 def rtk_position(pos, std, rng: np.random.Generator):

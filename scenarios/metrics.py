@@ -1,7 +1,8 @@
 """Tracking metrics (SPEC section 6): RMSE over Monte-Carlo runs and NEES.
 
 RMSE over runs per time step (a curve) and over all runs and the steps after a start-up transient
-(one number; the excluded span is reported alongside), and the RMSE at the final time. The inputs
+(one number; the excluded span is reported alongside), the RMSE over the last part of the run
+(:func:`rmse_end`) and the RMSE at the final time. The inputs
 are per-run squared errors, so that one function serves any error (horizontal position, 3-D
 position, velocity) of any experiment.
 """
@@ -28,6 +29,21 @@ def rmse(sq, t, transient_s: float):
         raise ValueError(f"transient_s = {transient_s} leaves no step (last time {t[-1]})")
     curve = rmse_curve(sq)
     return curve, float(np.sqrt(np.mean(sq[:, keep]))), float(curve[-1])
+
+
+#: the share of the run at its end over which :func:`rmse_end` averages
+END_FRACTION = 0.1
+
+
+def rmse_end(sq, t, fraction: float = END_FRACTION) -> float:
+    """RMSE over all runs and the steps in the last ``fraction`` of the run,
+    ``t >= t[-1] - fraction (t[-1] - t[0])``, from squared errors ``sq (runs, K)`` at times ``t (K,)``:
+    the converged error, less noisy than the last step alone."""
+    if not 0.0 < fraction <= 1.0:
+        raise ValueError(f"fraction must be in (0, 1], got {fraction}")
+    t = np.asarray(t, dtype=float)
+    keep = t >= t[-1] - fraction * (t[-1] - t[0])
+    return float(np.sqrt(np.mean(np.asarray(sq, dtype=float)[:, keep])))
 
 
 def nees(err, P):

@@ -38,7 +38,7 @@ from estimation.measurement import Observation, RangeBearing
 from scenarios import plots
 from scenarios.config import Name, ScenarioConfig, unique_names
 from scenarios.experiments.common import correction_tools, white_filter_only
-from scenarios.metrics import rmse, rmse_curve
+from scenarios.metrics import rmse, rmse_curve, rmse_end
 from scenarios.tables import markdown_table
 
 
@@ -129,20 +129,20 @@ def _attitude_truth(pos):
 
 
 def _nav_attitude(u: Uav, t, att, rng):
-    """Navigation attitude (K, 3): the constant-offset model, or the Madgwick error of a simulated
-    MARG sensor along the UAV's path at the IMU rate, held to the sample times."""
+    """Navigation attitude (K, 3): the constant-offset model (its random error white or held for the
+    run), or the Madgwick error of a simulated MARG sensor along the UAV's path at the IMU rate,
+    held to the sample times."""
     a = u.attitude
     if a.model == "constant":
-        return sensors.navigation_attitude(att, a, rng)
-    from estimation import flight, imu, marg
+        nav = sensors.navigation_attitude(att, a, rng)
+        return sensors.hold_first_error(nav, att) if a.random_model == "per-run" else nav
+    from estimation import flight, imu
 
     rate = a.imu_rate_hz
     t_imu = np.arange(int(round(t[-1] * rate)) + 1) / rate
     _, vel = flight.straight_line(t_imu, u.start, u.end, t[-1])
     att_imu, acc_imu = flight.flight_attitude(t_imu, vel)
-    series = imu.attitude_error_series(
-        t_imu, att_imu, acc_imu, marg.ImuSpec(rate_hz=rate), rng, a.madgwick_gain
-    )
+    series = imu.attitude_error_series(t_imu, att_imu, acc_imu, a.spec, rng, a.madgwick_gain, init=a.init)
     return sensors.navigation_attitude(att, a, rng, series=imu.error_at(t_imu, series, t))
 
 
@@ -221,6 +221,8 @@ def run_once(cfg: AttitudeScenario, seed: int) -> dict[str, np.ndarray]:
 
 
 DEFINITIONS = {
+    "rmse_pos_end_m": "tracked target, horizontal position, over runs and the last 10 % of the run "
+    "(the headline figure: the converged error)",
     "rmse_pos_m": "tracked target, horizontal position, over runs and steps with t >= transient_s",
     "rmse_pos_3d_m": "raw localisation, 3-D position, over runs and steps with t >= transient_s",
     "rmse_vel_mps": "tracked target, horizontal velocity, t >= transient_s",
@@ -254,10 +256,12 @@ def summarise(cfg: AttitudeScenario, results: list[dict]) -> dict:
         for m in METHODS:
             sq = {k: np.stack([res[f"{u.name}/{m}/{k}"] for res in results]) for k in KEYS}
             _, pos, pos_final = rmse(sq["track_pos2"], t, transient)
+            pos_end = rmse_end(sq["track_pos2"], t)
             _, vel, vel_final = rmse(sq["track_vel2"], t, transient)
             _, loc, _ = rmse(sq["loc_pos2"], t, transient)
             _, loc3, _ = rmse(sq["loc_pos3d2"], t, transient)
             per_uav[u.name][m] = {
+                "rmse_pos_end_m": pos_end,
                 "rmse_pos_m": pos,
                 "rmse_pos_3d_m": loc3,
                 "rmse_vel_mps": vel,
@@ -275,16 +279,18 @@ def summarise(cfg: AttitudeScenario, results: list[dict]) -> dict:
 
 
 def table(summary: dict) -> str:
-    """Per UAV: tracked and raw-localisation RMSE of each method."""
+    """Per UAV: tracked and raw-localisation RMSE of each method, the headline figure first."""
     lines = [
-        f"RMSE over runs and the steps with t >= {summary['transient_s']:g} s (the start-up transient "
-        f"excluded), and at the final time t = {summary['duration_s']:g} s. Tracked = after the tracking "
-        "filter; localisation = the raw localised positions.",
+        f"Tracked = after the tracking filter; localisation = the raw localised positions. Headline: "
+        f"the tracked horizontal position over the last 10 % of the run (the converged error); then "
+        f"over the steps with t >= {summary['transient_s']:g} s (the start-up transient excluded) and "
+        f"at the final time t = {summary['duration_s']:g} s.",
         "",
     ]
     header = (
         "method",
-        "tracked pos. horizontal (m)",
+        "tracked pos. last 10 % (m)",
+        f"tracked pos. t >= {summary['transient_s']:g} s (m)",
         "tracked pos. final (m)",
         "tracked vel. (m/s)",
         "localisation horizontal (m)",
@@ -294,6 +300,7 @@ def table(summary: dict) -> str:
         rows = [
             (
                 m,
+                f"{v['rmse_pos_end_m']:.1f}",
                 f"{v['rmse_pos_m']:.1f}",
                 f"{v['rmse_pos_final_m']:.1f}",
                 f"{v['rmse_vel_mps']:.3f}",

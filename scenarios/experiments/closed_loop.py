@@ -276,6 +276,8 @@ def run_once(cfg: ClosedLoopScenario, seed: int, timings: dict | None = None) ->
         err_t = err_t._replace(systematic=d_t * err_t.systematic)
         err_c = err_c._replace(systematic=np.repeat(d_c, n_p, axis=0) * err_c.systematic)
         err_a = err_a._replace(systematic=d_a * err_a.systematic)
+    held_run = np.array([u.attitude.random_model == "per-run" for u in uavs])
+    held = None
     rtk_std = np.array([u.rtk_std for u in uavs])
     plats_rows = np.tile(plats, (n, 1))  # (n n_p, 3): UAV 0's platforms, then UAV 1's, ...
     rb = RangeBearing()
@@ -298,6 +300,9 @@ def run_once(cfg: ClosedLoopScenario, seed: int, timings: dict | None = None) ->
         z_c = z_c.reshape(n, n_p, 3)
         rtk = sensors.rtk_position(pos, rtk_std, rng)
         att_nav = sensors.navigation_attitude(att, err_a, rng)
+        if held_run.any():  # the per-run random model: step 0's error held (same draws as white)
+            held = att_nav - att if k == 0 else held
+            att_nav[held_run] = att[held_run] + held[held_run]
         clock.lap("sensing")
         P = np.hstack(
             [

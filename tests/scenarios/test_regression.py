@@ -19,9 +19,10 @@ RTOL = 1e-6
 
 
 def assert_close(got, want, path=""):
-    """Nested dicts and lists of numbers equal to :data:`RTOL`; everything else exactly."""
+    """Nested dicts and lists of numbers equal to :data:`RTOL`; everything else exactly. A summary
+    may carry metrics added since the recording; every recorded one must be reproduced."""
     if isinstance(want, dict):
-        assert set(got) == set(want), path
+        assert set(want) <= set(got), path
         for k in want:
             assert_close(got[k], want[k], f"{path}.{k}")
     elif isinstance(want, list):

@@ -95,7 +95,7 @@ def test_the_tables_are_the_objects_the_code_takes():
         ),
         (
             lambda s: s.replace('model = "constant"', 'model = "imu"'),
-            "uavs[0].attitude.systematic_deg: unknown key (allowed here: imu_rate_hz",
+            "uavs[0].attitude.systematic_deg: unknown key (allowed here: gyro_bias_rw_density,",
         ),
         # a _deg key is named as written, its limit in degrees
         (
