@@ -13,7 +13,7 @@ import numpy as np
 
 from estimation.checks import NotPositiveDefiniteError, smallest_eigenvalue
 
-__all__ = ["NotPositiveDefiniteError", "chol", "check_spd", "gaussian_loglik", "inv_small", "inv_spd", "sym"]
+__all__ = ["NotPositiveDefiniteError", "chol", "gaussian_loglik", "inv_small", "inv_spd", "sym"]
 
 
 def sym(A):
@@ -47,13 +47,6 @@ def inv_spd(A, what="matrix"):
     factor: an indefinite matrix has an inverse, but not one that is a covariance)."""
     chol(A, what)
     return sym(np.linalg.inv(A))
-
-
-def check_spd(A, what="matrix"):
-    """Return ``A`` symmetrised after checking it is SPD (raises NotPositiveDefiniteError)."""
-    A = sym(np.asarray(A, dtype=float))
-    chol(A, what)
-    return A
 
 
 _LOG_2PI = float(np.log(2.0 * np.pi))
