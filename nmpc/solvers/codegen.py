@@ -1,11 +1,12 @@
 """``codegen``: the generated C planner (:mod:`nmpc.codegen`) behind the solver protocol.
 
 At construction the planner of the problem's configuration is generated, built with ``make`` (a C
-compiler and libm) into ``build_dir`` under the SHA-256 of its sources and flags, and loaded with
-ctypes; a build already in the cache is reused, so the compiler runs once per configuration and
-machine, never inside a solve. A solve is one call of the C entry point, which solves like the
-``sqp`` solver, iteration for iteration; the workspace keeps the multipliers of its last converged
-solve for the next warm start (they are not returned as ``duals``). Joint mode only.
+compiler and libm) into ``build_dir`` under the SHA-256 of its recipe (:func:`recipe_digest`), and
+loaded with ctypes; a build already in the cache is reused without generating anything, so the
+generator and the compiler run once per configuration and machine, never inside a solve. A solve
+is one call of the C entry point, which solves like the ``sqp`` solver, iteration for iteration;
+the workspace keeps the multipliers of its last converged solve for the next warm start (they are
+not returned as ``duals``). Joint mode only.
 """
 
 from __future__ import annotations
@@ -66,29 +67,53 @@ class CodegenOptions(Config):
         )
 
 
+#: what the generated C depends on besides the configuration: the generator and the models it poses
+_SOURCES = [Path(__file__).resolve().parents[2] / pkg for pkg in ("nmpc", "estimation")]
+
+
+def recipe_digest(config, options: CodegenOptions, name: str, flags: str) -> str:
+    """SHA-256 of everything the built planner follows from: the configuration, the options, the
+    compiler flags, the CasADi version and the sources of ``nmpc`` and ``estimation`` (Python and C
+    templates). Computed without generating, so that a cached build costs no generation."""
+    digest = hashlib.sha256()
+    recipe = (
+        ca.__version__,
+        flags,
+        name,
+        config.model_dump_json(),
+        options.model_dump_json(exclude={"build_dir"}),
+    )
+    for part in recipe:
+        digest.update(part.encode() + b"\0")
+    for root in _SOURCES:
+        for path in sorted(root.rglob("*")):
+            if path.suffix in (".py", ".c", ".h") or path.name == "Makefile":
+                digest.update(str(path.relative_to(root.parent)).encode() + b"\0" + path.read_bytes())
+    return digest.hexdigest()
+
+
 def build(config, options: CodegenOptions, name: str = "ctp") -> Path:
     """The folder of the built planner for ``config`` (generated and compiled unless cached)."""
     cache = Path(options.build_dir)
     cache.mkdir(parents=True, exist_ok=True)
     flags = f"{options.cflags} -DCASADI_MAX_NUM_THREADS={MAX_WORKSPACES}"
+    target = cache / f"{name}_{recipe_digest(config, options, name, flags)[:16]}"
+    if (target / f"lib{name}.so").exists():
+        return target
+    if shutil.which("make") is None:
+        raise RuntimeError("codegen needs make and a C compiler")
     with tempfile.TemporaryDirectory(dir=cache) as tmp:
         src = codegen.generate(config, Path(tmp) / "src", name, options.sqp(), options.warm_after_max_iter)
-        digest = hashlib.sha256(flags.encode() + ca.__version__.encode())
-        for path in sorted(src.iterdir()):
-            digest.update(path.name.encode() + path.read_bytes())
-        target = cache / f"{name}_{digest.hexdigest()[:16]}"
-        if not (target / f"lib{name}.so").exists():
-            if shutil.which("make") is None:
-                raise RuntimeError("codegen needs make and a C compiler")
-            cmd = ["make", "-s", "-C", str(src), f"CFLAGS={flags}"]
-            run = subprocess.run(cmd, capture_output=True, text=True)
-            if run.returncode != 0:
-                raise RuntimeError(f"building the generated planner failed: {run.stderr.strip()[-500:]}")
-            try:
-                os.replace(src, target)  # atomic: a concurrent build of the same sources may win
-            except OSError:
-                if not (target / f"lib{name}.so").exists():
-                    raise
+        run = subprocess.run(
+            ["make", "-s", "-C", str(src), f"CFLAGS={flags}"], capture_output=True, text=True
+        )
+        if run.returncode != 0:
+            raise RuntimeError(f"building the generated planner failed: {run.stderr.strip()[-500:]}")
+        try:
+            os.replace(src, target)  # atomic: a concurrent build of the same recipe may win
+        except OSError:
+            if not (target / f"lib{name}.so").exists():
+                raise
     return target
 
 

@@ -15,6 +15,7 @@ from nmpc import codegen
 from nmpc.problem import PlannerConfig, Problem, Snapshot, shift_plan
 from nmpc.solution import WarmStart
 from nmpc.solvers import CodegenOptions, PlannerSettings, make_solver
+from nmpc.solvers import codegen as codegen_solver
 from nmpc.solvers.codegen import build
 from scenarios.experiments import tracking
 from scenarios.scenario import load
@@ -38,6 +39,25 @@ def built(tmp_path_factory):
     cache = tmp_path_factory.mktemp("codegen_cache")
     folder = build(cfg, CodegenOptions(cflags="-O1", build_dir=str(cache)))
     return cfg, folder
+
+
+def test_a_cached_build_is_found_from_its_recipe_without_generating(built, monkeypatch):
+    cfg, folder = built
+    options = CodegenOptions(cflags="-O1", build_dir=str(folder.parent))
+
+    def no_generation(*args, **kw):
+        raise AssertionError("a cached planner was generated again")
+
+    monkeypatch.setattr(codegen_solver.codegen, "generate", no_generation)
+    assert build(cfg, options) == folder
+    flags = f"-O1 -DCASADI_MAX_NUM_THREADS={codegen_solver.MAX_WORKSPACES}"
+
+    def digest(c, o):
+        return codegen_solver.recipe_digest(c, o, "ctp", flags)
+
+    assert digest(cfg, options) != digest(cfg.replace(horizon=5), options)
+    assert digest(cfg, options) != digest(cfg, options.replace(max_iter=20))
+    assert digest(cfg, options) == digest(cfg, options.replace(build_dir="elsewhere"))
 
 
 @pytest.fixture(scope="module")
