@@ -32,7 +32,6 @@ P = np.diag([400.0, 25.0, 0.01, 400.0, 25.0, 0.01])
 SENSOR = np.array([1000.0, 2000.0])
 Z = RB.h(X, SENSOR)
 NAN2 = np.array([np.nan, 0.1])
-PI3 = np.full((3, 3), 0.025) + np.eye(3) * 0.95 - np.eye(3) * 0.025
 
 
 def _imm(**kw):
