@@ -3,7 +3,8 @@
 Every call of :meth:`Controller.step` builds a :class:`nmpc.problem.Snapshot` from the UAV states
 and the fused target estimate, warm-starts the solver from the previous plan shifted by one step
 (primal, and the solver's multipliers; ``warm_start=False`` solves cold every step), and returns the
-first control of each UAV.
+first control of each UAV. ``record=True`` keeps every step's inputs (:attr:`Controller.snapshots`,
+without the warm start) so that the same states can be replayed through other solvers.
 
 **Failures never raise into the simulation.** If the solver raises, returns ``success = False`` or
 non-finite values, the controller applies the previous plan shifted by one step (projected onto the
@@ -27,7 +28,9 @@ from nmpc.uav import NX
 @dataclass(frozen=True)
 class StepRecord:
     """One controller step: the solver's ``status``/``success``/``message``, whether the fallback
-    plan was applied, the cost of the applied plan, iterations and solver wall time (s)."""
+    plan was applied, the cost of the applied plan, iterations, solver wall time (s) and the largest
+    constraint violation of the solver's own final iterate (:attr:`nmpc.solution.Solution.violation`;
+    NaN when the solver returned nothing)."""
 
     step: int
     status: Status
@@ -37,12 +40,13 @@ class StepRecord:
     iterations: int
     wall_time: float
     message: str = ""
+    violation: float = float("nan")
 
 
 class Controller:
     """Receding-horizon stepping around one solver built for all UAVs (joint or distributed)."""
 
-    def __init__(self, solver, warm_start: bool = True):
+    def __init__(self, solver, warm_start: bool = True, record: bool = False):
         problem = getattr(solver, "problem", None)
         if problem is None or problem.free != tuple(range(problem.config.n_uav)):
             raise ValueError("solver must be built for all UAVs (a joint solver or a DistributedSolver)")
@@ -50,6 +54,8 @@ class Controller:
         self.problem = problem
         self.warm_start = bool(warm_start)
         self.history: list[StepRecord] = []
+        self.record = bool(record)
+        self.snapshots: list[Snapshot] = []  # with record: every step's inputs, plan None
         self.plan: np.ndarray | None = None  # (n_uav, N, 2), the plan applied at the last step
         self._duals = None
         self._k = 0
@@ -57,6 +63,7 @@ class Controller:
     def reset(self):
         """Forget the previous plan and the history."""
         self.history.clear()
+        self.snapshots.clear()
         self.plan, self._duals, self._k = None, None, 0
 
     def _check_shapes(self, uav_states, target_mean, target_cov):
@@ -96,6 +103,9 @@ class Controller:
                 snap = Snapshot.from_information(X, x, M, guess, R)
             else:
                 snap = Snapshot(X, x, M, guess, R)
+            if self.record:
+                copy = None if R is None else np.array(R)
+                self.snapshots.append(Snapshot(X.copy(), x.copy(), np.array(snap.target_cov), None, copy))
             warm = None if guess is None else WarmStart(guess, self._duals, 1)
             sol = self.solver.solve(snap, warm)
         except Exception as e:  # a failed solve must never stop the simulation
@@ -118,6 +128,7 @@ class Controller:
                 iterations=0 if sol is None else sol.iterations,
                 wall_time=0.0 if sol is None else sol.wall_time,
                 message=message if sol is None else sol.message,
+                violation=float("nan") if sol is None else float(sol.violation),
             )
         )
         self._k += 1

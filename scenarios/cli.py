@@ -6,10 +6,15 @@
     cooptrack run SCENARIO [options]                 a scenario's Monte Carlo (resumes)
     cooptrack reproduce attitude|tracking [options]  every section 6.1 / 6.2 scenario and a report
     cooptrack demo [options]                         paper-6.2a, a few runs: the main job
+    cooptrack compare SCENARIO --solvers A,B,... [--snapshots] [options]
+                                                     the same runs under every solver
+    cooptrack sweep SCENARIO --grid key=v1,v2 ... [--zip] [options]
+                                                     a seeded Monte Carlo at every grid point
     cooptrack plot DIR                               redraw the figures of a finished run folder
     cooptrack codegen SCENARIO --out DIR [--set ...]  the scenario's planner as self-contained C
 
-options: --runs N, --seed S, --workers W, --out DIR, --set key=value (repeatable), --quiet.
+options: --runs N, --seed S, --workers W, --executor serial|process|dask, --scheduler ADDRESS,
+--out DIR, --set key=value (repeatable), --quiet.
 Bad input is one line naming the key and exits with status 2; a failed run exits with 1.
 """
 
@@ -55,7 +60,22 @@ def _set_option(p):
 def _run_options(p, out_help):
     p.add_argument("--runs", type=_int_at_least("--runs", 1), help="Monte-Carlo runs (default: the file's)")
     p.add_argument("--seed", type=_int_at_least("--seed", 0), help="base seed (default: the file's)")
-    p.add_argument("--workers", type=_int_at_least("--workers", 1), default=1, help="processes (default 1)")
+    p.add_argument(
+        "--workers",
+        type=_int_at_least("--workers", 1),
+        help="worker processes, of the pool or of the local Dask cluster (default 1)",
+    )
+    p.add_argument(
+        "--executor",
+        choices=["serial", "process", "dask"],
+        help="where runs execute: this process, a pool of --workers processes (the default), or Dask",
+    )
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="a running Dask scheduler (tcp://host:8786); implies --executor dask. Without it, "
+        "--executor dask starts a local cluster of --workers processes",
+    )
     p.add_argument("--out", type=Path, help=out_help)
     _set_option(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar or progress messages")
@@ -100,6 +120,45 @@ def build_parser() -> argparse.ArgumentParser:
     _run_options(d, "output folder (default out/demo)")
     d.set_defaults(workers=2)
 
+    cmp = sub.add_parser(
+        "compare",
+        help="the same seeded runs under several solvers: one table and figures",
+        description="Run the scenario's Monte Carlo under each solver with the same seeds into "
+        "OUT/solvers/SOLVER, then write OUT/compare.md, OUT/compare.csv and OUT/figures/compare-*.png. "
+        "A solver other than the file's starts from its default options.",
+    )
+    cmp.add_argument("scenario", help="a shipped scenario name or a TOML file with a [planner] table")
+    cmp.add_argument(
+        "--solvers",
+        required=True,
+        help="comma-separated solvers, e.g. ipopt,gradient,gradient-scaled,sqp,codegen",
+    )
+    cmp.add_argument(
+        "--snapshots",
+        action="store_true",
+        help="record the closed loop under the scenario's own solver and plan from the same recorded "
+        "states with every solver (cost reached vs time spent, no closed-loop effects)",
+    )
+    _run_options(cmp, "output folder (default out/compare-NAME)")
+
+    sw = sub.add_parser(
+        "sweep",
+        help="a seeded Monte Carlo at every point of a grid of scenario values",
+        description="Run the scenario at every combination of the --grid values (or, with --zip, the "
+        "i-th values together) into OUT/points/KEY=VALUE+..., then write the table OUT/sweep.csv, "
+        "OUT/sweep.jsonl, OUT/sweep.md and OUT/figures/sweep-KEY.png. Every point is validated first.",
+    )
+    sw.add_argument("scenario", help="a shipped scenario name or a TOML file")
+    sw.add_argument(
+        "--grid",
+        action="append",
+        required=True,
+        metavar="KEY=V1,V2,...",
+        help="a scenario key and its values in TOML syntax, e.g. --grid planner.horizon=5,9,13 (repeatable)",
+    )
+    sw.add_argument("--zip", action="store_true", help="pair the grids' values instead of crossing them")
+    _run_options(sw, "output folder (default out/sweep-NAME)")
+
     pl = sub.add_parser("plot", help="redraw the figures of a finished run folder from its saved runs")
     pl.add_argument("folder", type=Path, help="a folder written by run, demo or reproduce")
 
@@ -135,17 +194,56 @@ def _overrides(args) -> tuple[list[str], dict[str, str]]:
     return out, labels
 
 
-def _run(name: str, args, default_out: Path | None = None) -> int:
+def _executor(args):
     from scenarios.executors import make_executor
+
+    return make_executor(args.workers, args.executor, args.scheduler)
+
+
+def _run(name: str, args, default_out: Path | None = None) -> int:
     from scenarios.runner import run_scenario
     from scenarios.scenario import load
 
     sc = load(name, *_overrides(args))
     out = args.out or default_out or Path("out") / sc.name
-    summary = run_scenario(sc, out, make_executor(args.workers), progress=not args.quiet)
+    with _executor(args) as executor:
+        summary = run_scenario(sc, out, executor, progress=not args.quiet)
     print((out / "table.md").read_text())
     print(f"written: {out / 'summary.json'}, {out / 'table.md'}")
     print("figures: " + ", ".join(str(out / f) for f in summary["figures"]))
+    return 0
+
+
+def _compare(args) -> int:
+    from scenarios.compare import parse_solvers, run_compare
+
+    solvers = parse_solvers(args.solvers)
+    out = args.out or Path("out") / f"compare-{Path(args.scenario).stem}"
+    overrides, labels = _overrides(args)
+    with _executor(args) as executor:
+        result = run_compare(
+            args.scenario, solvers, out, executor, not args.quiet, overrides, labels, args.snapshots
+        )
+    print(result["table"])
+    print(f"written: {out / 'compare.md'}, {out / 'compare.csv'}, {out / 'compare.json'}")
+    print("figures: " + ", ".join(str(p) for p in result["figures"]))
+    return 0
+
+
+def _sweep(args) -> int:
+    from scenarios.sweep import parse_grid, run_sweep, sweep_points
+
+    grid = parse_grid(args.grid)
+    overrides, labels = _overrides(args)
+    sweep_points(args.scenario, grid, args.zip, overrides, labels)  # every point valid before any work
+    out = args.out or Path("out") / f"sweep-{Path(args.scenario).stem}"
+    with _executor(args) as executor:
+        rows, figures = run_sweep(
+            args.scenario, grid, out, executor, not args.quiet, args.zip, overrides, labels
+        )
+    print((out / "sweep.md").read_text())
+    print(f"written: {out / 'sweep.csv'}, {out / 'sweep.jsonl'}, {out / 'sweep.md'}, {out / 'sweep.json'}")
+    print("figures: " + ", ".join(str(p) for p in figures))
     return 0
 
 
@@ -171,7 +269,7 @@ def _codegen(args) -> int:
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     from scenarios.config import ScenarioError
-    from scenarios.executors import WorkerDied
+    from scenarios.executors import ExecutorError, WorkerDied
     from scenarios.output import OutputError
     from scenarios.runner import RunFailed
 
@@ -199,16 +297,20 @@ def main(argv=None) -> int:
             if args.runs is None:
                 args.runs = DEMO_RUNS
             return _run(DEMO_SCENARIO, args, Path("out/demo"))
+        if args.command == "compare":
+            return _compare(args)
+        if args.command == "sweep":
+            return _sweep(args)
         if args.command == "reproduce":
             from scenarios import report
-            from scenarios.executors import make_executor
 
             out = args.out or Path(f"out/reproduce-{args.family}")
             overrides, labels = _overrides(args)
             reproduce = {"attitude": report.reproduce_attitude, "tracking": report.reproduce_tracking}[
                 args.family
             ]
-            reproduce(out, overrides, make_executor(args.workers), not args.quiet, labels)
+            with _executor(args) as executor:
+                reproduce(out, overrides, executor, not args.quiet, labels)
             return 0
         if args.command == "codegen":
             return _codegen(args)
@@ -218,7 +320,7 @@ def main(argv=None) -> int:
             for path in replot(args.folder):
                 print(path)
             return 0
-    except ScenarioError as e:
+    except (ScenarioError, ExecutorError) as e:
         return _error(str(e))
     except (RunFailed, OutputError, WorkerDied) as e:
         return _error(f"{e}; finished runs are saved", code=1)

@@ -1,8 +1,12 @@
 """Where Monte-Carlo runs execute: the runner's executor seam.
 
 An executor maps a picklable function over tasks and yields the results *as they finish* (in any
-order; each result carries its run index). :class:`SerialExecutor` runs them in this process;
-:class:`ProcessExecutor` in a pool of spawned worker processes.
+order; each result carries its task index). :class:`SerialExecutor` runs them in this process;
+:class:`ProcessExecutor` in a pool of spawned worker processes; :class:`DaskExecutor` on a
+``dask.distributed`` cluster (the ``dask`` extra), an existing one at a scheduler address or a local
+one it starts. Executors are context managers: a Dask cluster started for a batch is closed after it.
+Results never depend on the executor: a run's seed is a function of its index only, and a worker's
+cached solvers carry no state from one run to the next.
 
 * **Ctrl-C.** CasADi catches an interrupt that arrives inside a solver and turns it into a failed
   solve, so a run could carry on and be saved as if nothing had happened. While the serial executor
@@ -11,12 +15,15 @@ order; each result carries its run index). :class:`SerialExecutor` runs them in 
   tasks cancelled, workers terminated); runs in flight are lost, finished ones are already saved.
 * **Orphans.** A worker exits as soon as its parent dies (``kill -9`` of the parent leaves no
   orphans: ``PR_SET_PDEATHSIG`` on Linux, and a watchdog thread everywhere).
-* A worker that dies (killed, out of memory) is a :class:`WorkerDied` error, not a traceback.
+* A worker that dies (killed, out of memory) is a :class:`WorkerDied` error, not a traceback. Dask
+  first gives a lost worker's task to another worker (three times), so a sweep survives a lost
+  machine; only the task that keeps killing its workers is an error.
 """
 
 from __future__ import annotations
 
 import contextlib
+import logging
 import multiprocessing as mp
 import os
 import signal
@@ -30,6 +37,24 @@ from concurrent.futures.process import BrokenProcessPool
 
 class WorkerDied(RuntimeError):
     """A worker process ended without returning its task's result."""
+
+
+class ExecutorError(RuntimeError):
+    """An executor cannot be used as asked (a missing extra, an unreachable scheduler, workers that
+    run other code); the message names the option."""
+
+
+class _Context:
+    """Executors are context managers; only the Dask one holds anything to release."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def close(self) -> None:
+        pass
 
 
 class _Interrupts:
@@ -68,7 +93,7 @@ class _Interrupts:
             raise KeyboardInterrupt
 
 
-class SerialExecutor:
+class SerialExecutor(_Context):
     """Run the tasks one after another in this process."""
 
     workers = 1
@@ -110,7 +135,7 @@ def _stop(pool: ProcessPoolExecutor) -> None:
         process.terminate()
 
 
-class ProcessExecutor:
+class ProcessExecutor(_Context):
     """Run the tasks on ``workers`` spawned processes (results as they finish)."""
 
     def __init__(self, workers: int):
@@ -146,6 +171,138 @@ class ProcessExecutor:
         pool.shutdown(wait=True)
 
 
-def make_executor(workers: int):
-    """Serial for one worker, a process pool for more."""
+def _exit_with_client_plugin(pid: int):
+    """A worker plugin for a local cluster: its worker processes end when the client process is gone."""
+    import distributed
+
+    class ExitWithClient(distributed.WorkerPlugin):
+        name = "cooptrack-exit-with-client"
+
+        def setup(self, worker):
+            _exit_with_parent(pid)
+
+    return ExitWithClient()
+
+
+#: What must match between the client and every worker for results to be the same.
+MATCHING = ("cooptrack", "casadi", "numpy", "scipy", "python")
+
+
+class DaskExecutor(_Context):
+    """Run the tasks on a ``dask.distributed`` cluster: the one at ``scheduler`` (``tcp://host:8786``),
+    or, without an address, a local cluster of ``workers`` processes of one thread each, started at the
+    first batch and closed with the executor. Results are yielded as they arrive; every worker must
+    run the same cooptrack, CasADi, numpy, scipy and Python as this process (checked on connecting)."""
+
+    def __init__(self, workers: int | None = None, scheduler: str | None = None):
+        try:
+            import distributed  # noqa: F401
+        except ImportError:
+            raise ExecutorError(
+                "--executor dask needs dask.distributed: pip install 'cooptrack[dask]'"
+            ) from None
+        if workers is not None and (int(workers) != workers or workers < 1):
+            raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+        self.scheduler = scheduler
+        self.workers = int(workers or 1)
+        self._client = self._cluster = None
+
+    def _connect(self):
+        import distributed
+
+        if self._client is not None:
+            return self._client
+        if self.scheduler is None:
+            self._cluster = distributed.LocalCluster(
+                n_workers=self.workers,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                silence_logs=logging.ERROR,
+            )
+            self._client = distributed.Client(self._cluster)
+            self._client.register_plugin(_exit_with_client_plugin(os.getpid()))
+        else:
+            try:
+                self._client = distributed.Client(self.scheduler, timeout="10s")
+            except (OSError, TimeoutError) as e:
+                raise ExecutorError(f"--scheduler {self.scheduler}: cannot connect ({e})") from None
+            self._check_workers()
+        return self._client
+
+    def _check_workers(self) -> None:
+        from scenarios import provenance
+
+        client = self._client
+        if not client.scheduler_info().get("workers"):
+            try:
+                client.wait_for_workers(1, timeout=60)
+            except TimeoutError:
+                raise ExecutorError(
+                    f"--scheduler {self.scheduler}: no worker joined within 60 s (start some with "
+                    f"`dask worker {self.scheduler} --nthreads 1`)"
+                ) from None
+        ours = provenance.versions()
+        for address, theirs in client.run(provenance.versions).items():
+            differ = [
+                f"{k} {theirs.get(k)} (here {ours.get(k)})" for k in MATCHING if theirs.get(k) != ours.get(k)
+            ]
+            if differ:
+                raise ExecutorError(
+                    f"--scheduler {self.scheduler}: worker {address} runs {', '.join(differ)}; install "
+                    "the same versions on every worker"
+                )
+
+    def map(self, fn: Callable, tasks: Iterable) -> Iterator:
+        import distributed
+
+        tasks = list(tasks)
+        if not tasks:
+            return
+        client = self._connect()
+        futures = [client.submit(fn, t, pure=False) for t in tasks]
+        try:
+            for fut in distributed.as_completed(futures):
+                try:
+                    result = fut.result()
+                except distributed.KilledWorker:
+                    raise WorkerDied(
+                        "a task killed every Dask worker it was given to (killed, or out of memory?)"
+                    ) from None
+                yield result
+        except BaseException:  # an error, Ctrl-C, or the consumer stopped early
+            client.cancel(futures)
+            raise
+
+    def close(self) -> None:
+        if self._client is not None:
+            self._client.close()
+        if self._cluster is not None:
+            self._cluster.close()
+        self._client = self._cluster = None
+
+
+EXECUTORS = ("serial", "process", "dask")
+
+
+def make_executor(workers: int | None = None, kind: str | None = None, scheduler: str | None = None):
+    """The executor of the command line's ``--executor``, ``--workers`` and ``--scheduler``: by default
+    ``process`` (serial for one worker), ``dask`` when a scheduler address is given."""
+    if kind is None:
+        kind = "dask" if scheduler else "process"
+    if kind not in EXECUTORS:
+        raise ExecutorError(f"--executor {kind}: must be one of {', '.join(EXECUTORS)}")
+    if scheduler and kind != "dask":
+        raise ExecutorError(
+            f"--scheduler is the address of a Dask scheduler: use it with --executor dask, not {kind}"
+        )
+    if kind == "dask":
+        if scheduler and workers is not None:
+            raise ExecutorError(
+                "--workers starts a local Dask cluster; with --scheduler the cluster has its own"
+            )
+        return DaskExecutor(workers, scheduler)
+    workers = 1 if workers is None else workers
+    if kind == "serial" and workers != 1:
+        raise ExecutorError(f"--executor serial runs in this process: --workers {workers} does not apply")
     return SerialExecutor() if workers == 1 else ProcessExecutor(workers)

@@ -33,8 +33,9 @@ def atomic_write(path: Path, write) -> None:
         raise
 
 
-def prepare_output(out) -> Path:
-    """Create ``out/runs`` and check it can be written; a ScenarioError naming the path if not."""
+def prepare_output(out, runs: bool = True) -> Path:
+    """Create ``out/runs`` (``out`` alone without ``runs``: a sweep's or a comparison's folder) and
+    check it can be written; a ScenarioError naming the path if not."""
     out = Path(out)
     for p in (out, *out.parents):
         if p.exists() and not p.is_dir():
@@ -42,9 +43,10 @@ def prepare_output(out) -> Path:
             raise ScenarioError(f"--out {out}: {where}, not a folder")
         if p.exists():
             break
+    folder = out / "runs" if runs else out
     try:
-        (out / "runs").mkdir(parents=True, exist_ok=True)
-        probe = out / "runs" / f".probe.{os.getpid()}"
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = folder / f".probe.{os.getpid()}"
         probe.write_bytes(b"")
         probe.unlink()
     except OSError as e:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+import math
 from pathlib import Path
 
 import matplotlib
@@ -326,4 +328,165 @@ def solve_time_figure(path: Path, t, solve_ms, solver: str, title: str) -> Path:
     ax.set_title(f"{title}: planner solve time per step")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3, which="both")
+    return save_figure(fig, path)
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
+def sweep_figure(path: Path, rows, key: str, others, metrics, headline: dict, title: str) -> Path:
+    """Each of ``metrics`` (a panel each, labelled by ``headline``) against the swept ``key``, one line
+    per combination of the ``others``' values, with the rows' 95 % intervals as error bars."""
+    xs = list(dict.fromkeys(json_key(r[key]) for r in rows))
+    numeric = all(_is_number(r[key]) for r in rows)
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        groups.setdefault(tuple(json_key(r[o]) for o in others), []).append(r)
+    n = max(len(metrics), 1)
+    cols = min(n, 2)
+    nrows = math.ceil(n / cols)
+    fig, axes = plt.subplots(nrows, cols, figsize=(5.2 * cols, 3.6 * nrows), squeeze=False)
+    for ax, m in zip(axes.flat, metrics, strict=False):
+        for g, members in groups.items():
+            members = sorted(members, key=lambda r: r[key] if numeric else xs.index(json_key(r[key])))
+            x = [r[key] if numeric else xs.index(json_key(r[key])) for r in members]
+            y = np.array([np.nan if r.get(m) is None else r[m] for r in members], dtype=float)
+            lo = np.array([_number(r.get(f"{m} ci95 low")) for r in members])
+            hi = np.array([_number(r.get(f"{m} ci95 high")) for r in members])
+            label = ", ".join(f"{o} = {v}" for o, v in zip(others, g, strict=True)) or None
+            if np.isfinite(lo).any():
+                err = np.vstack([np.clip(y - lo, 0, None), np.clip(hi - y, 0, None)])
+                ax.errorbar(x, y, yerr=np.nan_to_num(err), marker="o", capsize=3, label=label)
+            else:
+                ax.plot(x, y, marker="o", label=label)
+        ax.set_xlabel(key)
+        ax.set_ylabel(headline[m][0])
+        if not numeric:
+            ax.set_xticks(range(len(xs)), xs)
+        elif len(xs) <= 12:
+            ax.set_xticks(sorted({r[key] for r in rows}))
+        ax.grid(alpha=0.3)
+        if len(groups) > 1:
+            ax.legend(fontsize=7)
+    for ax in list(axes.flat)[len(metrics) :]:
+        ax.set_visible(False)
+    fig.suptitle(f"{title}: sweep of {key}" + (" (bars: 95 % interval over runs)" if metrics else ""))
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def _number(v) -> float:
+    return np.nan if v is None else float(v)
+
+
+def json_key(v) -> str:
+    """A swept value as a label (lists and tables in their JSON form)."""
+    return v if isinstance(v, str) else json.dumps(v)
+
+
+SOLVER_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink")
+
+
+def _ms_axis(axis):
+    axis.set_major_formatter(plt.FuncFormatter(lambda v, _: f"{v:g}"))
+
+
+def compare_rmse_figure(path: Path, t, errors: dict, transient_s: float, title: str) -> Path:
+    """Fused position and velocity RMSE over the runs against time, one line per solver;
+    ``errors[solver] = (pos2 (runs, K1), vel2 (runs, K1))``."""
+    fig, axes = plt.subplots(2, 1, figsize=(10, 6.5), sharex=True, constrained_layout=True)
+    for i, (solver, (pos2, vel2)) in enumerate(errors.items()):
+        c = SOLVER_COLOURS[i % len(SOLVER_COLOURS)]
+        axes[0].semilogy(t, np.sqrt(pos2.mean(axis=0)), color=c, lw=1.0, label=f"{solver} ({len(pos2)} runs)")
+        axes[1].semilogy(t, np.sqrt(vel2.mean(axis=0)), color=c, lw=1.0, label=solver)
+    for ax, label in zip(axes, ("fused position RMSE (m)", "fused velocity RMSE (m/s)"), strict=True):
+        ax.axvline(transient_s, color="0.5", lw=0.8, ls=":")
+        ax.set_ylabel(label)
+        _ms_axis(ax.yaxis)
+        ax.grid(alpha=0.3, which="both")
+    axes[0].legend(fontsize=8)
+    axes[0].set_title(f"{title} (dotted: end of the transient)")
+    axes[1].set(xlabel="time (s)", xlim=(0, t[-1]))
+    return save_figure(fig, path)
+
+
+def solve_time_ecdf_figure(path: Path, solve_ms: dict, title: str) -> Path:
+    """The distribution of the solve times of each solver (share of solves faster than a time)."""
+    fig, ax = plt.subplots(figsize=(8, 4.5), constrained_layout=True)
+    for i, (solver, ms) in enumerate(solve_ms.items()):
+        c = SOLVER_COLOURS[i % len(SOLVER_COLOURS)]
+        x = np.sort(np.asarray(ms, dtype=float))
+        y = np.arange(1, x.size + 1) / x.size
+        ax.step(x, y, where="post", color=c, lw=1.2, label=f"{solver}: median {np.median(x):.3g} ms")
+        ax.plot(np.median(x), 0.5, "o", color=c, ms=5)
+    ax.set_xscale("log")
+    _ms_axis(ax.xaxis)
+    ax.set(xlabel="solve time (ms)", ylabel="share of solves at most this long", ylim=(0, 1.02))
+    ax.set_title(title)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    return save_figure(fig, path)
+
+
+def compare_trajectories_figure(path: Path, uav_xy: dict, truth_xy, names, title: str) -> Path:
+    """One run under each solver side by side (columns): the whole scene with the target (top) and
+    the UAVs' paths alone at a common scale (bottom), in km; dots: start points."""
+    n = len(uav_xy)
+    fig, axes = plt.subplots(2, n, figsize=(4.6 * n, 8.6), squeeze=False, constrained_layout=True)
+    paths = np.concatenate([xy.reshape(-1, 2) for xy in uav_xy.values()]) / 1e3
+    lo, hi = paths.min(axis=0), paths.max(axis=0)
+    half = 0.55 * max(hi - lo) + 0.5
+    mid = (lo + hi) / 2
+    for col, (solver, xy) in enumerate(uav_xy.items()):
+        for row, ax in enumerate(axes[:, col]):
+            for i, name in enumerate(names):
+                c = UAV_COLOURS[i % len(UAV_COLOURS)]
+                ax.plot(xy[:, i, 0] / 1e3, xy[:, i, 1] / 1e3, color=c, lw=1.0, label=name)
+                ax.plot(xy[0, i, 0] / 1e3, xy[0, i, 1] / 1e3, "o", color=c, ms=4)
+            if row == 0:
+                ax.plot(truth_xy[:, 0] / 1e3, truth_xy[:, 1] / 1e3, "k-", lw=2, label="target")
+                ax.set_title(f"{solver}: the scene")
+                ax.set_aspect("equal", adjustable="datalim")
+            else:
+                ax.set(xlim=(mid[0] - half, mid[0] + half), ylim=(mid[1] - half, mid[1] + half))
+                ax.set_aspect("equal", adjustable="box")
+                ax.set_title(f"{solver}: the UAVs' paths")
+            ax.set(xlabel="east x (km)", ylabel="north y (km)")
+            ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle(f"{title} (dots: start points)")
+    return save_figure(fig, path)
+
+
+def snapshot_cost_figure(path: Path, solve_ms: dict, above: dict, title: str) -> Path:
+    """Cost reached against time spent on the same states: per solver, every state (dots) and the
+    medians (large marker); a cost at the best is drawn on the bottom line."""
+    fig, ax = plt.subplots(figsize=(8, 5), constrained_layout=True)
+    gaps = np.concatenate([g[np.isfinite(g)] for g in above.values()])
+    positive = gaps[gaps > 0]
+    floor = max(float(positive.min()) / 3, 1e-12) if positive.size else 1e-6
+    for i, solver in enumerate(solve_ms):
+        c = SOLVER_COLOURS[i % len(SOLVER_COLOURS)]
+        ms, gap = np.asarray(solve_ms[solver]), np.asarray(above[solver])
+        ok = np.isfinite(gap)
+        y = np.maximum(gap[ok], floor)
+        ax.scatter(ms[ok], y, s=4, color=c, alpha=0.25, lw=0)
+        ax.scatter(
+            np.median(ms),
+            max(float(np.median(gap[ok])), floor) if ok.any() else floor,
+            s=90,
+            color=c,
+            edgecolor="k",
+            zorder=3,
+            label=f"{solver} (median)",
+        )
+    ax.axhline(floor, color="0.5", lw=0.8, ls=":")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    _ms_axis(ax.xaxis)
+    ax.set(xlabel="solve time (ms)", ylabel="cost J above the best solver's at the same state")
+    ax.set_title(f"{title}\n(dotted line: at the best)", fontsize=10)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
     return save_figure(fig, path)

@@ -7,6 +7,11 @@ its seed; a rerun keeps the valid files and recomputes the rest (a truncated, co
 misplaced file is recomputed, with a line naming it). At the end ``OUT/summary.json`` (the
 experiment's numbers and their provenance), ``OUT/table.md`` and ``OUT/figures/*.png`` are written.
 The runner knows nothing of what an experiment computes (:mod:`scenarios.experiments`).
+
+Underneath, a batch is a list of :class:`Task` (a picklable function, its arguments, the file its
+result goes to and the header that binds it): :func:`compute` reads the valid files, runs the rest
+on an executor (:mod:`scenarios.executors`) and saves each result the moment it arrives.
+:func:`run_points` runs several scenarios (a sweep's points, a comparison's solvers) as one batch.
 """
 
 from __future__ import annotations
@@ -16,6 +21,8 @@ import math
 import sys
 import time
 import zipfile
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -49,9 +56,9 @@ def run_file(out: Path, r: int) -> Path:
     return out / "runs" / f"run-{r:05d}.npz"
 
 
-def _save(out: Path, r: int, arrays: dict, meta: dict) -> None:
+def _save(path: Path, arrays: dict, meta: dict) -> None:
     header = np.array(json.dumps(meta))
-    atomic_write(run_file(out, r), lambda f: np.savez(f, __meta__=header, **arrays))
+    atomic_write(path, lambda f: np.savez(f, __meta__=header, **arrays))
 
 
 def _load(path: Path, meta: dict, shapes: dict) -> tuple[dict | None, str, dict]:
@@ -90,17 +97,43 @@ def _shape_problem(data: dict, shapes: dict) -> str:
 
 
 # ---- running -------------------------------------------------------------------------------------
-def _execute(task):
-    """One run in whatever process the executor chose: ``(r, arrays, compute seconds)``."""
-    scenario, r = task
-    seed = run_seed(scenario.config.monte_carlo.seed, r)
+@dataclass(frozen=True, eq=False)
+class Task:
+    """One unit of work: ``fn(*args)`` returns the arrays ``{name: shape}`` of ``shapes``, saved at
+    ``path`` with the header ``meta`` (which binds the file to what computed it); ``label`` names the
+    task in messages. ``fn`` is a module-level function and ``args`` picklable: a task may run in
+    another process or on another machine."""
+
+    path: Path
+    meta: dict
+    shapes: dict
+    fn: Callable
+    args: tuple
+    label: str
+
+
+def _call(payload):
+    """One task in whatever process the executor chose: ``(index, arrays, compute seconds)``."""
+    i, task = payload
     t0 = time.perf_counter()
     try:
-        arrays = scenario.experiment.run_once(scenario.config, seed)
+        arrays = task.fn(*task.args)
     except Exception as e:
         msg = f"{type(e).__name__}: {e}".splitlines()[0]
-        raise RunFailed(f"run {r} (seed {seed}) of {scenario.name} failed: {msg}") from e
-    return r, arrays, time.perf_counter() - t0
+        raise RunFailed(f"{task.label} failed: {msg}") from e
+    return i, arrays, time.perf_counter() - t0
+
+
+def _run_once(scenario: Scenario, seed: int) -> dict:
+    return scenario.experiment.run_once(scenario.config, seed)
+
+
+def run_task(scenario: Scenario, out: Path, r: int) -> Task:
+    """Run ``r`` of ``scenario``'s Monte Carlo, saved in the run folder ``out``."""
+    meta = _meta(scenario, r)
+    label = f"run {r} (seed {meta['seed']}) of {scenario.name}"
+    shapes = scenario.experiment.outputs(scenario.config)
+    return Task(run_file(out, r), meta, shapes, _run_once, (scenario, meta["seed"]), label)
 
 
 def _check_size(runs: int, shapes: dict, labels: dict) -> None:
@@ -127,29 +160,143 @@ def _meta(scenario: Scenario, r: int) -> dict:
     }
 
 
-def load_runs(scenario: Scenario, out: Path, runs: int, shapes: dict, then="computing it again") -> dict:
-    """The valid saved runs among ``0..runs-1``; each unusable file is named in a warning ending with
-    ``then``, and runs saved by other code than this are pointed out once."""
-    done, others = {}, set()
-    for r in range(runs):
-        path = run_file(out, r)
-        if not path.exists():
+def load_saved(tasks: list[Task], then="computing it again") -> dict[int, dict]:
+    """``{index: arrays}`` of the tasks whose saved file is valid; each unusable file is named in a
+    warning ending with ``then``, and files saved by other code than this are pointed out once per
+    folder."""
+    done, others = {}, {}
+    for i, task in enumerate(tasks):
+        if not task.path.exists():
             continue
-        data, why, header = _load(path, _meta(scenario, r), shapes)
+        data, why, header = _load(task.path, task.meta, task.shapes)
         if data is None:
-            _warn(f"{path}: {why}; {then}")
+            _warn(f"{task.path}: {why}; {then}")
             continue
-        done[r] = data
+        done[i] = data
         code = header.get("code")
         if code and code != _code():
-            others.add(f"cooptrack {code.get('cooptrack')} (git {str(code.get('commit'))[:10]})")
-    if others:
-        now = _code()
+            label = f"cooptrack {code.get('cooptrack')} (git {str(code.get('commit'))[:10]})"
+            others.setdefault(task.path.parent, set()).add(label)
+    now = _code()
+    for folder, labels in others.items():
         _warn(
-            f"{out / 'runs'}: some runs were computed by {', '.join(sorted(others))}, not by this cooptrack "
+            f"{folder}: some runs were computed by {', '.join(sorted(labels))}, not by this cooptrack "
             f"{now['cooptrack']} (git {str(now['commit'])[:10]}); they are kept (remove them to recompute)"
         )
     return done
+
+
+def load_runs(scenario: Scenario, out: Path, runs: int, shapes: dict, then="computing it again") -> dict:
+    """The valid saved runs among ``0..runs-1`` of the run folder ``out`` (see :func:`load_saved`)."""
+    tasks = [run_task(scenario, out, r) for r in range(runs)]
+    return load_saved(tasks, then)
+
+
+def compute(tasks: list[Task], executor=None, progress=True, desc="", on_done=None) -> dict[int, dict]:
+    """Every task's arrays, ``{index: arrays}``: the valid saved files are read, the others computed on
+    ``executor`` (default serial) and saved the moment each arrives, so that an interruption loses no
+    finished task and a rerun computes only what is missing. ``on_done(index, arrays, seconds)`` is
+    called after each computed task is saved (``seconds``: its compute time, ``None`` for a file read).
+    """
+    executor = executor or SerialExecutor()
+    done = load_saved(tasks)
+    if done and progress:
+        folders = sorted({str(tasks[i].path.parent) for i in done})
+        where = folders[0] if len(folders) == 1 else f"{len(folders)} folders"
+        print(f"resuming: {len(done)} of {len(tasks)} runs found in {where}", file=sys.stderr)
+    for i in sorted(done):
+        if on_done:
+            on_done(i, done[i], None)
+    todo = [i for i in range(len(tasks)) if i not in done]
+    bar = tqdm(total=len(tasks), initial=len(done), desc=desc, unit="run", disable=not progress)
+    try:
+        for i, arrays, seconds in executor.map(_call, [(i, tasks[i]) for i in todo]):
+            task = tasks[i]
+            arrays = {k: np.asarray(v, dtype=float) for k, v in arrays.items()}
+            bad = _shape_problem(arrays, task.shapes)
+            if bad:
+                raise RunFailed(f"{task.label} returned wrong results: {bad}")
+            _save(task.path, arrays, {**task.meta, "compute_s": seconds, "code": _code()})
+            done[i] = arrays
+            bar.update()
+            if on_done:
+                on_done(i, arrays, seconds)
+    finally:
+        bar.close()
+    return done
+
+
+@dataclass(frozen=True, eq=False)
+class Point:
+    """One Monte Carlo of a batch: a scenario and its run folder."""
+
+    scenario: Scenario
+    out: Path
+
+
+def run_points(
+    points: list[Point],
+    executor=None,
+    progress=True,
+    on_run_done=None,
+    on_point_done=None,
+    figures=True,
+    desc=None,
+) -> list[dict]:
+    """Run (or resume) the Monte Carlo of every point into its folder; the summaries, in order.
+
+    All points' runs are tasks of one batch, so that workers stay busy across points; each point is
+    summarised (``summary.json``, ``table.md``, ``curves.csv`` and, with ``figures``, its figures)
+    as soon as its last run is in, then ``on_point_done(j, summary, results)`` is called and its
+    results are released. ``on_run_done(j, r)`` is called after run r of point j has been saved.
+    """
+    t_start = time.perf_counter()
+    tasks, owner = [], []
+    for j, pt in enumerate(points):
+        sc = pt.scenario
+        runs = sc.config.monte_carlo.runs
+        _check_size(runs, sc.experiment.outputs(sc.config), sc.labels)
+        prepare_output(pt.out)
+        for r in range(runs):
+            tasks.append(run_task(sc, Path(pt.out), r))
+            owner.append((j, r))
+    results = [{} for _ in points]
+    compute_s = [0.0] * len(points)
+    resumed = [0] * len(points)
+    summaries: list[dict | None] = [None] * len(points)
+
+    def finish(j):
+        pt = points[j]
+        sc = pt.scenario
+        runs = [results[j][r] for r in range(sc.config.monte_carlo.runs)]
+        summary = sc.experiment.summarise(sc.config, runs)
+        record = provenance_record(sc, resumed=resumed[j], wall=time.perf_counter() - t_start)
+        record["compute_time_s"] = compute_s[j]
+        summary = {**_header(sc), **summary, "provenance": record}
+        write_outputs(Path(pt.out), sc, summary, runs, figures)
+        summaries[j] = summary
+        results[j] = {}
+        if on_point_done:
+            on_point_done(j, summary, runs)
+
+    def arrived(i, arrays, seconds):
+        j, r = owner[i]
+        results[j][r] = arrays
+        if seconds is None:
+            resumed[j] += 1
+        else:
+            compute_s[j] += seconds
+            if on_run_done:
+                on_run_done(j, r)
+        if len(results[j]) == points[j].scenario.config.monte_carlo.runs:
+            finish(j)
+
+    name = desc or (points[0].scenario.name if len(points) == 1 else f"{len(points)} points")
+    compute(tasks, executor, progress, name, arrived)
+    for j in range(len(points)):  # a point with no runs to wait for
+        if summaries[j] is None:
+            finish(j)
+    return summaries
 
 
 def run_scenario(scenario: Scenario, out, executor=None, progress=True, on_run_done=None) -> dict:
@@ -158,39 +305,8 @@ def run_scenario(scenario: Scenario, out, executor=None, progress=True, on_run_d
     ``executor``: where runs execute (:mod:`scenarios.executors`; default serial). ``on_run_done(r)``
     is called after run r has been saved (tests use it to interrupt a run).
     """
-    t_start = time.perf_counter()
-    executor = executor or SerialExecutor()
-    cfg = scenario.config
-    runs = cfg.monte_carlo.runs
-    shapes = scenario.experiment.outputs(cfg)
-    _check_size(runs, shapes, scenario.labels)
-    out = prepare_output(out)
-    done = load_runs(scenario, out, runs, shapes)
-    compute = {}
-    if done and progress:
-        print(f"resuming: {len(done)} of {runs} runs found in {out / 'runs'}", file=sys.stderr)
-    todo = [r for r in range(runs) if r not in done]
-    bar = tqdm(total=runs, initial=len(done), desc=scenario.name, unit="run", disable=not progress)
-    try:
-        for r, arrays, seconds in executor.map(_execute, [(scenario, r) for r in todo]):
-            arrays = {k: np.asarray(v, dtype=float) for k, v in arrays.items()}
-            bad = _shape_problem(arrays, shapes)
-            if bad:
-                raise RunFailed(f"run {r} of {scenario.name} returned wrong results: {bad}")
-            _save(out, r, arrays, {**_meta(scenario, r), "compute_s": seconds, "code": _code()})
-            done[r], compute[r] = arrays, seconds
-            bar.update()
-            if on_run_done:
-                on_run_done(r)
-    finally:
-        bar.close()
-    results = [done[r] for r in range(runs)]
-    summary = scenario.experiment.summarise(cfg, results)
-    record = provenance_record(scenario, resumed=runs - len(todo), wall=time.perf_counter() - t_start)
-    record["compute_time_s"] = float(sum(compute.values()))
-    summary = {**_header(scenario), **summary, "provenance": record}
-    write_outputs(out, scenario, summary, results)
-    return summary
+    hook = None if on_run_done is None else (lambda j, r: on_run_done(r))
+    return run_points([Point(scenario, Path(out))], executor, progress, hook)[0]
 
 
 def _header(scenario: Scenario) -> dict:
@@ -260,9 +376,11 @@ def table_markdown(summary: dict, experiment) -> str:
     return "\n".join(lines)
 
 
-def write_outputs(out: Path, scenario: Scenario, summary: dict, results: list[dict]) -> None:
-    """The figures, then ``summary.json`` (listing them) and ``table.md``; ``summary`` gains ``figures``."""
-    summary["figures"] = [str(p.relative_to(out)) for p in draw_figures(out, scenario, summary, results)]
+def write_outputs(out: Path, scenario: Scenario, summary: dict, results: list[dict], figures=True) -> None:
+    """The figures (unless ``figures`` is false: ``cooptrack plot`` draws them later), then
+    ``summary.json`` (listing them) and ``table.md``; ``summary`` gains ``figures``."""
+    drawn = draw_figures(out, scenario, summary, results) if figures else []
+    summary["figures"] = [str(p.relative_to(out)) for p in drawn]
     write_curves(
         out / "curves.csv", scenario.config.time.times, scenario.experiment.curves(scenario.config, results)
     )

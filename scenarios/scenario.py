@@ -56,10 +56,20 @@ def shipped() -> dict[str, Path]:
 
 
 def from_data(data: dict, source: str, overrides=(), labels=None) -> Scenario:
-    """Validate a parsed document (after applying ``key=value`` overrides to a copy of it)."""
+    """Validate a parsed document (after applying ``key=value`` overrides to a copy of it).
+
+    A table's ``options`` belong to its ``solver``: when an override changes a table's solver (e.g.
+    ``planner.solver=gradient`` on a file whose options are IPOPT's), the file's options of that table
+    are dropped and the new solver starts from its own defaults, unless overrides set them too."""
     data = copy.deepcopy(data)
+    solvers = {k: v.get("solver") for k, v in data.items() if isinstance(v, dict) and "options" in v}
     for o in overrides:
         apply_override(data, o)
+    keys = [o.split("=", 1)[0].strip() for o in overrides]
+    for table, before in solvers.items():
+        changed = isinstance(data.get(table), dict) and data[table].get("solver") != before
+        if changed and not any(k.startswith(f"{table}.options") for k in keys):
+            data[table].pop("options", None)
     kind = data.get("experiment")
     if not isinstance(kind, str) or kind not in EXPERIMENTS:
         allowed = ", ".join(map(repr, EXPERIMENTS))

@@ -12,7 +12,13 @@ runner (:mod:`scenarios.runner`) knows nothing else about it:
 * ``curves(config, results) -> {name: (K,) array}``: per-time curves (RMSE over the runs), saved as
   ``OUT/curves.csv``;
 * ``table(summary) -> str``: Markdown for ``table.md`` and the terminal;
-* ``figures(config, summary, results, folder) -> [paths]``: PNG figures.
+* ``figures(config, summary, results, folder) -> [paths]``: PNG figures;
+* ``HEADLINE``: ``{flattened summary key: (label with unit, "rms" | "mean" | None)}``, the numbers a
+  sweep plots and gives 95 % intervals over runs for;
+* with a planner, ``planner_view(config, result) -> {name: array}``: one run as a solver comparison
+  reads it (the fused track's ``pos2``/``vel2``, ``uav_xy``, ``truth_xy`` and the planner's per-step
+  ``solve_ms``, ``iterations``, ``failed``, ``fallback``, ``cost``, ``violation``); ``run_once`` then
+  also takes ``record``, a list that receives the planner's input at every step.
 
 Adding an experiment is adding a module here and a line in :data:`EXPERIMENTS`.
 """
@@ -42,6 +48,8 @@ class Experiment(Protocol):
     def table(self, summary: dict) -> str: ...
 
     def figures(self, config, summary: dict, results: list[dict], folder: Path) -> list[Path]: ...
+
+    HEADLINE: dict[str, tuple[str, str | None]]
 
 
 EXPERIMENTS: dict[str, Experiment] = {"attitude": attitude, "tracking": tracking, "closed-loop": closed_loop}

@@ -246,6 +246,15 @@ def curves(cfg: AttitudeScenario, results: list[dict]) -> dict[str, np.ndarray]:
     }
 
 
+#: The headline numbers of a summary (see :data:`scenarios.experiments.closed_loop.HEADLINE`): the
+#: first UAV's tracked position over the last 10 % of the run, by method.
+HEADLINE = {
+    "metrics.navigation.rmse_pos_end_m": ("navigation track RMSE, last 10 % (m)", "rms"),
+    "metrics.corrected.rmse_pos_end_m": ("corrected track RMSE, last 10 % (m)", "rms"),
+    "metrics.static.rmse_pos_end_m": ("static track RMSE, last 10 % (m)", "rms"),
+}
+
+
 def summarise(cfg: AttitudeScenario, results: list[dict]) -> dict:
     """RMSE numbers per UAV and method (SPEC section 6); ``metrics`` is the first UAV's."""
     t = cfg.time.times

@@ -18,12 +18,13 @@ Every step ``t_k = k T_s``:
    corrected localisation, as the fused filter takes it); each UAV applies its first control through
    the UAV model (``nmpc.uav``, controls inside their box).
 
-The planner's solver, the filters and the controller are built once per run; the attitude corrector
-and the localiser once per process (:func:`~scenarios.experiments.common.correction_tools`).
+The filters and the controller are built once per run; the planner's solver, the attitude corrector
+and the localiser once per worker (:func:`~scenarios.experiments.common.planner_solver`,
+:func:`~scenarios.experiments.common.correction_tools`).
 One run returns, per UAV and method, the squared horizontal position and velocity errors of the
 local track and the squared 3-D error of the raw localisation; for the fused track the same and its
 NEES and mode probabilities; the UAV states and the planner's controls, solve times, iterations,
-failures and fallbacks.
+failures, fallbacks, plan costs and constraint violations.
 """
 
 from __future__ import annotations
@@ -44,8 +45,7 @@ from estimation.config import Config, PositiveVec3, Vec3
 from estimation.filters import ImmFilter
 from estimation.measurement import Observation, RangeBearing
 from nmpc import uav as uav_model
-from nmpc.controller import Controller
-from nmpc.solvers import PlannerSettings, make_solver
+from nmpc.solvers import PlannerSettings
 from scenarios import plots
 from scenarios.config import Name, ScenarioConfig, unique_names
 from scenarios.experiments.common import (
@@ -56,6 +56,8 @@ from scenarios.experiments.common import (
     fill_planner,
     initial_states,
     los_separation,
+    make_controller,
+    plan_quality,
     segment_masks,
 )
 from scenarios.metrics import nees, rmse, rmse_curve
@@ -133,11 +135,16 @@ def outputs(cfg: ClosedLoopScenario) -> dict[str, tuple[int, ...]]:
     out = {f"{m}/{u.name}/{k}": (K1,) for m in LOCAL for u in cfg.uavs for k in per_track}
     out.update({"fused/pos2": (K1,), "fused/vel2": (K1,), "fused/nees": (K1,), "fused/mu": (K1, M)})
     out.update({"fused/xy": (K1, 2), "truth/xy": (K1, 2), "uav/states": (K1, n, 5)})
-    out.update({f"planner/{k}": (K1 - 1,) for k in ("solve_ms", "iterations", "failed", "fallback")})
+    out.update({f"planner/{k}": (K1 - 1,) for k in PLANNER_KEYS})
     out["planner/controls"] = (K1 - 1, n, 2)
     if cfg.filter.bias == "estimate":  # how much the run told about each bias, at its end
         out["fused/bias_std_ratio"] = (len(bias_names(cfg)),)
     return out
+
+
+#: Per planner step: wall time of the solve (ms), iterations, failed (0/1), fallback applied (0/1), the
+#: cost J of the applied plan (NaN on a fallback) and the violation of the solver's final iterate.
+PLANNER_KEYS = ("solve_ms", "iterations", "failed", "fallback", "cost", "violation")
 
 
 def bias_names(cfg) -> list[str]:
@@ -246,9 +253,12 @@ class _EstimatedBiases(_Biases):
         return f.build_augmented(T, x0, P0, C0, B)
 
 
-def run_once(cfg: ClosedLoopScenario, seed: int, timings: dict | None = None) -> dict[str, np.ndarray]:
+def run_once(
+    cfg: ClosedLoopScenario, seed: int, timings: dict | None = None, record: list | None = None
+) -> dict[str, np.ndarray]:
     """One seeded run: the arrays of :func:`outputs`. ``timings``, if given, accumulates the seconds
-    spent in each of :data:`STAGES` (the benchmark's breakdown)."""
+    spent in each of :data:`STAGES` (the benchmark's breakdown); ``record``, if given, receives the
+    planner's input at every step (:class:`nmpc.problem.Snapshot`, for replays through other solvers)."""
     rng = np.random.default_rng(seed)
     K, T = cfg.time.steps, cfg.time.dt
     X = cfg.target.truth(cfg.time)
@@ -257,7 +267,7 @@ def run_once(cfg: ClosedLoopScenario, seed: int, timings: dict | None = None) ->
     n_p = len(plats)
     altitude = cfg.planner.uav.altitude
     corrector, localiser = correction_tools(cfg.correction, n_p)
-    controller = Controller(make_solver(cfg.planner), warm_start=cfg.planner.warm_start)
+    controller = make_controller(cfg.planner, record=record is not None)
     plan_noise = cfg.planner.measurement_noise == "localisation"  # R of the latest localisations
     models = [
         ErrorModel.from_errors(u.rtk_std, u.target_sensor, [u.platform_sensor] * n_p, u.attitude)
@@ -356,6 +366,8 @@ def run_once(cfg: ClosedLoopScenario, seed: int, timings: dict | None = None) ->
         if k == K:
             if f.bias == "estimate":
                 out["fused/bias_std_ratio"] = bias_std_ratio(fused.P, noise.B_fused)
+            if record is not None:
+                record.extend(controller.snapshots)
             break
         R_plan = np.stack([o.R for o in obs_fused]) if plan_noise else None
         u = controller.step(states, x, Pf, measurement_cov=R_plan)
@@ -365,10 +377,31 @@ def run_once(cfg: ClosedLoopScenario, seed: int, timings: dict | None = None) ->
         out["planner/iterations"][k] = rec.iterations
         out["planner/failed"][k] = rec.status == "failed"
         out["planner/fallback"][k] = rec.fallback
+        out["planner/cost"][k] = rec.cost
+        out["planner/violation"][k] = rec.violation
         clock.lap("planner")
         states = uav_model.step(states, u, cfg.planner.uav)
         clock.lap("dynamics")
     return out
+
+
+#: The headline numbers of a summary, as flattened keys (``scenarios.sweep.flatten``): what a sweep
+#: plots and what a comparison gives intervals for ("rms": an RMSE, "mean": a mean over runs).
+HEADLINE = {
+    "metrics.fused.rmse_pos_m": ("fused position RMSE (m)", "rms"),
+    "metrics.fused.rmse_vel_mps": ("fused velocity RMSE (m/s)", "rms"),
+    "nees.fused_mean": ("fused NEES (4 if consistent)", "mean"),
+    "planner.solve_ms_median": ("planner solve time, median (ms)", None),
+}
+
+
+def planner_view(cfg: ClosedLoopScenario, result: dict) -> dict[str, np.ndarray]:
+    """One run as a solver comparison reads it: the fused track's squared errors, the UAVs' and the
+    target's paths, and the planner's per-step records (:data:`PLANNER_KEYS`)."""
+    view = {"pos2": result["fused/pos2"], "vel2": result["fused/vel2"]}
+    view.update({"uav_xy": result["uav/states"][..., :2], "truth_xy": result["truth/xy"]})
+    view.update({k: result[f"planner/{k}"] for k in PLANNER_KEYS})
+    return view
 
 
 # ---- summary ---------------------------------------------------------------------------------------
@@ -437,6 +470,7 @@ def summarise(cfg: ClosedLoopScenario, results: list[dict]) -> dict:
             "failures": int(sum(r["planner/failed"].sum() for r in results)),
             "fallbacks": int(sum(r["planner/fallback"].sum() for r in results)),
             "steps": int(ms.size),
+            **plan_quality([planner_view(cfg, r) for r in results]),
         },
         "geometry": {"min_range_m": float(ranges.min())},
         "definitions": {
@@ -450,6 +484,9 @@ def summarise(cfg: ClosedLoopScenario, results: list[dict]) -> dict:
             "inside_band: share of steps whose NEES averaged over the runs is inside band_95",
             "los_separation_deg": "angle between two UAVs' lines of sight to the target, per UAV pair",
             "min_range_m": "smallest horizontal UAV-target range over all runs, UAVs and steps",
+            "cost_mean": "planner: mean over runs and solved steps of the cost J of the applied plan",
+            "violation_max": "planner: largest constraint violation of a solver's final iterate "
+            "(before its plan is projected onto the input box)",
         },
     }
     if len(cfg.uavs) > 1:

@@ -1,9 +1,11 @@
 """What the experiments share: the target's path and its segments, a UAV's start, the planner
-table's derived defaults, per-segment means, and the attitude-correction tools of a process."""
+table's derived defaults, per-segment means, and the CasADi objects a worker builds once: the
+attitude-correction tools and the planners' solvers."""
 
 from __future__ import annotations
 
 import math
+import threading
 from functools import lru_cache
 from typing import Annotated
 
@@ -13,16 +15,40 @@ from estimation.attitude import AttitudeCorrector, CorrectionConfig, Localiser
 from estimation.config import ANGLE, Config, PositiveFloat, Vec2
 from estimation.filters import filter_config
 from estimation.truth import TurnWindow, coordinated_turn_truth
+from nmpc.controller import Controller
+from nmpc.solvers import make_solver
 
 ImmByDefault = filter_config("imm")
 
 
-@lru_cache(maxsize=8)
 def correction_tools(config: CorrectionConfig, n_platforms: int) -> tuple[AttitudeCorrector, Localiser]:
     """The corrector and the localiser (one problem posed for both) of a run, built once per process
-    and reused by its runs, which carry no state from one call to the next; one thread each."""
+    and thread and reused by its runs, which carry no state from one call to the next."""
+    return _correction_tools(config, n_platforms, threading.get_ident())
+
+
+@lru_cache(maxsize=8)
+def _correction_tools(config, n_platforms, thread):
     corrector = AttitudeCorrector(config, n_platforms)
     return corrector, Localiser(n_platforms, corrector.problem)
+
+
+def planner_solver(settings):
+    """The solver of planner ``settings`` (:data:`nmpc.solvers.PlannerSettings`), built once per process
+    and thread: a worker running many runs (of one or of several sweep points) builds each distinct
+    planner once. Solvers carry no state from one solve to the next (the warm start is an argument),
+    so a reused solver gives the same results as a new one."""
+    return _planner_solver(settings, threading.get_ident())
+
+
+@lru_cache(maxsize=16)
+def _planner_solver(settings, thread):
+    return make_solver(settings)
+
+
+def make_controller(settings, record: bool = False) -> Controller:
+    """A new receding-horizon controller (fresh plan and history) around the cached solver."""
+    return Controller(planner_solver(settings), warm_start=settings.warm_start, record=record)
 
 
 class Target(Config):
@@ -86,6 +112,18 @@ def fill_planner(planner, n_uav: int, dt: float, sigma_r: float, sigma_theta: fl
     if not math.isclose(p.uav.T_s, dt, rel_tol=1e-12):
         raise ValueError(f"planner.uav.T_s = {p.uav.T_s:g} s: must equal time.dt ({dt:g} s)")
     return p
+
+
+def plan_quality(views: list[dict]) -> dict:
+    """The planner's ``cost_mean`` (over the steps a plan was solved) and ``violation_max`` of runs
+    given as :func:`planner_view` dictionaries."""
+    cost = np.concatenate([v["cost"] for v in views])
+    viol = np.concatenate([v["violation"] for v in views])
+    solved = np.isfinite(cost)
+    return {
+        "cost_mean": float(cost[solved].mean()) if solved.any() else None,
+        "violation_max": float(np.nanmax(viol)) if np.isfinite(viol).any() else None,
+    }
 
 
 def segments(cfg) -> list[tuple[str, float, float]]:

@@ -22,8 +22,7 @@ from pydantic import Field, model_validator
 from estimation.filters import ImmFilter
 from estimation.measurement import Observation, RangeBearing, RangeBearingNoise
 from nmpc import uav as uav_model
-from nmpc.controller import Controller
-from nmpc.solvers import PlannerSettings, make_solver
+from nmpc.solvers import PlannerSettings
 from scenarios import plots
 from scenarios.config import Name, ScenarioConfig, unique_names
 from scenarios.experiments.common import (
@@ -32,6 +31,8 @@ from scenarios.experiments.common import (
     UavStart,
     fill_planner,
     initial_states,
+    make_controller,
+    plan_quality,
     segment_masks,
     white_filter_only,
 )
@@ -95,19 +96,25 @@ def outputs(cfg: TrackingScenario) -> dict[str, tuple[int, ...]]:
             {
                 "solve_ms": (K1 - 1,),
                 "iterations": (K1 - 1,),
+                "failed": (K1 - 1,),
                 "fallback": (K1 - 1,),
+                "cost": (K1 - 1,),
+                "violation": (K1 - 1,),
                 "controls": (K1 - 1, n, 2),
             }
         )
     return out
 
 
-def run_once(cfg: TrackingScenario, seed: int, on_step=None) -> dict[str, np.ndarray]:
+def run_once(
+    cfg: TrackingScenario, seed: int, on_step=None, record: list | None = None
+) -> dict[str, np.ndarray]:
     """One seeded Monte-Carlo run (the arrays of :func:`outputs`). At step k the UAVs measure from
     their positions at t_k, the filter updates, and the planner chooses the controls held until t_k+1.
     ``on_step(k, uav_states, filter, plan)`` is called after the filter update of every step, before
     the planner, with the planner's previous plan (unshifted; None at the first step and without a
-    planner): benchmarks record the planner's inputs with it."""
+    planner): benchmarks record the planner's inputs with it. ``record``, if given, receives the
+    planner's input at every step (:class:`nmpc.problem.Snapshot`, for replays through other solvers)."""
     rng = np.random.default_rng(seed)
     T, K = cfg.time.dt, cfg.time.steps
     X = cfg.target.truth(cfg.time)
@@ -118,7 +125,7 @@ def run_once(cfg: TrackingScenario, seed: int, on_step=None) -> dict[str, np.nda
     states = initial_states(cfg.uavs, cfg.target)
     planned = cfg.planner is not None
     if planned:
-        controller = Controller(make_solver(cfg.planner), warm_start=cfg.planner.warm_start)
+        controller = make_controller(cfg.planner, record=record is not None)
         R_plan = np.stack(R) if cfg.planner.measurement_noise == "localisation" else None
         uav_xy = np.empty((K + 1, n, 2))
         uav_xy[0] = states[:, :2]
@@ -160,9 +167,33 @@ def run_once(cfg: TrackingScenario, seed: int, on_step=None) -> dict[str, np.nda
         hist = controller.history
         out["solve_ms"] = np.array([r.wall_time * 1e3 for r in hist])
         out["iterations"] = np.array([r.iterations for r in hist], dtype=float)
+        out["failed"] = np.array([r.status == "failed" for r in hist], dtype=float)
         out["fallback"] = np.array([r.fallback for r in hist], dtype=float)
+        out["cost"] = np.array([r.cost for r in hist])
+        out["violation"] = np.array([r.violation for r in hist])
+        if record is not None:
+            record.extend(controller.snapshots)
         out["controls"] = controls
     return out
+
+
+#: The headline numbers of a summary (see :data:`scenarios.experiments.closed_loop.HEADLINE`).
+HEADLINE = {
+    "metrics.rmse_pos_m": ("fused position RMSE (m)", "rms"),
+    "metrics.rmse_vel_mps": ("fused velocity RMSE (m/s)", "rms"),
+    "metrics.nees_mean": ("fused NEES (4 if consistent)", "mean"),
+    "planner.solve_ms_median": ("planner solve time, median (ms)", None),
+}
+
+PLANNER_KEYS = ("solve_ms", "iterations", "failed", "fallback", "cost", "violation")
+
+
+def planner_view(cfg: TrackingScenario, result: dict) -> dict[str, np.ndarray]:
+    """One run as a solver comparison reads it (as :func:`closed_loop.planner_view`); with a planner."""
+    view = {"pos2": result["pos2"], "vel2": result["vel2"], "uav_xy": result["uav_xy"]}
+    view["truth_xy"] = result["truth_xy"]
+    view.update({k: result[k] for k in PLANNER_KEYS})
+    return view
 
 
 def curves(cfg: TrackingScenario, results: list[dict]) -> dict[str, np.ndarray]:
@@ -221,8 +252,10 @@ def summarise(cfg: TrackingScenario, results: list[dict]) -> dict:
             "solve_ms_median": float(np.median(ms)),
             "solve_ms_p95": float(np.percentile(ms, 95)),
             "iterations_median": float(np.median(its)),
+            "failures": int(sum(r["failed"].sum() for r in results)),
             "fallbacks": int(sum(r["fallback"].sum() for r in results)),
             "steps": int(ms.size),
+            **plan_quality([planner_view(cfg, r) for r in results]),
         }
     return summary
 

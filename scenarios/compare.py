@@ -1,0 +1,408 @@
+"""Solver comparisons: the same seeded Monte Carlo under every solver, or the same recorded states
+through every solver.
+
+**Closed loop** (the default): run r of every solver uses the same seed, so that the solvers meet
+the same noise; each solver steers its own loop (``OUT/solvers/SOLVER``, a whole run folder). The
+table gives, per solver, the fused position and velocity RMSE (runs and steps after the transient,
+with a 95 % interval over runs), the mean cost J of the applied plans, the solve time (median,
+p95), the iterations, failures, fallbacks and the largest constraint violation of a solver's own
+final iterate.
+
+**Snapshots** (``snapshots=True``): the scenario's own planner flies each seeded run once and its
+input at every step is recorded (``OUT/snapshots/recorded``); every solver then plans from the same
+recorded states in order, warm-started from its own previous plan as in a loop
+(``OUT/snapshots/SOLVER``). Costs are then comparable step by step: the table gives each solver's
+cost above the best any solver reached at the same state, against the time it spent, without the
+closed-loop effect of a solver steering the UAVs elsewhere.
+
+A solver other than the file's starts from its own default options (the file's ``[planner.options]``
+are its solver's); ``--set`` applies to every solver.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from nmpc.solvers import SOLVERS
+from scenarios import plots, provenance
+from scenarios.config import ScenarioError
+from scenarios.experiments.common import make_controller
+from scenarios.output import atomic_write, make_folder, prepare_output
+from scenarios.runner import Point, Task, compute, json_ready, provenance_record, run_points, run_seed
+from scenarios.scenario import Scenario, load
+from scenarios.sweep import interval, sweep_points
+from scenarios.tables import markdown_table
+
+PLANNER_KEYS = ("solve_ms", "iterations", "failed", "fallback", "cost", "violation")
+
+
+def parse_solvers(text: str) -> list[str]:
+    """``"ipopt,sqp"`` -> ``["ipopt", "sqp"]``, or a ScenarioError naming the bad entry."""
+    names = [s.strip() for s in text.split(",") if s.strip()]
+    bad = [n for n in names if n not in SOLVERS]
+    if bad:
+        raise ScenarioError(f"--solvers {bad[0]}: not a solver (one of {', '.join(SOLVERS)})")
+    if len(set(names)) != len(names):
+        raise ScenarioError(f"--solvers {text}: a solver is listed twice")
+    if not names:
+        raise ScenarioError("--solvers: give at least one solver")
+    return names
+
+
+def _planned(scenario: Scenario) -> None:
+    exp = scenario.experiment
+    if getattr(scenario.config, "planner", None) is None or not hasattr(exp, "planner_view"):
+        raise ScenarioError(
+            f"{scenario.name}: has no [planner] table to compare solvers on (experiment "
+            f"{scenario.config.experiment!r})"
+        )
+
+
+# ---- statistics of a solver's runs ---------------------------------------------------------------
+def _rmse(sq: np.ndarray) -> tuple[float, float, float]:
+    """Pooled RMSE of ``sq (runs, steps)`` and its 95 % interval over runs."""
+    per_run = np.sqrt(sq.mean(axis=1))
+    lo, hi = interval(per_run, "rms")
+    return float(np.sqrt(sq.mean())), lo, hi
+
+
+def planner_stats(views: list[dict]) -> dict:
+    """Solve time, iterations, failures, fallbacks, mean cost and largest violation over runs."""
+    get = {k: np.concatenate([v[k] for v in views]) for k in PLANNER_KEYS}
+    cost, viol = get["cost"], get["violation"]
+    return {
+        "steps": int(get["solve_ms"].size),
+        "solve_ms_median": float(np.median(get["solve_ms"])),
+        "solve_ms_p95": float(np.percentile(get["solve_ms"], 95)),
+        "iterations_median": float(np.median(get["iterations"])),
+        "failures": int(get["failed"].sum()),
+        "fallbacks": int(get["fallback"].sum()),
+        "cost_mean": float(cost[np.isfinite(cost)].mean()) if np.isfinite(cost).any() else math.nan,
+        "violation_max": float(np.nanmax(viol)) if np.isfinite(viol).any() else math.nan,
+    }
+
+
+def loop_row(solver: str, scenario: Scenario, views: list[dict], compute_s: float) -> dict:
+    t = scenario.config.time.times
+    keep = t >= scenario.config.metrics.transient_s
+    row = {"solver": solver, "runs": len(views)}
+    for name, key in (("pos_m", "pos2"), ("vel_mps", "vel2")):
+        value, lo, hi = _rmse(np.stack([v[key] for v in views])[:, keep])
+        row[f"fused_rmse_{name}"] = value
+        row[f"fused_rmse_{name}_ci95_low"], row[f"fused_rmse_{name}_ci95_high"] = lo, hi
+    row.update(planner_stats(views))
+    row["compute_time_s"] = compute_s
+    return row
+
+
+# ---- closed loop ---------------------------------------------------------------------------------
+def run_compare(
+    name: str,
+    solvers: list[str],
+    out,
+    executor=None,
+    progress=True,
+    overrides=(),
+    labels=None,
+    snapshots=False,
+) -> dict:
+    """Run (or resume) the comparison into ``out``; returns ``{"rows", "figures", "table"}``."""
+    if snapshots:
+        return run_snapshots(name, solvers, out, executor, progress, overrides, labels)
+    t0 = time.perf_counter()
+    points = sweep_points(name, {"planner.solver": solvers}, False, overrides, labels)
+    _planned(points[0].scenario)
+    out = prepare_output(out, runs=False)
+    views: dict[str, list[dict]] = {}
+    rows: dict[str, dict] = {}
+
+    def done(j, summary, results):
+        sc = points[j].scenario
+        v = [sc.experiment.planner_view(sc.config, r) for r in results]
+        views[solvers[j]] = v
+        rows[solvers[j]] = loop_row(solvers[j], sc, v, summary["provenance"]["compute_time_s"])
+
+    batch = [Point(p.scenario, out / "solvers" / s) for p, s in zip(points, solvers, strict=True)]
+    run_points(batch, executor, progress, on_point_done=done, figures=False, desc=f"{name}: compare")
+    ordered = [rows[s] for s in solvers]
+    sc = points[0].scenario
+    text = _report(sc, ordered, "closed loop", _loop_table(ordered, sc), time.perf_counter() - t0)
+    folder = make_folder(out / "figures")
+    cfg = sc.config
+    figures = [
+        plots.compare_rmse_figure(
+            folder / "compare-rmse.png",
+            cfg.time.times,
+            {
+                s: (np.stack([v["pos2"] for v in views[s]]), np.stack([v["vel2"] for v in views[s]]))
+                for s in solvers
+            },
+            cfg.metrics.transient_s,
+            f"{sc.name}: fused track under each solver",
+        ),
+        plots.solve_time_ecdf_figure(
+            folder / "compare-solve-time.png",
+            {s: np.concatenate([v["solve_ms"] for v in views[s]]) for s in solvers},
+            f"{sc.name}: planner solve times in the closed loop",
+        ),
+        plots.compare_trajectories_figure(
+            folder / "compare-trajectories.png",
+            {s: views[s][0]["uav_xy"] for s in solvers},
+            views[solvers[0]][0]["truth_xy"],
+            [u.name for u in cfg.uavs],
+            f"{sc.name}: run 0 under each solver",
+        ),
+    ]
+    _write(out, sc, ordered, text, "closed loop", solvers, time.perf_counter() - t0)
+    return {"rows": ordered, "figures": figures, "table": text}
+
+
+def _loop_table(rows: list[dict], sc: Scenario) -> str:
+    tr = sc.config.metrics.transient_s
+    head = (
+        "solver",
+        f"fused position RMSE, t >= {tr:g} s (m)",
+        "fused velocity RMSE (m/s)",
+        "mean cost J",
+        "solve ms, median",
+        "p95",
+        "iterations, median",
+        "failures",
+        "fallbacks",
+        "max violation",
+    )
+    body = [
+        (
+            r["solver"],
+            _ci(r, "fused_rmse_pos_m", ".1f"),
+            _ci(r, "fused_rmse_vel_mps", ".3f"),
+            f"{r['cost_mean']:.2f}",
+            f"{r['solve_ms_median']:.2f}",
+            f"{r['solve_ms_p95']:.2f}",
+            f"{r['iterations_median']:g}",
+            str(r["failures"]),
+            str(r["fallbacks"]),
+            f"{r['violation_max']:.2g}",
+        )
+        for r in rows
+    ]
+    return (
+        markdown_table(head, body)
+        + f"\n\nBrackets: 95 % interval over runs. {rows[0]['steps'] // max(rows[0]['runs'], 1)} "
+        "planner steps per run; the cost J (log det of the predicted covariance summed over the "
+        "horizon) is each loop's own, at the states that loop reached; the violation is that of a "
+        "solver's final iterate before projection onto the input box (input bounds in half-widths)."
+    )
+
+
+def _ci(row, key, fmt) -> str:
+    lo, hi = row[f"{key}_ci95_low"], row[f"{key}_ci95_high"]
+    ci = f" [{lo:{fmt}}, {hi:{fmt}}]" if math.isfinite(lo) else ""
+    return f"{row[key]:{fmt}}{ci}"
+
+
+# ---- snapshots -----------------------------------------------------------------------------------
+def record_shapes(scenario: Scenario) -> dict:
+    cfg = scenario.config
+    K, n = cfg.time.steps, len(cfg.uavs)
+    return {
+        "uav_states": (K, n, 5),
+        "target_mean": (K, 6),
+        "target_cov": (K, 6, 6),
+        "measurement_cov": (K, n, 2, 2),
+    }
+
+
+def record(scenario: Scenario, seed: int) -> dict:
+    """One seeded closed loop under the scenario's own planner; the planner's input at every step."""
+    snaps: list = []
+    scenario.experiment.run_once(scenario.config, seed, record=snaps)
+    n = len(scenario.config.uavs)
+    none = np.full((n, 2, 2), np.nan)
+    return {
+        "uav_states": np.stack([s.uav_states for s in snaps]),
+        "target_mean": np.stack([s.target_mean for s in snaps]),
+        "target_cov": np.stack([s.target_cov for s in snaps]),
+        "measurement_cov": np.stack(
+            [none if s.measurement_cov is None else s.measurement_cov for s in snaps]
+        ),
+    }
+
+
+def replay(settings, recorded: dict) -> dict:
+    """Plan from every recorded state in order with a new controller of ``settings`` (warm-started
+    from its own previous plan, as in a loop); its per-step records (:data:`PLANNER_KEYS`)."""
+    controller = make_controller(settings)
+    localisation = settings.measurement_noise == "localisation"
+    for k in range(len(recorded["uav_states"])):
+        R = recorded["measurement_cov"][k] if localisation else None
+        controller.step(
+            recorded["uav_states"][k],
+            recorded["target_mean"][k],
+            recorded["target_cov"][k],
+            measurement_cov=R,
+        )
+    h = controller.history
+    return {
+        "solve_ms": np.array([r.wall_time * 1e3 for r in h]),
+        "iterations": np.array([r.iterations for r in h], dtype=float),
+        "failed": np.array([r.status == "failed" for r in h], dtype=float),
+        "fallback": np.array([r.fallback for r in h], dtype=float),
+        "cost": np.array([r.cost for r in h]),
+        "violation": np.array([r.violation for r in h]),
+    }
+
+
+def run_snapshots(name, solvers, out, executor=None, progress=True, overrides=(), labels=None) -> dict:
+    """The snapshot comparison (see the module docstring)."""
+    t0 = time.perf_counter()
+    ref = load(name, overrides, labels)
+    _planned(ref)
+    points = sweep_points(name, {"planner.solver": solvers}, False, overrides, labels)
+    out = prepare_output(out, runs=False)
+    runs, base = ref.config.monte_carlo.runs, ref.config.monte_carlo.seed
+    shapes = record_shapes(ref)
+    rec_dir = make_folder(out / "snapshots" / "recorded")
+    record_tasks = []
+    for r in range(runs):
+        meta = {"fingerprint": ref.fingerprint(), "run": r, "seed": run_seed(base, r)}
+        label = f"recording run {r} (seed {meta['seed']}) of {ref.name} under {ref.config.planner.solver}"
+        record_tasks.append(
+            Task(rec_dir / f"run-{r:05d}.npz", meta, shapes, record, (ref, meta["seed"]), label)
+        )
+    recorded = compute(record_tasks, executor, progress, f"{name}: recording")
+    K = ref.config.time.steps
+    replay_tasks, owner = [], []
+    for p, s in zip(points, solvers, strict=True):
+        folder = make_folder(out / "snapshots" / s)
+        for r in range(runs):
+            meta = {
+                "fingerprint": f"{p.scenario.fingerprint()}:{ref.fingerprint()}",
+                "run": r,
+                "seed": run_seed(base, r),
+            }
+            task = Task(
+                folder / f"run-{r:05d}.npz",
+                meta,
+                {k: (K,) for k in PLANNER_KEYS},
+                replay,
+                (p.scenario.config.planner, recorded[r]),
+                f"replay of run {r} through {s}",
+            )
+            replay_tasks.append(task)
+            owner.append((s, r))
+    done = compute(replay_tasks, executor, progress, f"{name}: replaying")
+    views = {s: [done[i] for i, (s2, _) in enumerate(owner) if s2 == s] for s in solvers}
+    cost = np.stack([np.concatenate([v["cost"] for v in views[s]]) for s in solvers])  # (solvers, steps)
+    finite = np.where(np.isfinite(cost), cost, np.inf)
+    best = finite.min(axis=0)
+    above = cost - best  # NaN where a solver failed; inf-free where any solver succeeded
+    rows = []
+    for i, s in enumerate(solvers):
+        row = {"solver": s, "runs": runs, **planner_stats(views[s])}
+        gap = above[i][np.isfinite(above[i])]
+        row["cost_above_best_median"] = float(np.median(gap)) if gap.size else math.nan
+        row["cost_above_best_p90"] = float(np.percentile(gap, 90)) if gap.size else math.nan
+        tol = 1e-6 * np.maximum(1.0, np.abs(best))
+        row["share_at_best"] = float(np.mean(np.isfinite(above[i]) & (above[i] <= tol)))
+        rows.append(row)
+    text = _report(ref, rows, "snapshots", _snapshot_table(rows, ref), time.perf_counter() - t0)
+    folder = make_folder(out / "figures")
+    times = {s: np.concatenate([v["solve_ms"] for v in views[s]]) for s in solvers}
+    figures = [
+        plots.snapshot_cost_figure(
+            folder / "snapshots-cost-time.png",
+            times,
+            {s: above[i] for i, s in enumerate(solvers)},
+            f"{ref.name}: the same {above.shape[1]} recorded states through each solver",
+        ),
+        plots.solve_time_ecdf_figure(
+            folder / "compare-solve-time.png", times, f"{ref.name}: solve times on the recorded states"
+        ),
+    ]
+    _write(out, ref, rows, text, "snapshots", solvers, time.perf_counter() - t0)
+    return {"rows": rows, "figures": figures, "table": text}
+
+
+def _snapshot_table(rows: list[dict], ref: Scenario) -> str:
+    head = (
+        "solver",
+        "solve ms, median",
+        "p95",
+        "iterations, median",
+        "failures",
+        "fallbacks",
+        "cost above the best, median",
+        "p90",
+        "share at the best",
+        "max violation",
+    )
+    body = [
+        (
+            r["solver"],
+            f"{r['solve_ms_median']:.2f}",
+            f"{r['solve_ms_p95']:.2f}",
+            f"{r['iterations_median']:g}",
+            str(r["failures"]),
+            str(r["fallbacks"]),
+            f"{r['cost_above_best_median']:.3g}",
+            f"{r['cost_above_best_p90']:.3g}",
+            f"{100 * r['share_at_best']:.0f} %",
+            f"{r['violation_max']:.2g}",
+        )
+        for r in rows
+    ]
+    return (
+        markdown_table(head, body)
+        + f"\n\nEvery solver planned from the same {rows[0]['steps']} states, recorded in "
+        f"{rows[0]['runs']} closed loops steered by {ref.config.planner.solver}, each warm-started from "
+        "its own previous plan. Cost above the best: J minus the lowest J any solver reached at the same "
+        "state (log det units); at the best: within 1e-6 of it (relative)."
+    )
+
+
+# ---- outputs -------------------------------------------------------------------------------------
+def _report(sc: Scenario, rows, mode: str, table: str, wall: float) -> str:
+    cfg = sc.config
+    v, git = provenance.versions(), provenance.git_revision()
+    rev = f" (git {git['commit'][:10]}{', modified' if git['dirty'] else ''})" if git.get("commit") else ""
+    others = ", ".join(f"`{o}`" for o in sc.overrides if not o.startswith("planner.solver=")) or "none"
+    return "\n".join(
+        [
+            f"# {sc.name}: solver comparison ({mode}), {cfg.monte_carlo.runs} runs, "
+            f"seed {cfg.monte_carlo.seed}",
+            "",
+            sc.description,
+            "",
+            f"- solvers: {', '.join(r['solver'] for r in rows)}; overrides: {others}",
+            f"- {cfg.time.duration:g} s at dt = {cfg.time.dt:g} s per run; N_p = {cfg.planner.horizon}",
+            f"- cooptrack {v['cooptrack']}{rev}, casadi {v['casadi']}, numpy {v['numpy']}; "
+            f"{provenance.now()}, wall time {wall:.1f} s",
+            "",
+            table,
+            "",
+        ]
+    )
+
+
+def _write(out: Path, sc: Scenario, rows: list[dict], text: str, mode: str, solvers, wall: float) -> None:
+    atomic_write(out / "compare.md", lambda f: f.write(text.encode()))
+    columns = list(dict.fromkeys(c for r in rows for c in r))
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(columns)
+    for r in rows:
+        w.writerow(["" if isinstance(r[c], float) and not math.isfinite(r[c]) else r[c] for c in columns])
+    atomic_write(out / "compare.csv", lambda f: f.write(buf.getvalue().encode()))
+    record = provenance_record(sc, resumed=0, wall=wall)
+    record.pop("runs_resumed")
+    record.update({"mode": mode, "solvers": list(solvers)})
+    doc = json.dumps(json_ready({"compare": record, "rows": rows}), indent=2, allow_nan=False) + "\n"
+    atomic_write(out / "compare.json", lambda f: f.write(doc.encode()))

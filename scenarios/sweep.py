@@ -1,0 +1,320 @@
+"""Parameter sweeps: a grid of overrides over one scenario, every point a seeded Monte Carlo.
+
+``--grid key=v1,v2,...`` (repeatable) gives each swept key its values (TOML syntax, as ``--set``);
+the points are every combination of them, or with ``zip`` the i-th value of every key together.
+Every point is validated before any run starts, so that a wrong key or value fails at once, naming
+it. All points' runs are one batch on the executor (:func:`scenarios.runner.run_points`); point
+``key=value+...`` is a whole run folder under ``OUT/points/`` (its runs, ``summary.json``,
+``table.md``; ``cooptrack plot`` draws its figures).
+
+The sweep's table has one row per point: the swept values, the run count, the experiment's headline
+numbers (``HEADLINE``) with their 95 % interval over runs, then every other number of the point's
+summary under its flattened key (``metrics.fused.rmse_pos_m``, ``planner.solve_ms_p95``, ...). It is
+rewritten as each point finishes (``OUT/sweep.csv``, ``OUT/sweep.jsonl``, ``OUT/sweep.md``); the
+figures plot each headline number against each swept key, one line per value of the other keys.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import itertools
+import json
+import math
+import re
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy import stats
+
+from scenarios import plots
+from scenarios.config import ScenarioError
+from scenarios.output import atomic_write, make_folder, prepare_output
+from scenarios.runner import Point, json_ready, provenance_record, run_points
+from scenarios.scenario import Scenario, load
+from scenarios.tables import markdown_table
+
+#: Summary entries that are not numbers of the point (they are in its own summary.json).
+SKIP = ("provenance", "definitions", "figures")
+
+
+@dataclass(frozen=True, eq=False)
+class SweepPoint:
+    """One point: the swept ``values`` (key -> the value's text), its validated ``scenario`` and the
+    name of its folder under ``OUT/points``."""
+
+    values: dict[str, str]
+    scenario: Scenario
+    folder: str
+
+
+def split_values(text: str) -> list[str]:
+    """``"5,7,[1, 2],'a,b'"`` -> ``["5", "7", "[1, 2]", "'a,b'"]``: commas inside brackets, braces
+    or quotes do not split."""
+    out, depth, quote, cur = [], 0, None, []
+    for ch in text:
+        if quote:
+            quote = None if ch == quote else quote
+        elif ch in "\"'":
+            quote = ch
+        elif ch in "[{":
+            depth += 1
+        elif ch in "]}":
+            depth -= 1
+        elif ch == "," and depth == 0:
+            out.append("".join(cur).strip())
+            cur = []
+            continue
+        cur.append(ch)
+    out.append("".join(cur).strip())
+    return out
+
+
+def parse_grid(items: list[str]) -> dict[str, list[str]]:
+    """``["planner.horizon=5,9", ...]`` -> ``{"planner.horizon": ["5", "9"], ...}``, or a ScenarioError
+    naming the item."""
+    grid: dict[str, list[str]] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ScenarioError(f"--grid {item!r}: expected key=value1,value2,...")
+        if key in grid:
+            raise ScenarioError(f"--grid {key}: given twice; list all its values in one --grid")
+        values = split_values(text)
+        if any(v == "" for v in values):
+            raise ScenarioError(f"--grid {item!r}: an empty value")
+        if len(set(values)) != len(values):
+            raise ScenarioError(f"--grid {key}: a value is repeated ({text})")
+        grid[key] = values
+    if not grid:
+        raise ScenarioError("--grid: give at least one key=value1,value2,...")
+    return grid
+
+
+def combinations(grid: dict[str, list[str]], zipped: bool) -> list[dict[str, str]]:
+    """The points of the grid: every combination (the last key varying fastest), or with ``zipped``
+    the i-th values together (all keys then need the same number of values)."""
+    keys = list(grid)
+    if zipped:
+        lengths = {k: len(v) for k, v in grid.items()}
+        if len(set(lengths.values())) > 1:
+            given = ", ".join(f"{k} has {n}" for k, n in lengths.items())
+            raise ScenarioError(f"--zip: every --grid needs the same number of values ({given})")
+        return [dict(zip(keys, vals, strict=True)) for vals in zip(*grid.values(), strict=True)]
+    return [dict(zip(keys, vals, strict=True)) for vals in itertools.product(*grid.values())]
+
+
+def folder_name(values: dict[str, str]) -> str:
+    """A point's folder: ``key=value+key=value``, with characters a file name should not hold replaced."""
+    name = "+".join(f"{k}={v}" for k, v in values.items())
+    return re.sub(r"[^A-Za-z0-9._=,+\-]", "_", name)[:200]
+
+
+def sweep_points(name, grid, zipped=False, overrides=(), labels=None) -> list[SweepPoint]:
+    """Every point of the sweep, validated: a ScenarioError names the first bad key or value."""
+    points = []
+    for values in combinations(grid, zipped):
+        assignments = [f"{k}={v}" for k, v in values.items()]
+        marks = {**(labels or {}), **{k: f"--grid {k}={v}" for k, v in values.items()}}
+        try:
+            sc = load(name, [*overrides, *assignments], marks)
+        except ScenarioError as e:
+            raise ScenarioError(re.sub(r"^--set ", "--grid ", str(e))) from None
+        points.append(SweepPoint(values, sc, folder_name(values)))
+    folders = [p.folder for p in points]
+    if len(set(folders)) != len(folders):
+        raise ScenarioError(
+            "--grid: two points would share a folder; their values differ only in punctuation"
+        )
+    return points
+
+
+# ---- the table -----------------------------------------------------------------------------------
+def flatten(summary: dict, prefix: str = "") -> dict[str, float]:
+    """The numbers of a summary under dotted keys (lists, strings and :data:`SKIP` left out)."""
+    out = {}
+    for k, v in summary.items():
+        if not prefix and k in SKIP:
+            continue
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(flatten(v, f"{key}."))
+        elif isinstance(v, bool):
+            out[key] = float(v)
+        elif isinstance(v, int | float) and v is not None:
+            out[key] = float(v)
+    return out
+
+
+def interval(values, kind: str, p: float = 0.95) -> tuple[float, float]:
+    """The ``p`` interval of a Monte-Carlo number from its per-run values: ``"mean"``, the Student-t
+    interval of their mean; ``"rms"``, an RMSE: the same interval of the mean square (each run's RMSE
+    squared is its mean square; equal steps per run make their mean the pooled one), square-rooted.
+    NaN with fewer than two runs."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    if v.size < 2:
+        return math.nan, math.nan
+    x = v**2 if kind == "rms" else v
+    half = stats.t.ppf(0.5 + p / 2, x.size - 1) * x.std(ddof=1) / math.sqrt(x.size)
+    lo, hi = x.mean() - half, x.mean() + half
+    if kind == "rms":
+        return math.sqrt(max(lo, 0.0)), math.sqrt(hi)
+    return float(lo), float(hi)
+
+
+def point_row(point: SweepPoint, summary: dict, results: list[dict]) -> dict:
+    """The table row of a finished point (its swept values, then its numbers)."""
+    sc = point.scenario
+    exp = sc.experiment
+    numbers = flatten(summary)
+    row: dict = {"point": point.folder, **{k: _value(v) for k, v in point.values.items()}}
+    row["runs"] = sc.config.monte_carlo.runs
+    headline = {k: v for k, v in getattr(exp, "HEADLINE", {}).items() if k in numbers}
+    per_run = [flatten(exp.summarise(sc.config, [r])) for r in results] if headline else []
+    for key, (_, kind) in headline.items():
+        row[key] = numbers.pop(key)
+        if kind is not None:
+            row[f"{key} ci95 low"], row[f"{key} ci95 high"] = interval([r.get(key) for r in per_run], kind)
+    numbers.pop("runs", None)
+    numbers.pop("seed", None)
+    row.update(numbers)
+    row["compute_time_s"] = summary["provenance"].get("compute_time_s")
+    return row
+
+
+def _value(text: str):
+    """A swept value as data (the number, string or list its TOML text is)."""
+    import tomllib
+
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def write_table(
+    out: Path, rows: list[dict], header_lines: list[str], headline: dict, keys: list[str]
+) -> None:
+    """``sweep.csv`` (every column), ``sweep.jsonl`` (one JSON object per point) and ``sweep.md`` (the
+    swept values and the headline numbers)."""
+    columns = list(dict.fromkeys(c for r in rows for c in r))
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(columns)
+    for r in rows:
+        w.writerow([_cell(r.get(c)) for c in columns])
+    atomic_write(out / "sweep.csv", lambda f: f.write(buf.getvalue().encode()))
+    lines = "".join(json.dumps(json_ready(r), allow_nan=False) + "\n" for r in rows)
+    atomic_write(out / "sweep.jsonl", lambda f: f.write(lines.encode()))
+    atomic_write(out / "sweep.md", lambda f: f.write(markdown(rows, header_lines, headline, keys).encode()))
+
+
+def _cell(v):
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return ""
+    if isinstance(v, float):
+        return f"{v:.9g}"
+    if isinstance(v, list | dict):
+        return json.dumps(v)
+    return v
+
+
+def _fmt(v) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "-"
+    return f"{v:.4g}" if isinstance(v, float) else str(v)
+
+
+def markdown(rows: list[dict], header_lines: list[str], headline: dict, keys: list[str]) -> str:
+    cols = [k for k in headline if any(k in r for r in rows)]
+    table_rows = []
+    for r in rows:
+        cells = [_fmt(r[k]) for k in keys] + [str(r["runs"])]
+        for k in cols:
+            lo, hi = r.get(f"{k} ci95 low"), r.get(f"{k} ci95 high")
+            ci = f" [{_fmt(lo)}, {_fmt(hi)}]" if lo is not None and math.isfinite(lo) else ""
+            cells.append(_fmt(r.get(k)) + ci)
+        table_rows.append(cells)
+    head = [*keys, "runs", *(headline[k][0] for k in cols)]
+    note = "Brackets: 95 % interval over runs." if any(headline[k][1] for k in cols) else ""
+    return "\n".join([*header_lines, "", markdown_table(head, table_rows), "", note]).rstrip() + "\n"
+
+
+# ---- running -------------------------------------------------------------------------------------
+def run_sweep(
+    name: str,
+    grid: dict[str, list[str]],
+    out,
+    executor=None,
+    progress=True,
+    zipped=False,
+    overrides=(),
+    labels=None,
+    on_point_done=None,
+) -> tuple[list[dict], list[Path]]:
+    """Run (or resume) the sweep into ``out``; its rows (in point order) and its figures.
+    ``on_point_done(point, summary, results)`` is called as each point finishes (a comparison's
+    figures use it)."""
+    t0 = time.perf_counter()
+    points = sweep_points(name, grid, zipped, overrides, labels)
+    out = prepare_output(out, runs=False)
+    keys = list(grid)
+    exp = points[0].scenario.experiment
+    headline = getattr(exp, "HEADLINE", {})
+    rows: list[dict | None] = [None] * len(points)
+    header = header_lines(points[0].scenario, grid, zipped, len(points))
+
+    def done(j, summary, results):
+        rows[j] = point_row(points[j], summary, results)
+        write_table(out, [r for r in rows if r is not None], header, headline, keys)
+        if on_point_done:
+            on_point_done(points[j], summary, results)
+
+    batch = [Point(p.scenario, out / "points" / p.folder) for p in points]
+    run_points(batch, executor, progress, on_point_done=done, figures=False, desc=points[0].scenario.name)
+    record = provenance_record(points[0].scenario, resumed=0, wall=time.perf_counter() - t0)
+    record.pop("runs_resumed")
+    record.update({"grid": grid, "zip": zipped, "points": [p.folder for p in points]})
+    record["compute_time_s"] = float(sum(r.get("compute_time_s") or 0.0 for r in rows))
+    text = json.dumps(json_ready({"sweep": record, "rows": rows}), indent=2, allow_nan=False) + "\n"
+    atomic_write(out / "sweep.json", lambda f: f.write(text.encode()))
+    figures = sweep_figures(out, rows, keys, headline, points[0].scenario.name, zipped)
+    return rows, figures
+
+
+def header_lines(scenario: Scenario, grid, zipped: bool, n_points: int) -> list[str]:
+    from scenarios import provenance
+
+    cfg = scenario.config
+    v = provenance.versions()
+    git = provenance.git_revision()
+    rev = f" (git {git['commit'][:10]}{', modified' if git['dirty'] else ''})" if git.get("commit") else ""
+    swept = (" zipped with " if zipped else " x ").join(
+        f"`{k}` in {', '.join(vals)}" for k, vals in grid.items()
+    )
+    fixed = ", ".join(f"`{o}`" for o in scenario.overrides if o.split("=", 1)[0].strip() not in grid)
+    return [
+        f"# Sweep of {scenario.name}: {n_points} points, {cfg.monte_carlo.runs} runs each, seed "
+        f"{cfg.monte_carlo.seed}",
+        "",
+        f"- swept: {swept}; other overrides: {fixed or 'none'}",
+        f"- {cfg.time.duration:g} s at dt = {cfg.time.dt:g} s per run",
+        f"- cooptrack {v['cooptrack']}{rev}, casadi {v['casadi']}, numpy {v['numpy']}; {provenance.now()}",
+    ]
+
+
+def sweep_figures(out: Path, rows, keys, headline: dict, title: str, zipped=False) -> list[Path]:
+    """One figure per swept key: every headline number against it, a line per value of the others
+    (zipped keys vary together: one line)."""
+    folder = make_folder(out / "figures")
+    metrics = [k for k in headline if any(k in r for r in rows)]
+    paths = []
+    for key in keys:
+        others = [] if zipped else [k for k in keys if k != key]
+        path = folder / f"sweep-{re.sub(r'[^A-Za-z0-9_.-]', '_', key)}.png"
+        paths.append(plots.sweep_figure(path, rows, key, others, metrics, headline, title))
+    return paths
