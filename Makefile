@@ -13,7 +13,7 @@ $(VENV)/.base: pyproject.toml
 	touch $@
 
 $(VENV)/.dev: $(VENV)/.base
-	$(PY) -m pip install --quiet -e '.[dev]'
+	$(PY) -m pip install --quiet -e '.[dev,dask]'
 	touch $@
 
 demo: $(VENV)/.base
@@ -26,7 +26,7 @@ test: $(VENV)/.dev
 test-all: $(VENV)/.dev
 	MPLBACKEND=Agg $(PY) -m pytest -q -m ""
 
-bench: $(VENV)/.base
+bench: $(VENV)/.dev
 	$(PY) benchmarks/run.py
 
 docs: $(VENV)/.base

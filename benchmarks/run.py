@@ -12,6 +12,7 @@ import bench_codegen  # noqa: E402
 import bench_horizon  # noqa: E402
 import bench_imm  # noqa: E402
 import bench_nmpc  # noqa: E402
+import bench_sweep  # noqa: E402
 
 if __name__ == "__main__":
     bench_imm.main()
@@ -27,3 +28,5 @@ if __name__ == "__main__":
     bench_attitude.main()
     print()
     bench_closed_loop.main()
+    print()
+    bench_sweep.main()

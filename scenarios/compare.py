@@ -117,8 +117,8 @@ def run_compare(
     if snapshots:
         return run_snapshots(name, solvers, out, executor, progress, overrides, labels)
     t0 = time.perf_counter()
+    _planned(load(name, overrides, labels))  # before the solver's override creates a [planner] table
     points = sweep_points(name, {"planner.solver": solvers}, False, overrides, labels)
-    _planned(points[0].scenario)
     out = prepare_output(out, runs=False)
     views: dict[str, list[dict]] = {}
     rows: dict[str, dict] = {}

@@ -136,23 +136,36 @@ def _stop(pool: ProcessPoolExecutor) -> None:
 
 
 class ProcessExecutor(_Context):
-    """Run the tasks on ``workers`` spawned processes (results as they finish)."""
+    """Run the tasks on ``workers`` spawned processes (results as they finish). Used as a context
+    manager, the pool is spawned once for the whole block (its workers keep their solvers from one
+    batch to the next); otherwise once per :meth:`map`."""
 
     def __init__(self, workers: int):
         if int(workers) != workers or workers < 1:
             raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
         self.workers = int(workers)
+        self._keep = False
+        self._pool: ProcessPoolExecutor | None = None
+
+    def __enter__(self):
+        self._keep = True
+        return self
+
+    def _get_pool(self, n_tasks: int) -> ProcessPoolExecutor:
+        if self._pool is None:
+            self._pool = ProcessPoolExecutor(
+                max_workers=self.workers if self._keep else min(self.workers, n_tasks),
+                mp_context=mp.get_context("spawn"),
+                initializer=_exit_with_parent,
+                initargs=(os.getpid(),),
+            )
+        return self._pool
 
     def map(self, fn: Callable, tasks: Iterable) -> Iterator:
         tasks = list(tasks)
         if not tasks:
             return
-        pool = ProcessPoolExecutor(
-            max_workers=min(self.workers, len(tasks)),
-            mp_context=mp.get_context("spawn"),
-            initializer=_exit_with_parent,
-            initargs=(os.getpid(),),
-        )
+        pool = self._get_pool(len(tasks))
         try:
             pending = {pool.submit(fn, t) for t in tasks}
             while pending:
@@ -166,9 +179,17 @@ class ProcessExecutor(_Context):
                         ) from None
                     yield result
         except BaseException:  # an error, Ctrl-C, or the consumer stopped early
+            self._pool = None
             _stop(pool)
             raise
-        pool.shutdown(wait=True)
+        if not self._keep:
+            self.close()
+
+    def close(self) -> None:
+        self._keep = False
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
 
 
 def _exit_with_client_plugin(pid: int):
@@ -194,7 +215,7 @@ class DaskExecutor(_Context):
     first batch and closed with the executor. Results are yielded as they arrive; every worker must
     run the same cooptrack, CasADi, numpy, scipy and Python as this process (checked on connecting)."""
 
-    def __init__(self, workers: int | None = None, scheduler: str | None = None):
+    def __init__(self, workers: int | None = None, scheduler: str | None = None, timeout: float = 10.0):
         try:
             import distributed  # noqa: F401
         except ImportError:
@@ -205,6 +226,7 @@ class DaskExecutor(_Context):
             raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
         self.scheduler = scheduler
         self.workers = int(workers or 1)
+        self.timeout = timeout
         self._client = self._cluster = None
 
     def _connect(self):
@@ -224,7 +246,7 @@ class DaskExecutor(_Context):
             self._client.register_plugin(_exit_with_client_plugin(os.getpid()))
         else:
             try:
-                self._client = distributed.Client(self.scheduler, timeout="10s")
+                self._client = distributed.Client(self.scheduler, timeout=self.timeout)
             except (OSError, TimeoutError) as e:
                 raise ExecutorError(f"--scheduler {self.scheduler}: cannot connect ({e})") from None
             self._check_workers()

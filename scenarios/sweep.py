@@ -255,10 +255,11 @@ def run_sweep(
     overrides=(),
     labels=None,
     on_point_done=None,
+    on_run_done=None,
 ) -> tuple[list[dict], list[Path]]:
     """Run (or resume) the sweep into ``out``; its rows (in point order) and its figures.
-    ``on_point_done(point, summary, results)`` is called as each point finishes (a comparison's
-    figures use it)."""
+    ``on_point_done(point, summary, results)`` is called as each point finishes;
+    ``on_run_done(point index, run)`` after each computed run is saved."""
     t0 = time.perf_counter()
     points = sweep_points(name, grid, zipped, overrides, labels)
     out = prepare_output(out, runs=False)
@@ -275,7 +276,7 @@ def run_sweep(
             on_point_done(points[j], summary, results)
 
     batch = [Point(p.scenario, out / "points" / p.folder) for p in points]
-    run_points(batch, executor, progress, on_point_done=done, figures=False, desc=points[0].scenario.name)
+    run_points(batch, executor, progress, on_run_done, done, figures=False, desc=points[0].scenario.name)
     record = provenance_record(points[0].scenario, resumed=0, wall=time.perf_counter() - t0)
     record.pop("runs_resumed")
     record.update({"grid": grid, "zip": zipped, "points": [p.folder for p in points]})

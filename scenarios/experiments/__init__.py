@@ -1,6 +1,6 @@
 """The experiments a scenario file can run, and the protocol they follow.
 
-An experiment is a module with a configuration model and five functions over plain data; the
+An experiment is a module with a configuration model and functions over plain data; the
 runner (:mod:`scenarios.runner`) knows nothing else about it:
 
 * ``Config``: the pydantic model of its scenario files (a :class:`scenarios.config.ScenarioConfig`);
