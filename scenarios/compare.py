@@ -21,8 +21,6 @@ are its solver's); ``--set`` applies to every solver.
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 import math
 import time
@@ -37,7 +35,7 @@ from scenarios.experiments.common import make_controller
 from scenarios.output import atomic_write, make_folder, prepare_output
 from scenarios.runner import Point, Task, compute, json_ready, provenance_record, run_points, run_seed
 from scenarios.scenario import Scenario, load
-from scenarios.sweep import interval, sweep_points
+from scenarios.sweep import csv_text, interval, sweep_points
 from scenarios.tables import markdown_table
 
 PLANNER_KEYS = ("solve_ms", "iterations", "failed", "fallback", "cost", "violation")
@@ -371,8 +369,6 @@ def _snapshot_table(rows: list[dict], ref: Scenario) -> str:
 # ---- outputs -------------------------------------------------------------------------------------
 def _report(sc: Scenario, rows, mode: str, table: str, wall: float) -> str:
     cfg = sc.config
-    v, git = provenance.versions(), provenance.git_revision()
-    rev = f" (git {git['commit'][:10]}{', modified' if git['dirty'] else ''})" if git.get("commit") else ""
     others = ", ".join(f"`{o}`" for o in sc.overrides if not o.startswith("planner.solver=")) or "none"
     return "\n".join(
         [
@@ -383,8 +379,7 @@ def _report(sc: Scenario, rows, mode: str, table: str, wall: float) -> str:
             "",
             f"- solvers: {', '.join(r['solver'] for r in rows)}; overrides: {others}",
             f"- {cfg.time.duration:g} s at dt = {cfg.time.dt:g} s per run; N_p = {cfg.planner.horizon}",
-            f"- cooptrack {v['cooptrack']}{rev}, casadi {v['casadi']}, numpy {v['numpy']}; "
-            f"{provenance.now()}, wall time {wall:.1f} s",
+            f"- {provenance.code_line()}; {provenance.now()}, wall time {wall:.1f} s",
             "",
             table,
             "",
@@ -394,13 +389,8 @@ def _report(sc: Scenario, rows, mode: str, table: str, wall: float) -> str:
 
 def _write(out: Path, sc: Scenario, rows: list[dict], text: str, mode: str, solvers, wall: float) -> None:
     atomic_write(out / "compare.md", lambda f: f.write(text.encode()))
-    columns = list(dict.fromkeys(c for r in rows for c in r))
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(columns)
-    for r in rows:
-        w.writerow(["" if isinstance(r[c], float) and not math.isfinite(r[c]) else r[c] for c in columns])
-    atomic_write(out / "compare.csv", lambda f: f.write(buf.getvalue().encode()))
+    table = csv_text(rows)
+    atomic_write(out / "compare.csv", lambda f: f.write(table.encode()))
     record = provenance_record(sc, resumed=0, wall=wall)
     record.pop("runs_resumed")
     record.update({"mode": mode, "solvers": list(solvers)})

@@ -53,3 +53,11 @@ def git_revision() -> dict[str, object]:
 def now() -> str:
     """The current time, UTC, ISO 8601 to the second."""
     return _dt.datetime.now(_dt.UTC).replace(microsecond=0).isoformat()
+
+
+def code_line() -> str:
+    """``cooptrack 0.1.0 (git 1234567890), casadi 3.8.2, numpy 2.4.6, scipy 1.16.3``: the versions a
+    table's header names."""
+    v, git = versions(), git_revision()
+    rev = f" (git {git['commit'][:10]}{', modified' if git['dirty'] else ''})" if git.get("commit") else ""
+    return f"cooptrack {v['cooptrack']}{rev}, casadi {v['casadi']}, numpy {v['numpy']}, scipy {v['scipy']}"

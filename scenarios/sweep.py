@@ -133,18 +133,20 @@ def sweep_points(name, grid, zipped=False, overrides=(), labels=None) -> list[Sw
 
 
 # ---- the table -----------------------------------------------------------------------------------
-def flatten(summary: dict, prefix: str = "") -> dict[str, float]:
-    """The numbers of a summary under dotted keys (lists, strings and :data:`SKIP` left out)."""
+def flatten(summary, prefix: str = "") -> dict[str, float]:
+    """The numbers of a summary under dotted keys, list items by index (``nees.segments.0.nees_mean``,
+    as ``--set`` names them); strings and the top-level :data:`SKIP` entries left out."""
+    items = summary.items() if isinstance(summary, dict) else enumerate(summary)
     out = {}
-    for k, v in summary.items():
+    for k, v in items:
         if not prefix and k in SKIP:
             continue
         key = f"{prefix}{k}"
-        if isinstance(v, dict):
+        if isinstance(v, dict | list | tuple):
             out.update(flatten(v, f"{key}."))
         elif isinstance(v, bool):
             out[key] = float(v)
-        elif isinstance(v, int | float) and v is not None:
+        elif isinstance(v, int | float):
             out[key] = float(v)
     return out
 
@@ -196,21 +198,25 @@ def _value(text: str):
         return text
 
 
-def write_table(
-    out: Path, rows: list[dict], header_lines: list[str], headline: dict, keys: list[str]
-) -> None:
+def write_table(out: Path, rows: list[dict], header_lines: list[str], headline: dict, keys) -> None:
     """``sweep.csv`` (every column), ``sweep.jsonl`` (one JSON object per point) and ``sweep.md`` (the
     swept values and the headline numbers)."""
+    text = csv_text(rows)
+    atomic_write(out / "sweep.csv", lambda f: f.write(text.encode()))
+    lines = "".join(json.dumps(json_ready(r), allow_nan=False) + "\n" for r in rows)
+    atomic_write(out / "sweep.jsonl", lambda f: f.write(lines.encode()))
+    atomic_write(out / "sweep.md", lambda f: f.write(markdown(rows, header_lines, headline, keys).encode()))
+
+
+def csv_text(rows: list[dict]) -> str:
+    """A CSV of flat rows: every key a column (in order of appearance), empty for missing or NaN."""
     columns = list(dict.fromkeys(c for r in rows for c in r))
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(columns)
     for r in rows:
         w.writerow([_cell(r.get(c)) for c in columns])
-    atomic_write(out / "sweep.csv", lambda f: f.write(buf.getvalue().encode()))
-    lines = "".join(json.dumps(json_ready(r), allow_nan=False) + "\n" for r in rows)
-    atomic_write(out / "sweep.jsonl", lambda f: f.write(lines.encode()))
-    atomic_write(out / "sweep.md", lambda f: f.write(markdown(rows, header_lines, headline, keys).encode()))
+    return buf.getvalue()
 
 
 def _cell(v):
@@ -291,12 +297,8 @@ def header_lines(scenario: Scenario, grid, zipped: bool, n_points: int) -> list[
     from scenarios import provenance
 
     cfg = scenario.config
-    v = provenance.versions()
-    git = provenance.git_revision()
-    rev = f" (git {git['commit'][:10]}{', modified' if git['dirty'] else ''})" if git.get("commit") else ""
-    swept = (" zipped with " if zipped else " x ").join(
-        f"`{k}` in {', '.join(vals)}" for k, vals in grid.items()
-    )
+    join = " zipped with " if zipped else " x "
+    swept = join.join(f"`{k}` in {', '.join(vals)}" for k, vals in grid.items())
     fixed = ", ".join(f"`{o}`" for o in scenario.overrides if o.split("=", 1)[0].strip() not in grid)
     return [
         f"# Sweep of {scenario.name}: {n_points} points, {cfg.monte_carlo.runs} runs each, seed "
@@ -304,7 +306,7 @@ def header_lines(scenario: Scenario, grid, zipped: bool, n_points: int) -> list[
         "",
         f"- swept: {swept}; other overrides: {fixed or 'none'}",
         f"- {cfg.time.duration:g} s at dt = {cfg.time.dt:g} s per run",
-        f"- cooptrack {v['cooptrack']}{rev}, casadi {v['casadi']}, numpy {v['numpy']}; {provenance.now()}",
+        f"- {provenance.code_line()}; {provenance.now()}",
     ]
 
 
