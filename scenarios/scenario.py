@@ -8,10 +8,13 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from nmpc.solvers import DEFAULT_SOLVER
 from scenarios.config import ScenarioConfig, ScenarioError, apply_override, read_toml, validate
 from scenarios.experiments import EXPERIMENTS
 
 FILES = Path(__file__).resolve().parent / "files"
+#: Tables whose ``options`` are those of their ``solver``, and that solver's default.
+SOLVER_TABLES = {"planner": DEFAULT_SOLVER}
 
 
 @dataclass(frozen=True, eq=False)
@@ -60,16 +63,22 @@ def from_data(data: dict, source: str, overrides=(), labels=None) -> Scenario:
 
     A table's ``options`` belong to its ``solver``: when an override changes a table's solver (e.g.
     ``planner.solver=gradient`` on a file whose options are IPOPT's), the file's options of that table
-    are dropped and the new solver starts from its own defaults, unless overrides set them too."""
-    data = copy.deepcopy(data)
-    solvers = {k: v.get("solver") for k, v in data.items() if isinstance(v, dict) and "options" in v}
-    for o in overrides:
-        apply_override(data, o)
-    keys = [o.split("=", 1)[0].strip() for o in overrides]
-    for table, before in solvers.items():
-        changed = isinstance(data.get(table), dict) and data[table].get("solver") != before
-        if changed and not any(k.startswith(f"{table}.options") for k in keys):
-            data[table].pop("options", None)
+    are dropped, so the new solver starts from its own defaults (plus any options the overrides set)."""
+    original = data
+    data = _overridden(original, overrides)
+    changed = [
+        table
+        for table, default in SOLVER_TABLES.items()
+        if isinstance(original.get(table), dict)
+        and "options" in original[table]
+        and isinstance(data.get(table), dict)
+        and data[table].get("solver", default) != original[table].get("solver", default)
+    ]
+    if changed:
+        original = copy.deepcopy(original)
+        for table in changed:
+            del original[table]["options"]
+        data = _overridden(original, overrides)
     kind = data.get("experiment")
     if not isinstance(kind, str) or kind not in EXPERIMENTS:
         allowed = ", ".join(map(repr, EXPERIMENTS))
@@ -80,6 +89,13 @@ def from_data(data: dict, source: str, overrides=(), labels=None) -> Scenario:
         )
     config = validate(EXPERIMENTS[kind].Config, data, labels)
     return Scenario(config, source, tuple(overrides), dict(labels or {}))
+
+
+def _overridden(data: dict, overrides) -> dict:
+    data = copy.deepcopy(data)
+    for o in overrides:
+        apply_override(data, o)
+    return data
 
 
 def load(name_or_path: str, overrides=(), labels=None) -> Scenario:

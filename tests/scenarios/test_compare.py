@@ -115,6 +115,8 @@ def test_another_solver_starts_from_its_own_options_not_the_files():
     assert gradient.options == GradientOptions()
     capped = load("paper-6.2a", ['planner.solver="gradient"', "planner.options.max_iter=7"]).config.planner
     assert capped.options.max_iter == 7
+    jit = load("paper-6.2a", ['planner.solver="gradient"', "planner.options.jit=true"]).config.planner.options
+    assert jit.jit and jit.max_iter == GradientOptions().max_iter  # the file's IPOPT max_iter is not carried
     assert load("paper-6.2a", ['planner.solver="ipopt"']).config.planner.options.max_iter == 100
 
 

@@ -11,7 +11,7 @@ from scipy import stats
 from scenarios import cli
 from scenarios.config import ScenarioError
 from scenarios.executors import DaskExecutor, ExecutorError, ProcessExecutor, SerialExecutor, make_executor
-from scenarios.sweep import combinations, interval, parse_grid, run_sweep, split_values, sweep_points
+from scenarios.sweep import combinations, flatten, interval, parse_grid, run_sweep, split_values, sweep_points
 
 TINY = ["time.duration=10", "metrics.transient_s=2", "monte_carlo.runs=2"]
 GRID = {"planner.horizon": ["5", "7"], "planner.uav.omega_max": ["0.2", "0.35"]}
@@ -65,6 +65,16 @@ def test_a_bad_grid_key_or_value_fails_before_any_run(tmp_path, grid, message):
     args = ["sweep", "tracking-6.2a", *sum((["--grid", i] for i in items), []), "--out", str(tmp_path / "o")]
     assert cli.main([*args, "--quiet"]) == 2
     assert not (tmp_path / "o").exists()  # refused before any folder or run
+
+
+def test_a_summary_flattens_to_its_numbers_under_dotted_keys():
+    summary = {
+        "metrics": {"rmse": 2.0, "name": "x"},
+        "pairs": [{"sep": 90.0}],
+        "ok": True,
+        "provenance": {"a": 1},
+    }
+    assert flatten(summary) == {"metrics.rmse": 2.0, "pairs.0.sep": 90.0, "ok": 1.0}
 
 
 def test_the_95_percent_interval_is_students_t():
