@@ -160,11 +160,11 @@ def _meta(scenario: Scenario, r: int) -> dict:
     }
 
 
-def load_saved(tasks: list[Task], then="computing it again") -> dict[int, dict]:
-    """``{index: arrays}`` of the tasks whose saved file is valid; each unusable file is named in a
-    warning ending with ``then``, and files saved by other code than this are pointed out once per
-    folder."""
-    done, others = {}, {}
+def saved(tasks: list[Task], then="computing it again"):
+    """Yield ``(index, arrays)`` for each task whose saved file is valid, one file at a time; each
+    unusable file is named in a warning ending with ``then``, and files saved by other code than this
+    are pointed out once per folder (at the end)."""
+    others = {}
     for i, task in enumerate(tasks):
         if not task.path.exists():
             continue
@@ -172,41 +172,41 @@ def load_saved(tasks: list[Task], then="computing it again") -> dict[int, dict]:
         if data is None:
             _warn(f"{task.path}: {why}; {then}")
             continue
-        done[i] = data
         code = header.get("code")
         if code and code != _code():
             label = f"cooptrack {code.get('cooptrack')} (git {str(code.get('commit'))[:10]})"
             others.setdefault(task.path.parent, set()).add(label)
+        yield i, data
     now = _code()
     for folder, labels in others.items():
         _warn(
             f"{folder}: some runs were computed by {', '.join(sorted(labels))}, not by this cooptrack "
             f"{now['cooptrack']} (git {str(now['commit'])[:10]}); they are kept (remove them to recompute)"
         )
-    return done
 
 
-def load_runs(scenario: Scenario, out: Path, runs: int, shapes: dict, then="computing it again") -> dict:
-    """The valid saved runs among ``0..runs-1`` of the run folder ``out`` (see :func:`load_saved`)."""
-    tasks = [run_task(scenario, out, r) for r in range(runs)]
-    return load_saved(tasks, then)
+def load_runs(scenario: Scenario, out: Path, runs: int, then="computing it again") -> dict:
+    """The valid saved runs among ``0..runs-1`` of the run folder ``out`` (see :func:`saved`)."""
+    return dict(saved([run_task(scenario, out, r) for r in range(runs)], then))
 
 
-def compute(tasks: list[Task], executor=None, progress=True, desc="", on_done=None) -> dict[int, dict]:
+def compute(tasks: list[Task], executor=None, progress=True, desc="", on_done=None, keep=True) -> dict:
     """Every task's arrays, ``{index: arrays}``: the valid saved files are read, the others computed on
     ``executor`` (default serial) and saved the moment each arrives, so that an interruption loses no
     finished task and a rerun computes only what is missing. ``on_done(index, arrays, seconds)`` is
-    called after each computed task is saved (``seconds``: its compute time, ``None`` for a file read).
+    called for each task as its file is read (``seconds`` ``None``) or after it is computed and saved;
+    with ``keep=False`` the arrays are left to ``on_done`` and the dictionary maps to ``None``.
     """
     executor = executor or SerialExecutor()
-    done = load_saved(tasks)
+    done = {}
+    for i, arrays in saved(tasks):
+        done[i] = arrays if keep else None
+        if on_done:
+            on_done(i, arrays, None)
     if done and progress:
         folders = sorted({str(tasks[i].path.parent) for i in done})
         where = folders[0] if len(folders) == 1 else f"{len(folders)} folders"
         print(f"resuming: {len(done)} of {len(tasks)} runs found in {where}", file=sys.stderr)
-    for i in sorted(done):
-        if on_done:
-            on_done(i, done[i], None)
     todo = [i for i in range(len(tasks)) if i not in done]
     bar = tqdm(total=len(tasks), initial=len(done), desc=desc, unit="run", disable=not progress)
     try:
@@ -217,7 +217,7 @@ def compute(tasks: list[Task], executor=None, progress=True, desc="", on_done=No
             if bad:
                 raise RunFailed(f"{task.label} returned wrong results: {bad}")
             _save(task.path, arrays, {**task.meta, "compute_s": seconds, "code": _code()})
-            done[i] = arrays
+            done[i] = arrays if keep else None
             bar.update()
             if on_done:
                 on_done(i, arrays, seconds)
@@ -292,7 +292,7 @@ def run_points(
             finish(j)
 
     name = desc or (points[0].scenario.name if len(points) == 1 else f"{len(points)} points")
-    compute(tasks, executor, progress, name, arrived)
+    compute(tasks, executor, progress, name, arrived, keep=False)
     for j in range(len(points)):  # a point with no runs to wait for
         if summaries[j] is None:
             finish(j)
@@ -426,7 +426,7 @@ def replot(out) -> list[Path]:
     if scenario.fingerprint() != fingerprint:
         raise ScenarioError(f"{path}: its configuration no longer gives the scenario its runs were made for")
     runs = scenario.config.monte_carlo.runs
-    done = load_runs(scenario, out, runs, scenario.experiment.outputs(scenario.config), then="skipped")
+    done = load_runs(scenario, out, runs, then="skipped")
     missing = [r for r in range(runs) if r not in done]
     if missing:
         raise ScenarioError(
