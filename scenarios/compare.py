@@ -31,14 +31,13 @@ import numpy as np
 from nmpc.solvers import SOLVERS
 from scenarios import plots, provenance
 from scenarios.config import ScenarioError
-from scenarios.experiments.common import make_controller
+from scenarios.experiments.common import PLANNER_KEYS, make_controller, planner_records
+from scenarios.metrics import rmse
 from scenarios.output import atomic_write, make_folder, prepare_output
 from scenarios.runner import Point, Task, compute, json_ready, provenance_record, run_points, run_seed
 from scenarios.scenario import Scenario, load
 from scenarios.sweep import csv_text, interval, sweep_points
 from scenarios.tables import markdown_table
-
-PLANNER_KEYS = ("solve_ms", "iterations", "failed", "fallback", "cost", "violation")
 
 
 def parse_solvers(text: str) -> list[str]:
@@ -64,11 +63,11 @@ def _planned(scenario: Scenario) -> None:
 
 
 # ---- statistics of a solver's runs ---------------------------------------------------------------
-def _rmse(sq: np.ndarray) -> tuple[float, float, float]:
-    """Pooled RMSE of ``sq (runs, steps)`` and its 95 % interval over runs."""
-    per_run = np.sqrt(sq.mean(axis=1))
-    lo, hi = interval(per_run, "rms")
-    return float(np.sqrt(sq.mean())), lo, hi
+def _rmse(sq: np.ndarray, t, transient_s: float) -> tuple[float, float, float]:
+    """Pooled RMSE of ``sq (runs, K)`` after the transient and its 95 % interval over runs."""
+    _, value, _ = rmse(sq, t, transient_s)
+    per_run = [rmse(run[None], t, transient_s)[1] for run in sq]
+    return value, *interval(per_run, "rms")
 
 
 def planner_stats(views: list[dict]) -> dict:
@@ -88,11 +87,10 @@ def planner_stats(views: list[dict]) -> dict:
 
 
 def loop_row(solver: str, scenario: Scenario, views: list[dict], compute_s: float) -> dict:
-    t = scenario.config.time.times
-    keep = t >= scenario.config.metrics.transient_s
+    t, tr = scenario.config.time.times, scenario.config.metrics.transient_s
     row = {"solver": solver, "runs": len(views)}
     for name, key in (("pos_m", "pos2"), ("vel_mps", "vel2")):
-        value, lo, hi = _rmse(np.stack([v[key] for v in views])[:, keep])
+        value, lo, hi = _rmse(np.stack([v[key] for v in views]), t, tr)
         row[f"fused_rmse_{name}"] = value
         row[f"fused_rmse_{name}_ci95_low"], row[f"fused_rmse_{name}_ci95_high"] = lo, hi
     row.update(planner_stats(views))
@@ -247,15 +245,7 @@ def replay(settings, recorded: dict) -> dict:
             recorded["target_cov"][k],
             measurement_cov=R,
         )
-    h = controller.history
-    return {
-        "solve_ms": np.array([r.wall_time * 1e3 for r in h]),
-        "iterations": np.array([r.iterations for r in h], dtype=float),
-        "failed": np.array([r.status == "failed" for r in h], dtype=float),
-        "fallback": np.array([r.fallback for r in h], dtype=float),
-        "cost": np.array([r.cost for r in h]),
-        "violation": np.array([r.violation for r in h]),
-    }
+    return planner_records(controller.history)
 
 
 def run_snapshots(name, solvers, out, executor=None, progress=True, overrides=(), labels=None) -> dict:

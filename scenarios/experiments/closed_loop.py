@@ -49,6 +49,7 @@ from nmpc.solvers import PlannerSettings
 from scenarios import plots
 from scenarios.config import Name, ScenarioConfig, unique_names
 from scenarios.experiments.common import (
+    PLANNER_KEYS,
     ImmByDefault,
     Target,
     UavStart,
@@ -58,6 +59,7 @@ from scenarios.experiments.common import (
     los_separation,
     make_controller,
     plan_quality,
+    planner_records,
     segment_masks,
 )
 from scenarios.metrics import nees, rmse, rmse_curve
@@ -140,11 +142,6 @@ def outputs(cfg: ClosedLoopScenario) -> dict[str, tuple[int, ...]]:
     if cfg.filter.bias == "estimate":  # how much the run told about each bias, at its end
         out["fused/bias_std_ratio"] = (len(bias_names(cfg)),)
     return out
-
-
-#: Per planner step: wall time of the solve (ms), iterations, failed (0/1), fallback applied (0/1), the
-#: cost J of the applied plan (NaN on a fallback) and the violation of the solver's final iterate.
-PLANNER_KEYS = ("solve_ms", "iterations", "failed", "fallback", "cost", "violation")
 
 
 def bias_names(cfg) -> list[str]:
@@ -366,22 +363,16 @@ def run_once(
         if k == K:
             if f.bias == "estimate":
                 out["fused/bias_std_ratio"] = bias_std_ratio(fused.P, noise.B_fused)
-            if record is not None:
-                record.extend(controller.snapshots)
             break
         R_plan = np.stack([o.R for o in obs_fused]) if plan_noise else None
         u = controller.step(states, x, Pf, measurement_cov=R_plan)
-        rec = controller.history[-1]
         out["planner/controls"][k] = u
-        out["planner/solve_ms"][k] = rec.wall_time * 1e3
-        out["planner/iterations"][k] = rec.iterations
-        out["planner/failed"][k] = rec.status == "failed"
-        out["planner/fallback"][k] = rec.fallback
-        out["planner/cost"][k] = rec.cost
-        out["planner/violation"][k] = rec.violation
         clock.lap("planner")
         states = uav_model.step(states, u, cfg.planner.uav)
         clock.lap("dynamics")
+    out.update({f"planner/{k}": v for k, v in planner_records(controller.history).items()})
+    if record is not None:
+        record.extend(controller.snapshots)
     return out
 
 

@@ -46,6 +46,23 @@ def _planner_solver(settings, thread):
     return make_solver(settings)
 
 
+#: Per planner step: wall time of the solve (ms), iterations, failed (0/1), fallback applied (0/1), the
+#: cost J of the applied plan (NaN on a fallback) and the violation of the solver's final iterate.
+PLANNER_KEYS = ("solve_ms", "iterations", "failed", "fallback", "cost", "violation")
+
+
+def planner_records(history) -> dict[str, np.ndarray]:
+    """A controller's :attr:`~nmpc.controller.Controller.history` as the arrays of :data:`PLANNER_KEYS`."""
+    return {
+        "solve_ms": np.array([r.wall_time * 1e3 for r in history]),
+        "iterations": np.array([r.iterations for r in history], dtype=float),
+        "failed": np.array([r.status == "failed" for r in history], dtype=float),
+        "fallback": np.array([r.fallback for r in history], dtype=float),
+        "cost": np.array([r.cost for r in history]),
+        "violation": np.array([r.violation for r in history]),
+    }
+
+
 def make_controller(settings, record: bool = False) -> Controller:
     """A new receding-horizon controller (fresh plan and history) around the cached solver."""
     return Controller(planner_solver(settings), warm_start=settings.warm_start, record=record)

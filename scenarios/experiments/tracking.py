@@ -26,6 +26,7 @@ from nmpc.solvers import PlannerSettings
 from scenarios import plots
 from scenarios.config import Name, ScenarioConfig, unique_names
 from scenarios.experiments.common import (
+    PLANNER_KEYS,
     ImmByDefault,
     Target,
     UavStart,
@@ -33,6 +34,7 @@ from scenarios.experiments.common import (
     initial_states,
     make_controller,
     plan_quality,
+    planner_records,
     segment_masks,
     white_filter_only,
 )
@@ -164,13 +166,7 @@ def run_once(
         "uav_xy": uav_xy,
     }
     if planned:
-        hist = controller.history
-        out["solve_ms"] = np.array([r.wall_time * 1e3 for r in hist])
-        out["iterations"] = np.array([r.iterations for r in hist], dtype=float)
-        out["failed"] = np.array([r.status == "failed" for r in hist], dtype=float)
-        out["fallback"] = np.array([r.fallback for r in hist], dtype=float)
-        out["cost"] = np.array([r.cost for r in hist])
-        out["violation"] = np.array([r.violation for r in hist])
+        out.update(planner_records(controller.history))
         if record is not None:
             record.extend(controller.snapshots)
         out["controls"] = controls
@@ -184,8 +180,6 @@ HEADLINE = {
     "metrics.nees_mean": ("fused NEES (4 if consistent)", "mean"),
     "planner.solve_ms_median": ("planner solve time, median (ms)", None),
 }
-
-PLANNER_KEYS = ("solve_ms", "iterations", "failed", "fallback", "cost", "violation")
 
 
 def planner_view(cfg: TrackingScenario, result: dict) -> dict[str, np.ndarray]:
