@@ -35,6 +35,17 @@ def test_demo_runs_the_closed_loop_and_says_where_its_figures_are(tmp_path, caps
         ),
         (["run", "paper-6.1a", "--set", "time"], "--set 'time': expected key=value"),
         (["plot", "/nonexistent/folder"], "summary.json: not the summary of a finished run folder (No such"),
+        (["run", "paper-6.1a", "--executor", "serial", "--workers", "2"], "--workers 2 does not apply"),
+        (
+            ["run", "paper-6.1a", "--executor", "process", "--scheduler", "tcp://h:8786"],
+            "use it with --executor dask",
+        ),
+        (["compare", "tracking-6.2a", "--solvers", "ipopt,newton"], "--solvers newton: not a solver"),
+        (
+            ["sweep", "tracking-6.2a", "--grid", "planner.horizon=5", "--grid", "planner.horizon=7"],
+            "given twice",
+        ),
+        (["sweep", "tracking-6.2a", "--grid", "a=1,2", "--grid", "b=1", "--zip"], "same number of values"),
     ],
 )
 def test_bad_arguments_exit_with_2_and_one_line(argv, message, capsys):
@@ -167,3 +178,16 @@ def test_codegen_writes_the_scenarios_planner_as_c(tmp_path, capsys):
     assert f"make -C {out}" in capsys.readouterr().out
     assert main(["codegen", "paper-6.1a", "--out", str(tmp_path / "x")]) == 2
     assert "paper-6.1a has no [planner] table" in capsys.readouterr().err
+
+
+def test_sweep_and_compare_print_their_tables(tmp_path, capsys):
+    tiny = ["--runs", "1", "--quiet", "--set", "time.duration=5", "--set", "metrics.transient_s=1"]
+    argv = ["sweep", "tracking-6.2a", "--grid", "planner.horizon=5,7", "--out", str(tmp_path / "s"), *tiny]
+    assert main(argv) == 0
+    text = capsys.readouterr().out
+    assert text.startswith("# Sweep of tracking-6.2a: 2 points, 1 runs each") and "| 7 " in text
+    argv = ["compare", "tracking-6.2a", "--solvers", "ipopt,sqp", "--out", str(tmp_path / "c"), *tiny]
+    assert main(argv) == 0
+    text = capsys.readouterr().out
+    assert text.startswith("# tracking-6.2a: solver comparison (closed loop), 1 runs") and "| sqp " in text
+    assert (tmp_path / "c" / "compare.csv").is_file() and (tmp_path / "s" / "sweep.csv").is_file()
