@@ -185,7 +185,7 @@ def _loop_table(rows: list[dict], sc: Scenario) -> str:
             f"{r['iterations_median']:g}",
             str(r["failures"]),
             str(r["fallbacks"]),
-            f"{r['violation_max']:.2g}",
+            _violation(r),
         )
         for r in rows
     ]
@@ -196,6 +196,12 @@ def _loop_table(rows: list[dict], sc: Scenario) -> str:
         "horizon) is each loop's own, at the states that loop reached; the violation is that of a "
         "solver's final iterate before projection onto the input box (input bounds in half-widths)."
     )
+
+
+def _violation(row) -> str:
+    """The largest violation, or "n/a" for a solver that does not report it (codegen)."""
+    v = row["violation_max"]
+    return f"{v:.2g}" if math.isfinite(v) else "n/a"
 
 
 def _ci(row, key, fmt) -> str:
@@ -343,7 +349,7 @@ def _snapshot_table(rows: list[dict], ref: Scenario) -> str:
             f"{r['cost_above_best_median']:.3g}",
             f"{r['cost_above_best_p90']:.3g}",
             f"{100 * r['share_at_best']:.0f} %",
-            f"{r['violation_max']:.2g}",
+            _violation(r),
         )
         for r in rows
     ]

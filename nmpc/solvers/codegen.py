@@ -6,7 +6,9 @@ loaded with ctypes; a build already in the cache is reused without generating an
 generator and the compiler run once per configuration and machine, never inside a solve. A solve
 is one call of the C entry point, which solves like the ``sqp`` solver, iteration for iteration;
 the workspace keeps the multipliers of its last converged solve for the next warm start (they are
-not returned as ``duals``). Joint mode only.
+not returned as ``duals``; a solve without a warm plan starts from zero multipliers). The C entry
+point does not return its final iterate's constraint violation, so ``Solution.violation`` is NaN
+(a converged solve met the ``sqp`` tolerance on it). Joint mode only.
 """
 
 from __future__ import annotations
@@ -159,4 +161,5 @@ class CodegenSolver:
             success=status == "converged",
             solver=self.name,
             message=r["status"],
+            violation=float("nan"),
         )
