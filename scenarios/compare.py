@@ -40,6 +40,11 @@ from scenarios.sweep import csv_text, interval, sweep_points
 from scenarios.tables import markdown_table
 
 
+#: A cost within this of the best (log det units: the product of the horizon's covariance volumes
+#: within a factor 1 + 1e-6) counts as the best.
+AT_BEST = 1e-6
+
+
 def parse_solvers(text: str) -> list[str]:
     """``"ipopt,sqp"`` -> ``["ipopt", "sqp"]``, or a ScenarioError naming the bad entry."""
     names = [s.strip() for s in text.split(",") if s.strip()]
@@ -304,8 +309,7 @@ def run_snapshots(name, solvers, out, executor=None, progress=True, overrides=()
         gap = above[i][np.isfinite(above[i])]
         row["cost_above_best_median"] = float(np.median(gap)) if gap.size else math.nan
         row["cost_above_best_p90"] = float(np.percentile(gap, 90)) if gap.size else math.nan
-        tol = 1e-6 * np.maximum(1.0, np.abs(best))
-        row["share_at_best"] = float(np.mean(np.isfinite(above[i]) & (above[i] <= tol)))
+        row["share_at_best"] = float(np.mean(np.isfinite(above[i]) & (above[i] <= AT_BEST)))
         rows.append(row)
     text = _report(ref, rows, "snapshots", _snapshot_table(rows, ref), time.perf_counter() - t0)
     folder = make_folder(out / "figures")
@@ -358,7 +362,7 @@ def _snapshot_table(rows: list[dict], ref: Scenario) -> str:
         + f"\n\nEvery solver planned from the same {rows[0]['steps']} states, recorded in "
         f"{rows[0]['runs']} closed loops steered by {ref.config.planner.solver}, each warm-started from "
         "its own previous plan. Cost above the best: J minus the lowest J any solver reached at the same "
-        "state (log det units); at the best: within 1e-6 of it (relative)."
+        "state (log det units); at the best: within 1e-6 of it."
     )
 
 
