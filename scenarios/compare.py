@@ -39,7 +39,6 @@ from scenarios.scenario import Scenario, load
 from scenarios.sweep import csv_text, interval, sweep_points
 from scenarios.tables import markdown_table
 
-
 #: A cost within this of the best (log det units: the product of the horizon's covariance volumes
 #: within a factor 1 + 1e-6) counts as the best.
 AT_BEST = 1e-6
