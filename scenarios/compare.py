@@ -328,6 +328,10 @@ def run_snapshots(name, solvers, out, executor=None, progress=True, overrides=()
     return {"rows": rows, "figures": figures, "table": text}
 
 
+def _loops(n: int) -> str:
+    return "1 closed loop" if n == 1 else f"{n} closed loops"
+
+
 def _snapshot_table(rows: list[dict], ref: Scenario) -> str:
     head = (
         "solver",
@@ -359,7 +363,7 @@ def _snapshot_table(rows: list[dict], ref: Scenario) -> str:
     return (
         markdown_table(head, body)
         + f"\n\nEvery solver planned from the same {rows[0]['steps']} states, recorded in "
-        f"{rows[0]['runs']} closed loops steered by {ref.config.planner.solver}, each warm-started from "
+        f"{_loops(rows[0]['runs'])} steered by {ref.config.planner.solver}, each warm-started from "
         "its own previous plan. Cost above the best: J minus the lowest J any solver reached at the same "
         "state (log det units); at the best: within 1e-6 of it."
     )

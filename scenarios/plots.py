@@ -413,7 +413,7 @@ def compare_rmse_figure(path: Path, t, errors: dict, transient_s: float, title: 
 
 def solve_time_ecdf_figure(path: Path, solve_ms: dict, title: str) -> Path:
     """The distribution of the solve times of each solver (share of solves faster than a time)."""
-    fig, ax = plt.subplots(figsize=(8, 4.5), constrained_layout=True)
+    fig, ax = plt.subplots(figsize=(10, 4.5), constrained_layout=True)
     for i, (solver, ms) in enumerate(solve_ms.items()):
         c = SOLVER_COLOURS[i % len(SOLVER_COLOURS)]
         x = np.sort(np.asarray(ms, dtype=float))
@@ -425,7 +425,7 @@ def solve_time_ecdf_figure(path: Path, solve_ms: dict, title: str) -> Path:
     ax.set(xlabel="solve time (ms)", ylabel="share of solves at most this long", ylim=(0, 1.02))
     ax.set_title(title)
     ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return save_figure(fig, path)
 
 
@@ -486,7 +486,7 @@ def snapshot_cost_figure(path: Path, solve_ms: dict, above: dict, title: str) ->
     ax.set_yscale("log")
     _ms_axis(ax.xaxis)
     ax.set(xlabel="solve time (ms)", ylabel="cost J above the best solver's at the same state")
-    ax.set_title(f"{title}\n(dotted line: at the best)", fontsize=10)
+    ax.set_title(f"{title}\n(dotted line: at the best, or less than {floor:.0e} above it)", fontsize=10)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
     return save_figure(fig, path)
