@@ -302,9 +302,13 @@ def run_snapshots(name, solvers, out, executor=None, progress=True, overrides=()
     finite = np.where(np.isfinite(cost), cost, np.inf)
     best = finite.min(axis=0)
     above = cost - best  # NaN where a solver failed; inf-free where any solver succeeded
+    common = np.all(np.isfinite(cost), axis=0)
     rows = []
     for i, s in enumerate(solvers):
         row = {"solver": s, "runs": runs, **planner_stats(views[s])}
+        # the mean cost over the states every solver solved: means over different states differ
+        row["cost_mean"] = float(cost[i][common].mean()) if common.any() else math.nan
+        row["states_solved_by_all"] = int(common.sum())
         gap = above[i][np.isfinite(above[i])]
         row["cost_above_best_median"] = float(np.median(gap)) if gap.size else math.nan
         row["cost_above_best_p90"] = float(np.percentile(gap, 90)) if gap.size else math.nan
@@ -343,6 +347,7 @@ def _snapshot_table(rows: list[dict], ref: Scenario) -> str:
         "cost above the best, median",
         "p90",
         "share at the best",
+        "mean cost J",
         "max violation",
     )
     body = [
@@ -356,6 +361,7 @@ def _snapshot_table(rows: list[dict], ref: Scenario) -> str:
             f"{r['cost_above_best_median']:.3g}",
             f"{r['cost_above_best_p90']:.3g}",
             f"{100 * r['share_at_best']:.0f} %",
+            f"{r['cost_mean']:.4f}",
             _violation(r),
         )
         for r in rows
@@ -365,7 +371,8 @@ def _snapshot_table(rows: list[dict], ref: Scenario) -> str:
         + f"\n\nEvery solver planned from the same {rows[0]['steps']} states, recorded in "
         f"{_loops(rows[0]['runs'])} steered by {ref.config.planner.solver}, each warm-started from "
         "its own previous plan. Cost above the best: J minus the lowest J any solver reached at the same "
-        "state (log det units); at the best: within 1e-6 of it."
+        f"state (log det units); at the best: within 1e-6 of it; mean cost: over the "
+        f"{rows[0]['states_solved_by_all']} states every solver solved."
     )
 
 
