@@ -239,7 +239,7 @@ class DaskExecutor(_Context):
                 n_workers=self.workers,
                 threads_per_worker=1,
                 processes=True,
-                dashboard_address=None,
+                dashboard_address=":0",
                 silence_logs=logging.ERROR,
             )
             self._client = distributed.Client(self._cluster)
