@@ -1,6 +1,7 @@
 """Throughput of a sweep on each executor, Dask's overhead per task, and what N machines would give.
 
-1. **Runs per minute** of one small sweep (``tracking-6.2a``, N_p = 5 and 9, 120 steps per run) run
+1. **Runs per minute** of one small sweep (``tracking-6.2a``, N_p = 5 and 9, 60 s = 120 steps per
+   run unless ``--duration`` says otherwise) run
    into fresh folders on one process (serial), two processes and a two-worker local Dask cluster;
    with and without starting the pool or the cluster.
 2. **Overhead per task**: trivial tasks through each executor (the executor's own cost per task),
@@ -10,7 +11,7 @@
    costs on the client give the throughput of N machines of W workers, and the size at which the
    client (saving runs, the scheduler's round trip) becomes the limit.
 
-Printed, never asserted. ``python benchmarks/bench_sweep.py [--runs 12] [--paper-run-s S]``.
+Printed, never asserted. ``python benchmarks/bench_sweep.py [--runs 12] [--duration 60] [--paper-run-s S]``.
 """
 
 from __future__ import annotations
@@ -32,7 +33,6 @@ from scenarios.scenario import load  # noqa: E402
 from scenarios.sweep import run_sweep  # noqa: E402
 
 GRID = {"planner.horizon": ["5", "9"]}
-BASE = ["time.duration=60", "metrics.transient_s=10"]
 
 
 def _executors(workers=2):
@@ -41,11 +41,12 @@ def _executors(workers=2):
     yield f"Dask LocalCluster ({workers} x 1 thread)", lambda: DaskExecutor(workers)
 
 
-def throughput(runs: int) -> dict:
+def throughput(runs: int, duration: float = 60.0) -> dict:
     """Runs per minute of the same sweep on each executor (fresh output folders)."""
-    overrides = [*BASE, f"monte_carlo.runs={runs}"]
+    overrides = [f"time.duration={duration}", "metrics.transient_s=10", f"monte_carlo.runs={runs}"]
     n = runs * len(GRID["planner.horizon"])
-    print(f"sweep of tracking-6.2a over planner.horizon = 5, 9: {n} runs of 120 steps")
+    steps = load("tracking-6.2a", overrides).config.time.steps
+    print(f"sweep of tracking-6.2a over planner.horizon = 5, 9: {n} runs of {steps} steps")
     print(f"  {'executor':<34}{'wall s':>8}{'runs/min':>10}{'start s':>9}{'runs/min w/o start':>20}")
     out = {}
     for name, make in _executors():
@@ -122,8 +123,8 @@ def scaling(run_s: float, per_task: float, save_s: float, workers: int = 2) -> N
     )
 
 
-def main(runs: int = 12, paper_run_s: float | None = None) -> None:
-    throughput(runs)
+def main(runs: int = 12, paper_run_s: float | None = None, duration: float = 60.0) -> None:
+    throughput(runs, duration)
     print()
     per_task = overhead()
     print()
@@ -142,6 +143,7 @@ def main(runs: int = 12, paper_run_s: float | None = None) -> None:
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=12, help="runs per sweep point (default 12)")
+    ap.add_argument("--duration", type=float, default=60.0, help="seconds simulated per run (default 60)")
     ap.add_argument("--paper-run-s", type=float, help="seconds of one paper-6.2a run (default: measure one)")
     args = ap.parse_args()
-    main(args.runs, args.paper_run_s)
+    main(args.runs, args.paper_run_s, args.duration)
