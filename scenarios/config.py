@@ -147,16 +147,22 @@ def read_toml(path: Path) -> dict:
         raise ScenarioError(f"{path}: malformed TOML: {e}") from None
 
 
+def parse_value(text: str):
+    """A value of ``--set``/``--grid`` as data: its TOML reading (``3``, ``0.5``, ``"ipopt"``,
+    ``[1, 2]``), or the text itself, a bare string, when it is not TOML."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
 def apply_override(data: dict, assignment: str) -> None:
     """Apply ``key.path=value`` in place (value in TOML syntax, or a bare string; list items by
     index: ``uavs.0.name``). Setting ``x`` removes ``x_deg`` and vice versa: the override wins."""
     if "=" not in assignment:
         raise ScenarioError(f"--set {assignment!r}: expected key=value")
     key, text = (s.strip() for s in assignment.split("=", 1))
-    try:
-        value = tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
-        value = text  # a bare string
+    value = parse_value(text)
     parts = key.split(".")
     if not all(parts):
         raise ScenarioError(f"--set {assignment!r}: empty part in the key")

@@ -30,7 +30,7 @@ import numpy as np
 from scipy import stats
 
 from scenarios import plots
-from scenarios.config import ScenarioError
+from scenarios.config import ScenarioError, parse_value
 from scenarios.output import atomic_write, make_folder, prepare_output
 from scenarios.runner import Point, json_ready, provenance_record, run_points
 from scenarios.scenario import Scenario, load
@@ -173,7 +173,7 @@ def point_row(point: SweepPoint, summary: dict, results: list[dict]) -> dict:
     sc = point.scenario
     exp = sc.experiment
     numbers = flatten(summary)
-    row: dict = {"point": point.folder, **{k: _value(v) for k, v in point.values.items()}}
+    row: dict = {"point": point.folder, **{k: parse_value(v) for k, v in point.values.items()}}
     row["runs"] = sc.config.monte_carlo.runs
     headline = {k: v for k, v in getattr(exp, "HEADLINE", {}).items() if k in numbers}
     per_run = [flatten(exp.summarise(sc.config, [r])) for r in results] if headline else []
@@ -186,16 +186,6 @@ def point_row(point: SweepPoint, summary: dict, results: list[dict]) -> dict:
     row.update(numbers)
     row["compute_time_s"] = summary["provenance"].get("compute_time_s")
     return row
-
-
-def _value(text: str):
-    """A swept value as data (the number, string or list its TOML text is)."""
-    import tomllib
-
-    try:
-        return tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
-        return text
 
 
 def write_table(out: Path, rows: list[dict], header_lines: list[str], headline: dict, keys) -> None:
