@@ -31,7 +31,7 @@ import numpy as np
 from nmpc.solvers import SOLVERS
 from scenarios import plots, provenance
 from scenarios.config import ScenarioError
-from scenarios.experiments.common import PLANNER_KEYS, make_controller, planner_records
+from scenarios.experiments.common import PLANNER_KEYS, make_controller, planner_records, planner_summary
 from scenarios.metrics import rmse
 from scenarios.output import atomic_write, make_folder, prepare_output
 from scenarios.runner import Point, Task, compute, json_ready, provenance_record, run_points, run_seed
@@ -74,22 +74,6 @@ def _rmse(sq: np.ndarray, t, transient_s: float) -> tuple[float, float, float]:
     return value, *interval(per_run, "rms")
 
 
-def planner_stats(views: list[dict]) -> dict:
-    """Solve time, iterations, failures, fallbacks, mean cost and largest violation over runs."""
-    get = {k: np.concatenate([v[k] for v in views]) for k in PLANNER_KEYS}
-    cost, viol = get["cost"], get["violation"]
-    return {
-        "steps": int(get["solve_ms"].size),
-        "solve_ms_median": float(np.median(get["solve_ms"])),
-        "solve_ms_p95": float(np.percentile(get["solve_ms"], 95)),
-        "iterations_median": float(np.median(get["iterations"])),
-        "failures": int(get["failed"].sum()),
-        "fallbacks": int(get["fallback"].sum()),
-        "cost_mean": float(cost[np.isfinite(cost)].mean()) if np.isfinite(cost).any() else math.nan,
-        "violation_max": float(np.nanmax(viol)) if np.isfinite(viol).any() else math.nan,
-    }
-
-
 def loop_row(solver: str, scenario: Scenario, views: list[dict], compute_s: float) -> dict:
     t, tr = scenario.config.time.times, scenario.config.metrics.transient_s
     row = {"solver": solver, "runs": len(views)}
@@ -97,7 +81,7 @@ def loop_row(solver: str, scenario: Scenario, views: list[dict], compute_s: floa
         value, lo, hi = _rmse(np.stack([v[key] for v in views]), t, tr)
         row[f"fused_rmse_{name}"] = value
         row[f"fused_rmse_{name}_ci95_low"], row[f"fused_rmse_{name}_ci95_high"] = lo, hi
-    row.update(planner_stats(views))
+    row.update(planner_summary(views))
     row["compute_time_s"] = compute_s
     return row
 
@@ -183,13 +167,13 @@ def _loop_table(rows: list[dict], sc: Scenario) -> str:
             r["solver"],
             _ci(r, "fused_rmse_pos_m", ".1f"),
             _ci(r, "fused_rmse_vel_mps", ".3f"),
-            f"{r['cost_mean']:.2f}",
+            _num(r["cost_mean"], ".2f"),
             f"{r['solve_ms_median']:.2f}",
             f"{r['solve_ms_p95']:.2f}",
             f"{r['iterations_median']:g}",
             str(r["failures"]),
             str(r["fallbacks"]),
-            _violation(r),
+            _num(r["violation_max"], ".2g"),
         )
         for r in rows
     ]
@@ -202,10 +186,10 @@ def _loop_table(rows: list[dict], sc: Scenario) -> str:
     )
 
 
-def _violation(row) -> str:
-    """The largest violation, or "n/a" for a solver that does not report it (codegen)."""
-    v = row["violation_max"]
-    return f"{v:.2g}" if math.isfinite(v) else "n/a"
+def _num(v, spec: str) -> str:
+    """``v`` formatted, or "n/a" when there is none (a violation codegen does not report, a mean
+    cost with no solved step)."""
+    return "n/a" if v is None or not math.isfinite(v) else f"{v:{spec}}"
 
 
 def _ci(row, key, fmt) -> str:
@@ -305,7 +289,7 @@ def run_snapshots(name, solvers, out, executor=None, progress=True, overrides=()
     common = np.all(np.isfinite(cost), axis=0)
     rows = []
     for i, s in enumerate(solvers):
-        row = {"solver": s, "runs": runs, **planner_stats(views[s])}
+        row = {"solver": s, "runs": runs, **planner_summary(views[s])}
         # the mean cost over the states every solver solved: means over different states differ
         row["cost_mean"] = float(cost[i][common].mean()) if common.any() else math.nan
         row["states_solved_by_all"] = int(common.sum())
@@ -361,8 +345,8 @@ def _snapshot_table(rows: list[dict], ref: Scenario) -> str:
             f"{r['cost_above_best_median']:.3g}",
             f"{r['cost_above_best_p90']:.3g}",
             f"{100 * r['share_at_best']:.0f} %",
-            f"{r['cost_mean']:.4f}",
-            _violation(r),
+            _num(r["cost_mean"], ".4f"),
+            _num(r["violation_max"], ".2g"),
         )
         for r in rows
     ]

@@ -58,8 +58,8 @@ from scenarios.experiments.common import (
     initial_states,
     los_separation,
     make_controller,
-    plan_quality,
     planner_records,
+    planner_summary,
     segment_masks,
 )
 from scenarios.metrics import nees, rmse, rmse_curve
@@ -442,8 +442,6 @@ def summarise(cfg: ClosedLoopScenario, results: list[dict]) -> dict:
         }
         for label, a, b, sel in segment_masks(cfg)
     ]
-    ms = np.concatenate([r["planner/solve_ms"] for r in results])
-    its = np.concatenate([r["planner/iterations"] for r in results])
     states = _stack(results, "uav/states")  # (runs, K1, n, 5)
     truth = _stack(results, "truth/xy")  # (runs, K1, 2)
     ranges = np.hypot(*(truth[:, :, None, :] - states[..., :2]).transpose(3, 0, 1, 2))
@@ -455,13 +453,7 @@ def summarise(cfg: ClosedLoopScenario, results: list[dict]) -> dict:
         "nees": {"fused_mean": float(nees_all[:, t >= tr].mean()), "segments": segs},
         "planner": {
             "solver": cfg.planner.solver,
-            "solve_ms_median": float(np.median(ms)),
-            "solve_ms_p95": float(np.percentile(ms, 95)),
-            "iterations_median": float(np.median(its)),
-            "failures": int(sum(r["planner/failed"].sum() for r in results)),
-            "fallbacks": int(sum(r["planner/fallback"].sum() for r in results)),
-            "steps": int(ms.size),
-            **plan_quality([planner_view(cfg, r) for r in results]),
+            **planner_summary([planner_view(cfg, r) for r in results]),
         },
         "geometry": {"min_range_m": float(ranges.min())},
         "definitions": {

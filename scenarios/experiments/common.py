@@ -131,13 +131,20 @@ def fill_planner(planner, n_uav: int, dt: float, sigma_r: float, sigma_theta: fl
     return p
 
 
-def plan_quality(views: list[dict]) -> dict:
-    """The planner's ``cost_mean`` (over the steps a plan was solved) and ``violation_max`` of runs
-    given as :func:`planner_view` dictionaries."""
-    cost = np.concatenate([v["cost"] for v in views])
-    viol = np.concatenate([v["violation"] for v in views])
+def planner_summary(views: list[dict]) -> dict:
+    """The planner's statistics over runs given as ``planner_view`` dictionaries: ``steps``, the solve
+    time's median and p95 (ms), the median iterations, ``failures``, ``fallbacks``, ``cost_mean``
+    (over the steps a plan was solved) and ``violation_max`` (``None`` when no step has one)."""
+    get = {k: np.concatenate([v[k] for v in views]) for k in PLANNER_KEYS}
+    ms, cost, viol = get["solve_ms"], get["cost"], get["violation"]
     solved = np.isfinite(cost)
     return {
+        "steps": int(ms.size),
+        "solve_ms_median": float(np.median(ms)),
+        "solve_ms_p95": float(np.percentile(ms, 95)),
+        "iterations_median": float(np.median(get["iterations"])),
+        "failures": int(get["failed"].sum()),
+        "fallbacks": int(get["fallback"].sum()),
         "cost_mean": float(cost[solved].mean()) if solved.any() else None,
         "violation_max": float(np.nanmax(viol)) if np.isfinite(viol).any() else None,
     }

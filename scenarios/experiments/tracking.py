@@ -33,8 +33,8 @@ from scenarios.experiments.common import (
     fill_planner,
     initial_states,
     make_controller,
-    plan_quality,
     planner_records,
+    planner_summary,
     segment_masks,
     white_filter_only,
 )
@@ -239,17 +239,9 @@ def summarise(cfg: TrackingScenario, results: list[dict]) -> dict:
         },
     }
     if cfg.planner is not None:
-        ms = np.concatenate([r["solve_ms"] for r in results])
-        its = np.concatenate([r["iterations"] for r in results])
         summary["planner"] = {
             "solver": cfg.planner.solver,
-            "solve_ms_median": float(np.median(ms)),
-            "solve_ms_p95": float(np.percentile(ms, 95)),
-            "iterations_median": float(np.median(its)),
-            "failures": int(sum(r["failed"].sum() for r in results)),
-            "fallbacks": int(sum(r["fallback"].sum() for r in results)),
-            "steps": int(ms.size),
-            **plan_quality([planner_view(cfg, r) for r in results]),
+            **planner_summary([planner_view(cfg, r) for r in results]),
         }
     return summary
 
