@@ -21,10 +21,10 @@ demo: $(VENV)/.base
 
 test: $(VENV)/.dev
 	$(PY) -m ruff check estimation nmpc scenarios tests benchmarks
-	MPLBACKEND=Agg $(PY) -m pytest -q
+	MPLBACKEND=Agg $(PY) -m pytest -q -n auto
 
 test-all: $(VENV)/.dev
-	MPLBACKEND=Agg $(PY) -m pytest -q -m ""
+	MPLBACKEND=Agg $(PY) -m pytest -q -n auto -m ""
 
 bench: $(VENV)/.dev
 	$(PY) benchmarks/run.py

@@ -13,6 +13,7 @@ point does not return its final iterate's constraint violation, so ``Solution.vi
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import os
 import shutil
@@ -104,6 +105,15 @@ def build(config, options: CodegenOptions, name: str = "ctp") -> Path:
         return target
     if shutil.which("make") is None:
         raise RuntimeError("codegen needs make and a C compiler")
+    # one build per recipe: workers starting together wait for the first one's build
+    with open(cache / f".{target.name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not (target / f"lib{name}.so").exists():
+            _compile(config, options, name, flags, cache, target)
+    return target
+
+
+def _compile(config, options, name, flags, cache: Path, target: Path) -> None:
     with tempfile.TemporaryDirectory(dir=cache) as tmp:
         src = codegen.generate(config, Path(tmp) / "src", name, options.sqp(), options.warm_after_max_iter)
         run = subprocess.run(
@@ -112,11 +122,10 @@ def build(config, options: CodegenOptions, name: str = "ctp") -> Path:
         if run.returncode != 0:
             raise RuntimeError(f"building the generated planner failed: {run.stderr.strip()[-500:]}")
         try:
-            os.replace(src, target)  # atomic: a concurrent build of the same recipe may win
+            os.replace(src, target)  # atomic: a build on another machine sharing the folder may win
         except OSError:
             if not (target / f"lib{name}.so").exists():
                 raise
-    return target
 
 
 class CodegenSolver:

@@ -185,6 +185,7 @@ def test_the_example_program_solves_an_instance_file_like_the_library(built, rec
         assert r["cost"] == pytest.approx(e["cost"], rel=1e-14) and r["time_us"] > 0
 
 
+@pytest.mark.slow  # a sanitizer build of the generated C: 30 s
 def test_the_example_runs_clean_under_address_and_undefined_behaviour_sanitizers(built, recorded, tmp_path):
     cfg, out = built
     flags = "-O1 -g -fno-omit-frame-pointer -fsanitize=address,undefined -fno-sanitize-recover=all"

@@ -34,7 +34,9 @@ def test_the_monotone_log_det_setting_reproduces_the_pinned_solves(
     snap = request.getfixturevalue({"initial": "snapshot2", "turned": "turned_snapshot2"}[key])
     sol = GradientSolver(Problem(PlannerConfig()), GradientOptions(**TODAY)).solve(snap)
     assert (sol.iterations, sol.status) == (iterations, status)
-    assert sol.cost == pytest.approx(cost, rel=1e-9)
+    # rel 1e-8: 2000 non-monotone steps carry the rounding of the linear algebra (1.5e-9 between
+    # numpy releases); a changed method moves the cost by far more
+    assert sol.cost == pytest.approx(cost, rel=1e-8)
     got = (sol.plan[0, 0, 1], sol.plan[1, 3, 1], sol.plan[0, 2, 0], sol.plan.sum())
     np.testing.assert_allclose(got, (u_omega_00, u_omega_13, u_v_02, plan_sum), rtol=1e-6, atol=1e-9)
 
@@ -233,7 +235,9 @@ def test_the_published_defaults_make_the_first_two_iterations_computed_by_hand(s
     U0 = np.tile(cfg.uav.u_nominal, (horizon, 1))
     J0, g0 = _published_by_hand(cfg, snapshot2, U0)
     assert f(U0.ravel(), p)[0] == pytest.approx(J0, rel=1e-10)
-    np.testing.assert_allclose(f(U0.ravel(), p)[1], g0.ravel(), rtol=1e-6, atol=1e-9 * np.abs(g0).max())
+    # rtol 1e-5: on two steps the speed's gradient is a difference of two stages' terms, and the
+    # hand's determinants of the ill-conditioned information lose about 1e-6 of it
+    np.testing.assert_allclose(f(U0.ravel(), p)[1], g0.ravel(), rtol=1e-5, atol=1e-9 * np.abs(g0).max())
     one = GradientSolver(Problem(cfg), o.replace(max_iter=1))
     U1, it, delta, _ = one.descend(one.descents[0], U0.ravel(), p)
     assert (it, delta) == (1, o.step0)
