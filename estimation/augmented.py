@@ -37,14 +37,20 @@ def augmented_models(models, n_bias: int, q_bias: float = 0.0) -> list[MotionMod
 
 def augmented_prior(x0, P0, C0, B):
     """``(x0_a, P0_a)``: the target prior with the biases' (zero mean, covariance ``B``, cross-covariance
-    ``C0 = cov(x - x_hat, b)``) appended."""
+    ``C0 = cov(x - x_hat, b)``) appended; each may carry the same batch axes in front."""
     x0, P0, C0, B = (np.asarray(a, dtype=float) for a in (x0, P0, C0, B))
-    return np.concatenate([x0, np.zeros(B.shape[0])]), np.block([[P0, C0], [C0.T, B]])
+    lead = x0.shape[:-1]
+    n_b = B.shape[-1]
+    B = np.broadcast_to(B, lead + (n_b, n_b))
+    top = np.concatenate([P0, C0], axis=-1)
+    bottom = np.concatenate([C0.swapaxes(-1, -2), B], axis=-1)
+    return np.concatenate([x0, np.zeros(lead + (n_b,))], axis=-1), np.concatenate([top, bottom], axis=-2)
 
 
 @dataclass(frozen=True, eq=False)
 class BiasedMeasurement:
-    """A measurement model of the target part of an augmented state plus the biases' effect ``G b``."""
+    """A measurement model of the target part of an augmented state plus the biases' effect ``G b``;
+    ``G`` is (m, n_b), or one per filter of a batch ``(B..., m, n_b)``."""
 
     model: RangeBearing | RangeAzimuthElevation | LinearPosition
     G: np.ndarray
@@ -62,12 +68,17 @@ class BiasedMeasurement:
         """``(..., n + n_b)`` augmented states -> ``(..., m)``."""
         if check:
             x = finite(x, "x", "BiasedMeasurement.h")
-        return self.model.h(x[..., : self.n], sensor, check) + x[..., self.n :] @ np.asarray(self.G).T
+        G = np.asarray(self.G)
+        if G.ndim == 2:
+            return self.model.h(x[..., : self.n], sensor, check) + x[..., self.n :] @ G.T
+        # one G per filter of a batch (B..., m, n_b): x holds cubature points (..., B..., 2n, n + n_b)
+        bias = np.einsum("...pk,...mk->...pm", x[..., self.n :], G)
+        return self.model.h(x[..., : self.n], sensor, check) + bias
 
 
 def bias_std_ratio(P_a, B, n: int = 6) -> np.ndarray:
     """Each bias's posterior std over its prior std (1: the data told nothing; NaN where the prior is 0)."""
-    prior = np.sqrt(np.diag(np.asarray(B, dtype=float)))
+    prior = np.sqrt(np.diagonal(np.asarray(B, dtype=float), axis1=-2, axis2=-1))
     post = np.sqrt(np.diagonal(np.asarray(P_a)[..., n:, n:], axis1=-2, axis2=-1))
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(prior > 0, post / prior, np.nan)

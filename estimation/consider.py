@@ -70,8 +70,10 @@ def consider_update(x, P, C, B, observations: Sequence[Observation], check=True)
     """One consider update of stacked predictions with every observation of a step.
 
     ``B`` (n_b, n_b) is the biases' covariance; every observation carries its bias Jacobian ``G``
-    (m_s, n_b). Returns ``(x+, P+, C+, loglik (...), innovations)`` with ``innovations`` the list
-    of ``(nu_s, S_ss)`` per observation (``S_ss`` the diagonal block of the joint ``S``).
+    (m_s, n_b); for a batch of filters (:class:`estimation.imm.IMM`) both may carry batch axes that
+    broadcast against those of ``x``. Returns ``(x+, P+, C+, loglik (...), innovations)`` with
+    ``innovations`` the list of ``(nu_s, S_ss)`` per observation (``S_ss`` the diagonal block of the
+    joint ``S``).
     """
     step = "consider_update"
     if check:
@@ -92,9 +94,9 @@ def consider_update(x, P, C, B, observations: Sequence[Observation], check=True)
         if obs.G is None:
             raise InvalidInputError(f"{step}: every observation needs its bias Jacobian G")
         Gs = obs.G
-        if Gs.shape != (obs.model.dim, n_b):
+        if Gs.shape[-2:] != (obs.model.dim, n_b):
             raise InvalidInputError(
-                f"{step}: observation G has shape {Gs.shape}, expected {(obs.model.dim, n_b)}"
+                f"{step}: observation G has shape {Gs.shape}, expected (..., {obs.model.dim}, {n_b})"
             )
         zbar, Pzz, Pxz = measurement_moments(x, P, obs.model, obs.sensor, check=False)
         Hs = (Y @ Pxz).swapaxes(-1, -2)
@@ -106,10 +108,11 @@ def consider_update(x, P, C, B, observations: Sequence[Observation], check=True)
     if not H:
         return x, P, C, np.zeros(x.shape[:-1]), []
     H, PHt = np.concatenate(H, axis=-2), np.concatenate(PHt, axis=-1)  # (..., m, n), (..., n, m)
-    nu, G = np.concatenate(nu, axis=-1), np.concatenate(G, axis=0)  # (..., m), (m, n_b)
-    HCGt = H @ C @ G.T
-    S = sym(H @ PHt + _block_diagonal(Rt) + HCGt + HCGt.swapaxes(-1, -2) + G @ B @ G.T)
-    L = PHt + C @ G.T  # cov(x - x_hat, nu)
+    nu, G = np.concatenate(nu, axis=-1), np.concatenate(G, axis=-2)  # (..., m), (B..., m, n_b)
+    Gt = G.swapaxes(-1, -2)
+    HCGt = H @ C @ Gt
+    S = sym(H @ PHt + _block_diagonal(Rt) + HCGt + HCGt.swapaxes(-1, -2) + G @ B @ Gt)
+    L = PHt + C @ Gt  # cov(x - x_hat, nu)
     K = np.linalg.solve(S, L.swapaxes(-1, -2)).swapaxes(-1, -2)
     x = x + (K @ nu[..., None])[..., 0]
     P = sym(P - K @ S @ K.swapaxes(-1, -2))

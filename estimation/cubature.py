@@ -102,12 +102,16 @@ def predict_cubature(x, P, f, Q, check=True):
 
 
 def measurement_moments(x, P, model, sensor, what="predicted covariance P", check=True):
-    """Cubature ``(z_bar, Pzz, Pxz)`` of ``model.h(., sensor)`` under ``N(x, P)``."""
+    """Cubature ``(z_bar, Pzz, Pxz)`` of ``model.h(., sensor)`` under ``N(x, P)``; ``sensor`` is one
+    position ``(d,)`` or one per filter of a batch, ``(B..., d)`` aligned with the trailing batch axes
+    of ``x (..., B..., n)``."""
     if check:
         x, P = checked_estimate(x, P, "measurement_moments")
         if sensor is not None:
             sensor = finite(sensor, "sensor", "measurement_moments")
     pts, dX = cubature_points(x, P, what, check=False)
+    if sensor is not None and sensor.ndim > 1:  # one sensor per filter of a batch (B..., d)
+        sensor = sensor[..., None, :]  # over the points axis
     Z = model.h(pts, sensor, check=False)
     mask = model.angle_mask
     w = 1.0 / Z.shape[-2]

@@ -50,7 +50,8 @@ class _Start(Config):
     """Prior std of the initial acceleration (m/s^2)."""
 
     def initial(self, z, sensor, R):
-        """``(x0 (6,), P0 (6, 6))`` from one range/bearing ``z`` taken at ``sensor`` with noise ``R``."""
+        """``(x0 (6,), P0 (6, 6))`` from one range/bearing ``z`` taken at ``sensor`` with noise ``R``
+        (or a batch: ``(..., 6)``, ``(..., 6, 6)`` from ``(..., 2)``, ``(..., 2)``, ``(..., 2, 2)``)."""
         return models.initial_state(
             *RangeBearing().invert(z, sensor, R), self.init_vel_std, self.init_acc_std
         )
@@ -58,10 +59,11 @@ class _Start(Config):
     def initial_consider(self, z, sensor, R_white, G, B):
         """``(x0, P0, C0)`` from one range/bearing ``z`` whose error is white (``R_white``) plus the
         biases ``G b``, ``b ~ N(0, B)``: ``P0`` as :meth:`initial` with the total noise, and the
-        initial error's cross-covariance with the biases ``C0 = -d(x, y)/dz G B`` on the position."""
-        x0, P0 = self.initial(z, sensor, R_white + G @ B @ G.T)
-        C0 = np.zeros((6, B.shape[0]))
-        C0[[0, 3]] = -RangeBearing.inverse_jacobian(z) @ G @ B
+        initial error's cross-covariance with the biases ``C0 = -d(x, y)/dz G B`` on the position
+        (each with the batch axes of ``z`` in front, for a batch)."""
+        x0, P0 = self.initial(z, sensor, R_white + G @ B @ G.swapaxes(-1, -2))
+        C0 = np.zeros(np.shape(z)[:-1] + (6, B.shape[-1]))
+        C0[..., [0, 3], :] = -RangeBearing.inverse_jacobian(z) @ G @ B
         return x0, P0, C0
 
     def build_augmented(self, T: float, x0, P0, C0, B) -> IMM:

@@ -15,6 +15,14 @@ section 11.6.6; paper eq. 18-22):
 
 All models are processed together as numpy stacks ``(M, n)`` and ``(M, n, n)``.
 
+**A batch of filters.** An IMM started from ``x0 (B..., n)``, ``P0 (B..., n, n)`` is a stack of
+independent filters of the same models and Markov chain (the runs of a Monte Carlo, the UAVs of a
+run), stepped by the same calls: every array gains the batch axes in front (``x_models (B..., M,
+n)``, ``mu (B..., M)``, ``x (B..., n)``), and so do the arrays of a step's observations (``z (B...,
+m)``, ``R (B..., m, m)``, the sensor ``(B..., d)``, the bias Jacobian ``G (B..., m, n_b)``). Every
+operation is the single filter's on a stack, so each filter of a batch computes exactly what it
+computes alone. ``B = ()`` is one filter.
+
 **Checks.** The prior, the Markov chain and the models are checked when the IMM is built, and each
 observation when it is made (:mod:`estimation.checks`), so a cycle does no further input checks. A
 ``transition``/``mu0`` pair under which a mode can get zero predicted probability ``c_j`` is refused
@@ -35,6 +43,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from estimation.augmented import BiasedMeasurement
 from estimation.checks import InvalidInputError, covariance, finite, show
 from estimation.consider import consider_predict, consider_update
 from estimation.cubature import NOISE_FORMS, predict
@@ -45,13 +54,33 @@ from estimation.models import MotionModel
 
 
 def _mix(x, P, weights):
-    """Weighted Gaussian mixture moments; ``weights (M_out, M_in)`` rows sum to 1."""
-    M, n = x.shape
+    """Weighted Gaussian mixture moments of ``x (..., M_in, n)``, ``P (..., M_in, n, n)``;
+    ``weights (..., M_out, M_in)`` rows sum to 1."""
+    *lead, M, n = x.shape
     xm = weights @ x
-    d = x[None, :, :] - xm[:, None, :]  # (M_out, M_in, n)
-    spread = (weights[:, :, None] * d).swapaxes(-1, -2) @ d
-    within = (weights @ P.reshape(M, n * n)).reshape(-1, n, n)
+    d = x[..., None, :, :] - xm[..., :, None, :]  # (..., M_out, M_in, n)
+    spread = (weights[..., :, :, None] * d).swapaxes(-1, -2) @ d
+    within = (weights @ P.reshape(*lead, M, n * n)).reshape(*lead, -1, n, n)
     return xm, sym(within + spread)
+
+
+def _with_model_axis(obs: Observation) -> Observation:
+    """A batch's observation ``z (B..., m)``, ... as one that broadcasts over the models of each filter
+    (``z (B..., 1, m)``, ...); it was checked when it was made."""
+    out = object.__new__(Observation)
+    model = obs.model
+    if isinstance(model, BiasedMeasurement) and np.ndim(model.G) > 2:
+        model = BiasedMeasurement(model.model, model.G[..., None, :, :], model.n)
+    fields = {
+        "z": obs.z[..., None, :],
+        "R": obs.R[..., None, :, :] if obs.R.ndim > 2 else obs.R,
+        "sensor": obs.sensor if obs.sensor is None or obs.sensor.ndim == 1 else obs.sensor[..., None, :],
+        "model": model,
+        "G": obs.G if obs.G is None or obs.G.ndim == 2 else obs.G[..., None, :, :],
+    }
+    for k, v in fields.items():
+        object.__setattr__(out, k, v)
+    return out
 
 
 class IMM:
@@ -59,9 +88,10 @@ class IMM:
 
     Parameters: ``models`` (MotionModel list), ``transition`` (M, M) Markov matrix, ``mu0`` (M,)
     initial mode probabilities, ``x0`` (n,) and ``P0`` (n, n) the initial estimate given to every
-    model, ``noise``: the CIF noise form (see :mod:`estimation.cubature`). ``bias_cov`` (n_b, n_b)
-    switches on consider mode, with ``C0`` (n, n_b) the initial error's cross-covariance with the
-    biases (default zero).
+    model (``(B..., n)`` and ``(B..., n, n)``: a batch of filters), ``noise``: the CIF noise form (see
+    :mod:`estimation.cubature`). ``bias_cov`` (n_b, n_b), or one per filter ``(B..., n_b, n_b)``,
+    switches on consider mode, with ``C0`` (n, n_b) (``(B..., n, n_b)``) the initial error's
+    cross-covariance with the biases (default zero).
     """
 
     def __init__(
@@ -102,19 +132,25 @@ class IMM:
             )
         if noise not in NOISE_FORMS:
             raise InvalidInputError(f"{step}: noise must be one of {NOISE_FORMS}, got {noise!r}")
-        x0 = finite(x0, "x0", step, (n,))
+        x0 = finite(x0, "x0", step)
+        if x0.ndim < 1 or x0.shape[-1] != n:
+            raise InvalidInputError(f"{step}: x0 must have shape ({n},) or (..., {n}), got {x0.shape}")
+        batch = x0.shape[:-1]
         P0 = covariance(P0, "P0", step, n)
+        if P0.shape[:-2] != batch:
+            raise InvalidInputError(f"{step}: P0 of shape {P0.shape} does not match x0 {x0.shape}")
         self.models = tuple(models)
         self.names = tuple(m.name for m in models)
         self.transition = Pi
         self.noise = noise
+        self.batch_shape = batch
         self._F = np.stack([m.F for m in models])
         self._Q = np.stack([m.Q for m in models])
-        self.mu = mu0.copy()
-        self.x_models = np.repeat(x0[None], M, axis=0)
-        self.P_models = np.repeat(P0[None], M, axis=0)
-        self.c_bar = mu0.copy()
-        self.loglik = np.zeros(M)
+        self.mu = np.broadcast_to(mu0, batch + (M,)).copy()
+        self.x_models = np.repeat(x0[..., None, :], M, axis=-2)
+        self.P_models = np.repeat(P0[..., None, :, :], M, axis=-3)
+        self.c_bar = self.mu.copy()
+        self.loglik = np.zeros(batch + (M,))
         self.innovations: list = []
         self._combined = (x0.copy(), P0.copy())
         self.bias_cov = self.C_models = None
@@ -124,27 +160,31 @@ class IMM:
                     f"{step}: consider mode (bias_cov) needs noise = 'effective', got {noise!r}"
                 )
             B = covariance(bias_cov, "bias_cov", step, semidefinite=True)
-            C0 = np.zeros((n, B.shape[0])) if C0 is None else finite(C0, "C0", step, (n, B.shape[0]))
+            n_b = B.shape[-1]
+            if B.ndim > 2 and B.shape[:-2] != batch:
+                raise InvalidInputError(f"{step}: bias_cov of shape {B.shape} does not match x0 {x0.shape}")
+            C0 = np.zeros(batch + (n, n_b)) if C0 is None else finite(C0, "C0", step, batch + (n, n_b))
             self.bias_cov = B
-            self.C_models = np.repeat(C0[None], M, axis=0)
+            self._B = B[..., None, :, :] if B.ndim > 2 else B  # over the models of each filter
+            self.C_models = np.repeat(C0[..., None, :, :], M, axis=-3)
 
     # -- one cycle ----------------------------------------------------------------------------
     def predict(self):
         """Mixing and model-matched prediction; combined output is the predicted mixture."""
         c_bar = self.mu @ self.transition
-        weights = (self.transition * self.mu[:, None]).T  # [j, i] = pi_ij mu_i
-        if min(c_bar.tolist()) > 0.0:
-            weights /= c_bar[:, None]  # mu_{i|j}
+        weights = (self.transition * self.mu[..., :, None]).swapaxes(-1, -2)  # [j, i] = pi_ij mu_i
+        if np.all(c_bar > 0.0):
+            weights /= c_bar[..., :, None]  # mu_{i|j}
         else:  # a mode whose probability underflowed to 0: mix it like the combined estimate
             alive = c_bar > 0
-            weights[alive] /= c_bar[alive, None]
-            weights[~alive] = self.mu
+            mixed = weights / np.where(alive, c_bar, 1.0)[..., :, None]
+            weights = np.where(alive[..., :, None], mixed, self.mu[..., None, :])
         x0, P0 = _mix(self.x_models, self.P_models, weights)
         if self.bias_cov is None:
             self.x_models, self.P_models = predict(x0, P0, self._F, self._Q, check=False)
         else:
-            M, n, n_b = self.C_models.shape
-            C0 = (weights @ self.C_models.reshape(M, n * n_b)).reshape(-1, n, n_b)
+            *lead, M, n, n_b = self.C_models.shape
+            C0 = (weights @ self.C_models.reshape(*lead, M, n * n_b)).reshape(*lead, -1, n, n_b)
             self.x_models, self.P_models, self.C_models = consider_predict(
                 x0, P0, C0, self._F, self._Q, check=False
             )
@@ -158,23 +198,25 @@ class IMM:
         if len(observations) == 0:
             self.innovations = []
             return
+        if self.batch_shape:
+            observations = tuple(_with_model_axis(o) for o in observations)
         if self.bias_cov is None:
             self.x_models, self.P_models, loglik, self.innovations = cif_update(
                 self.x_models, self.P_models, observations, self.noise, check=False
             )
         else:
             self.x_models, self.P_models, self.C_models, loglik, self.innovations = consider_update(
-                self.x_models, self.P_models, self.C_models, self.bias_cov, observations, check=False
+                self.x_models, self.P_models, self.C_models, self._B, observations, check=False
             )
         self.loglik = loglik
-        if min(self.c_bar.tolist()) > 0.0:
+        if np.all(self.c_bar > 0.0):
             a = np.log(self.c_bar) + loglik
         else:  # log 0 = -inf: a mode of zero probability stays there
             with np.errstate(divide="ignore"):
                 a = np.log(self.c_bar) + loglik
-        a -= a.max()
+        a -= a.max(axis=-1, keepdims=True)
         mu = np.exp(a)
-        self.mu = mu / mu.sum()
+        self.mu = mu / mu.sum(axis=-1, keepdims=True)
         self._combine()
 
     def step(self, observations):
@@ -187,13 +229,13 @@ class IMM:
 
     def _output(self):
         if self._combined is None:
-            x, P = _mix(self.x_models, self.P_models, self.mu[None, :])
-            self._combined = (x[0], P[0])
+            x, P = _mix(self.x_models, self.P_models, self.mu[..., None, :])
+            self._combined = (x[..., 0, :], P[..., 0, :, :])
         return self._combined
 
     @property
     def x(self):
-        """Combined estimate ``sum_j mu_j x_j`` (n,)."""
+        """Combined estimate ``sum_j mu_j x_j`` (n,) (``(B..., n)`` for a batch)."""
         return self._output()[0]
 
     @property
@@ -206,7 +248,7 @@ class IMM:
         """Combined cross-covariance with the biases ``sum_j mu_j C_j`` (n, n_b); consider mode only."""
         if self.C_models is None:
             raise AttributeError("C exists in consider mode only (IMM(..., bias_cov=B))")
-        return np.tensordot(self.mu, self.C_models, axes=1)
+        return np.einsum("...m,...mab->...ab", self.mu, self.C_models)
 
     @property
     def information(self):

@@ -73,12 +73,13 @@ class RangeBearing:
     dim: int = 2
 
     def h(self, x, sensor, check=True):
-        """``x``: (..., n) states; ``sensor``: (>=2,) sensor position -> (..., 2)."""
+        """``x``: (..., n) states; ``sensor``: (>=2,) sensor position -> (..., 2) (unchecked, the sensor
+        may also be a stack that broadcasts against ``x[..., 0]``: ``(..., >=2)``)."""
         if check:
             x, sensor = _state_and_sensor(x, sensor, "RangeBearing.h")
         i, j = self.pos_index
-        dx = x[..., i] - sensor[0]
-        dy = x[..., j] - sensor[1]
+        dx = x[..., i] - sensor[..., 0]
+        dy = x[..., j] - sensor[..., 1]
         return np.stack((np.hypot(dx, dy), np.arctan2(dy, dx)), axis=-1)
 
     def jacobian(self, x, sensor):
@@ -93,20 +94,29 @@ class RangeBearing:
         return H
 
     def invert(self, z, sensor, R):
-        """Target position (x, y) and its first-order covariance from one measurement ``z``."""
+        """Target position (x, y) and its first-order covariance from one measurement ``z (2,)`` taken
+        at ``sensor (>=2,)`` with noise ``R (2, 2)``, or from a stack of them (``(..., 2)``, ``(...,
+        >=2)``, ``(..., 2, 2)``)."""
         step = "RangeBearing.invert"
-        z, sensor = finite(z, "z", step, (2,)), finite(sensor, "sensor", step)
+        z, sensor = finite(z, "z", step), finite(sensor, "sensor", step)
+        if z.ndim < 1 or z.shape[-1] != 2 or sensor.shape[:-1] != z.shape[:-1] or sensor.shape[-1] < 2:
+            raise InvalidInputError(
+                f"{step}: z must be (..., 2) and sensor (..., >=2) with the same leading shape, "
+                f"got {z.shape} and {sensor.shape}"
+            )
         R = covariance(R, "R", step, 2)
-        r, b = float(z[0]), float(z[1])
-        xy = np.array([sensor[0] + r * np.cos(b), sensor[1] + r * np.sin(b)])
+        r, b = z[..., 0], z[..., 1]
+        xy = sensor[..., :2] + np.stack([r * np.cos(b), r * np.sin(b)], axis=-1)
         Jinv = self.inverse_jacobian(z)
-        return xy, Jinv @ R @ Jinv.T
+        return xy, Jinv @ R @ Jinv.swapaxes(-1, -2)
 
     @staticmethod
     def inverse_jacobian(z):
-        """d(x, y)/d(range, bearing) of :meth:`invert` at ``z``."""
-        r, b = float(z[0]), float(z[1])
-        return np.array([[np.cos(b), -r * np.sin(b)], [np.sin(b), r * np.cos(b)]])
+        """d(x, y)/d(range, bearing) of :meth:`invert` at ``z (..., 2)``: ``(..., 2, 2)``."""
+        z = np.asarray(z, dtype=float)
+        r, b = z[..., 0], z[..., 1]
+        c, s = np.cos(b), np.sin(b)
+        return np.stack([np.stack([c, -r * s], axis=-1), np.stack([s, r * c], axis=-1)], axis=-2)
 
 
 @dataclass(frozen=True)
@@ -189,10 +199,11 @@ class RangeBearingNoise(Config):
 
 @dataclass(frozen=True, eq=False)
 class Observation:
-    """One sensor's measurement ``z`` (m,), its noise ``R`` (m, m), the sensor position and model
-    (``z`` and ``R`` may carry leading axes for a stack of filters);
+    """One sensor's measurement ``z`` (m,), its noise ``R`` (m, m), the sensor position and model;
     for a consider update (:mod:`estimation.consider`) also its bias Jacobian ``G`` (m, n_b): ``R``
-    is then the white noise alone and ``G b`` the systematic part."""
+    is then the white noise alone and ``G b`` the systematic part. For a batch of filters (the batch
+    axes ``B...`` of :class:`estimation.imm.IMM`) every array carries them in front: ``z (B..., m)``,
+    ``R (B..., m, m)``, ``sensor (B..., d)``, ``G (B..., m, n_b)``."""
 
     z: np.ndarray
     R: np.ndarray
@@ -218,9 +229,9 @@ class Observation:
         object.__setattr__(self, "sensor", sensor)
         if self.G is not None:
             G = finite(self.G, "G", "Observation")
-            if G.ndim != 2 or G.shape[0] != self.model.dim:
+            if G.ndim < 2 or G.shape[-2] != self.model.dim:
                 raise InvalidInputError(
-                    f"Observation: G must have shape ({self.model.dim}, n_b), got {G.shape}"
+                    f"Observation: G must have shape ({self.model.dim}, n_b) (or a stack), got {G.shape}"
                 )
             object.__setattr__(self, "G", G)
 

@@ -146,10 +146,17 @@ def reduce_to_cv4(x6, P6):
 
 def initial_state(xy, Pxy, vel_std, acc_std=0.01):
     """A 6-state prior ``[x, vx, ax, y, vy, ay]`` from a position fix ``xy (2,)`` with covariance
-    ``Pxy (2, 2)``: velocity 0 +- ``vel_std`` (m/s), acceleration 0 +- ``acc_std`` (m/s^2)."""
+    ``Pxy (2, 2)`` (or stacks ``(..., 2)``, ``(..., 2, 2)``): velocity 0 +- ``vel_std`` (m/s),
+    acceleration 0 +- ``acc_std`` (m/s^2)."""
     for name, v in (("vel_std", vel_std), ("acc_std", acc_std)):
         _check(name, v, strict=True)
-    x0 = np.array([xy[0], 0.0, 0.0, xy[1], 0.0, 0.0])
-    P0 = np.diag([0.0, vel_std**2, acc_std**2, 0.0, vel_std**2, acc_std**2])
-    P0[np.ix_([0, 3], [0, 3])] = Pxy
+    xy, Pxy = np.asarray(xy, dtype=float), np.asarray(Pxy, dtype=float)
+    lead = xy.shape[:-1]
+    x0 = np.zeros(lead + (6,))
+    x0[..., 0], x0[..., 3] = xy[..., 0], xy[..., 1]
+    P0 = np.zeros(lead + (6, 6))
+    P0[..., [1, 2, 4, 5], [1, 2, 4, 5]] = [vel_std**2, acc_std**2, vel_std**2, acc_std**2]
+    for a, i in enumerate((0, 3)):
+        for b, j in enumerate((0, 3)):
+            P0[..., i, j] = Pxy[..., a, b]
     return x0, P0
