@@ -19,6 +19,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_nmpc import one_core  # noqa: E402
 
 from scenarios.experiments import closed_loop  # noqa: E402
+from scenarios.experiments.loop import STAGES  # noqa: E402
 from scenarios.runner import run_seed  # noqa: E402
 from scenarios.scenario import load  # noqa: E402
 
@@ -27,8 +28,13 @@ def main(scenario="paper-6.2a", overrides=(), seed_run=0):
     with one_core():
         cfg = load(scenario, list(overrides)).config
         timings = {}
+
+        def add(step):
+            for stage, seconds in step.seconds.items():
+                timings[stage] = timings.get(stage, 0.0) + seconds
+
         t0 = time.perf_counter()
-        closed_loop.run_once(cfg, run_seed(cfg.monte_carlo.seed, seed_run), timings)
+        closed_loop.run_once(cfg, run_seed(cfg.monte_carlo.seed, seed_run), observer=add)
         wall = time.perf_counter() - t0
     steps = cfg.time.steps + 1
     print(
@@ -37,7 +43,7 @@ def main(scenario="paper-6.2a", overrides=(), seed_run=0):
     )
     print(f"  {'stage':<16}{'s/run':>8}{'ms/step':>10}{'share':>8}")
     rest = wall - sum(timings.values())
-    for stage, s in [*((k, timings.get(k, 0.0)) for k in closed_loop.STAGES), ("the rest", rest)]:
+    for stage, s in [*((k, timings.get(k, 0.0)) for k in STAGES), ("the rest", rest)]:
         print(f"  {stage:<16}{s:>8.2f}{1e3 * s / steps:>10.3f}{100 * s / wall:>7.1f}%")
     return wall, timings
 
@@ -50,7 +56,7 @@ def compare_bias(scenario="paper-6.2a", overrides=(), modes=("white", "consider"
         rows[mode] = {**timings, "total": wall}
         print()
     steps = load(scenario, list(overrides)).config.time.steps + 1
-    stages = [*closed_loop.STAGES, "total"]
+    stages = [*STAGES, "total"]
     print(f"filter.bias comparison, {scenario}: ms per step (ratio to {modes[0]})")
     print(f"  {'stage':<16}" + "".join(f"{m:>22}" for m in modes))
     for stage in stages:

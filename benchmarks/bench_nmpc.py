@@ -91,13 +91,16 @@ def record(driver: str, window: int, seed: int = 0, jit: bool = False, third_uav
     keep = {k for s in starts.values() for k in range(max(0, s - WARMUP), s + window)}
     kept = {}
 
-    def on_step(k, states, filt, plan):
-        if k in keep:
-            shifted = None if plan is None else shift_plan(plan)
-            kept[k] = (Snapshot(states.copy(), filt.x.copy(), filt.P.copy()), shifted)
+    previous = [None]  # the plan the loop applied at the step before
+
+    def on_step(step):
+        if step.k in keep:
+            shifted = None if previous[0] is None else shift_plan(previous[0])
+            kept[step.k] = (step.snapshot(), shifted)
+        previous[0] = None if step.plan is None else step.plan.plans[0]
 
     t0 = time.perf_counter()
-    out = tracking.run_once(cfg, seed, on_step=on_step)
+    out = tracking.run_once(cfg, seed, observer=on_step)
     wall = time.perf_counter() - t0
     windows = {name: [kept[k] for k in range(max(0, s - WARMUP), s + window)] for name, s in starts.items()}
     return cfg.planner, windows, int(out["fallback"].sum()), wall

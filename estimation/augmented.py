@@ -68,12 +68,9 @@ class BiasedMeasurement:
         """``(..., n + n_b)`` augmented states -> ``(..., m)``."""
         if check:
             x = finite(x, "x", "BiasedMeasurement.h")
-        G = np.asarray(self.G)
-        if G.ndim == 2:
-            return self.model.h(x[..., : self.n], sensor, check) + x[..., self.n :] @ G.T
-        # one G per filter of a batch (B..., m, n_b): x holds cubature points (..., B..., 2n, n + n_b)
-        bias = np.einsum("...pk,...mk->...pm", x[..., self.n :], G)
-        return self.model.h(x[..., : self.n], sensor, check) + bias
+        # a batch's G (B..., m, n_b) meets cubature points (B..., 2n, n + n_b): the same product on a stack
+        Gt = np.swapaxes(np.asarray(self.G), -1, -2)
+        return self.model.h(x[..., : self.n], sensor, check) + x[..., self.n :] @ Gt
 
 
 def bias_std_ratio(P_a, B, n: int = 6) -> np.ndarray:

@@ -68,7 +68,7 @@ class _Start(Config):
 
     def build_augmented(self, T: float, x0, P0, C0, B) -> IMM:
         """The filter on the target state augmented with constant biases (prior ``B``, ``C0``)."""
-        models_ = augmented_models(self.motion_models(T), B.shape[0])
+        models_ = augmented_models(self.motion_models(T), B.shape[-1])
         return IMM(models_, self.transition(), self.mu0, *augmented_prior(x0, P0, C0, B))
 
     def build(self, T: float, x0, P0, bias_cov=None, C0=None) -> IMM:

@@ -15,10 +15,12 @@
 The systematic offsets are added with the sign they are given: a scenario file's ``systematic``
 values are signed, and the shipped ones are all positive, as the paper lists them.
 
-Every draw comes from the ``numpy.random.Generator`` passed in. Functions are vectorised over a
-leading axis (time steps, or several UAVs at once): points and positions ``(K, 3)``, attitudes
-``(K, 3)``; the errors' ``systematic`` and ``random_std`` may be ``(3,)`` or one row per point
-``(K, 3)`` (a :class:`SensorErrors`, or :class:`ErrorRows` for several sensors at once).
+Every draw comes from the ``numpy.random.Generator`` passed in, or is given as the standard normal
+numbers ``noise`` of the right shape (drawn ahead, e.g. one stream per Monte-Carlo run: the same
+numbers give the same result). Functions are vectorised over leading axes (time steps, UAVs, runs):
+points and positions ``(..., 3)``, attitudes ``(..., 3)``; the errors' ``systematic`` and
+``random_std`` may be ``(3,)`` or rows that broadcast against them (a :class:`SensorErrors`, or
+:class:`ErrorRows` for several sensors at once).
 """
 
 from __future__ import annotations
@@ -115,10 +117,23 @@ def true_spherical(points, uav_pos, attitude):
     return cartesian_to_spherical(body)
 
 
-def observe(points, uav_pos, attitude, errors: SphericalErrors, rng: np.random.Generator):
-    """Measured body-frame spherical observations ``(K, 3)``: truth + systematic + random."""
+def _standard_normal(rng, noise, shape) -> np.ndarray:
+    """``noise`` (checked against ``shape``) or ``shape`` standard normal draws from ``rng``."""
+    if noise is None:
+        return rng.standard_normal(shape)
+    noise = np.asarray(noise, dtype=float)
+    if noise.shape != tuple(shape):
+        raise ValueError(f"noise must have shape {tuple(shape)}, got {noise.shape}")
+    return noise
+
+
+def observe(
+    points, uav_pos, attitude, errors: SphericalErrors, rng: np.random.Generator | None = None, noise=None
+):
+    """Measured body-frame spherical observations ``(K, 3)``: truth + systematic + random (from ``rng``
+    or the standard normal ``noise``)."""
     z = true_spherical(points, uav_pos, attitude)
-    return z + errors.systematic + rng.standard_normal(z.shape) * errors.random_std
+    return z + errors.systematic + _standard_normal(rng, noise, z.shape) * errors.random_std
 
 
 def hold_first_error(measured, truth):
@@ -129,18 +144,21 @@ def hold_first_error(measured, truth):
     return truth + (measured[0] - truth[0])
 
 
-def rtk_position(pos, std, rng: np.random.Generator):
+def rtk_position(pos, std, rng: np.random.Generator | None = None, noise=None):
     """RTK-measured positions: truth ``(K, 3)`` plus white Gaussian noise of per-axis ``std`` (m),
-    ``(3,)`` or one row per position ``(K, 3)``."""
+    ``(3,)`` or one row per position ``(K, 3)`` (from ``rng`` or the standard normal ``noise``)."""
     pos = np.asarray(pos, dtype=float)
-    return pos + rng.standard_normal(pos.shape) * _std3("rtk std", std)
+    return pos + _standard_normal(rng, noise, pos.shape) * _std3("rtk std", std)
 
 
-def navigation_attitude(attitude, errors: AttitudeErrors, rng: np.random.Generator, series=None):
+def navigation_attitude(
+    attitude, errors: AttitudeErrors, rng: np.random.Generator | None = None, series=None, noise=None
+):
     """The navigation system's attitude ``(K, 3)``.
 
-    Constant-offset model: ``theta + systematic + random``. If ``series`` ``(K, 3)`` is given it is
-    the time-varying error (estimate - truth) and replaces the offset model.
+    Constant-offset model: ``theta + systematic + random`` (from ``rng`` or the standard normal
+    ``noise``). If ``series`` ``(K, 3)`` is given it is the time-varying error (estimate - truth) and
+    replaces the offset model.
     """
     attitude = np.asarray(attitude, dtype=float)
     if series is not None:
@@ -151,5 +169,5 @@ def navigation_attitude(attitude, errors: AttitudeErrors, rng: np.random.Generat
     return (
         attitude
         + np.asarray(errors.systematic)
-        + rng.standard_normal(attitude.shape) * np.asarray(errors.random_std)
+        + _standard_normal(rng, noise, attitude.shape) * np.asarray(errors.random_std)
     )

@@ -43,6 +43,16 @@ class StepRecord:
     violation: float = float("nan")
 
 
+def fallback_plan(problem, previous) -> np.ndarray:
+    """The plan applied when a solve fails: the previous plan shifted to this step (``previous``,
+    ``(..., n_uav, N, 2)``) projected onto the input box, non-finite entries replaced by straight
+    flight ``[v0, 0]``; straight flight when there is no previous plan."""
+    pb = problem
+    if previous is None:
+        return np.tile(pb.uav.u_nominal, (pb.config.n_uav, pb.N, 1))
+    return uav.clip_controls(np.where(np.isfinite(previous), previous, pb.uav.u_nominal), pb.uav)
+
+
 class Controller:
     """Receding-horizon stepping around one solver built for all UAVs (joint or distributed)."""
 
@@ -114,8 +124,7 @@ class Controller:
         if ok:
             plan, self._duals = sol.plan, sol.duals
         else:
-            plan = previous if previous is not None else np.tile(pb.uav.u_nominal, (pb.config.n_uav, pb.N, 1))
-            plan = uav.clip_controls(np.where(np.isfinite(plan), plan, pb.uav.u_nominal), pb.uav)
+            plan = fallback_plan(pb, previous)
             self._duals = None
         self.plan = plan
         self.history.append(
@@ -138,3 +147,64 @@ class Controller:
     def failures(self) -> int:
         """Number of steps at which the fallback plan was applied."""
         return sum(r.fallback for r in self.history)
+
+
+@dataclass(frozen=True)
+class BatchStep:
+    """One step of the R controllers of a batch: the controls to apply ``(R, n_uav, 2)``, the plans
+    applied ``(R, n_uav, N, 2)``, and per run (``(R,)``) the solve's wall time (ms), iterations,
+    whether it failed and whether the fallback plan was applied (0/1), the cost of the applied plan
+    (NaN on a fallback) and the solver's final violation (NaN when not reported); ``measurement_cov``
+    what the planner was given (``(R, n_uav, 2, 2)`` or ``None``)."""
+
+    controls: np.ndarray
+    plans: np.ndarray
+    solve_ms: np.ndarray
+    iterations: np.ndarray
+    failed: np.ndarray
+    fallback: np.ndarray
+    cost: np.ndarray
+    violation: np.ndarray
+    measurement_cov: np.ndarray | None = None
+
+
+class BatchController:
+    """The receding-horizon controllers of the ``runs`` runs of a batch, stepped together around one
+    solver: each run keeps its own plan, multipliers and history, and gets the same controls as a
+    :class:`Controller` of its own. A solver with ``solve_batch`` (the generated C planner) solves all
+    runs in one call; any other solver is called run by run."""
+
+    def __init__(self, solver, runs: int, warm_start: bool = True):
+        if int(runs) != runs or runs < 1:
+            raise ValueError(f"runs must be an integer >= 1, got {runs!r}")
+        self.solver, self.runs, self.warm_start = solver, int(runs), bool(warm_start)
+        self.controllers = [Controller(solver, warm_start) for _ in range(self.runs)]
+        self.problem = self.controllers[0].problem
+
+    def step(self, uav_states, target_mean, target_cov, measurement_cov=None) -> BatchStep:
+        """The controls of every run from ``uav_states (R, n_uav, 5)``, ``target_mean (R, 6)``,
+        ``target_cov (R, 6, 6)`` and, with localisation noise, ``measurement_cov (R, n_uav, 2, 2)``."""
+        R = self.runs
+        arrays = [np.asarray(a, dtype=float) for a in (uav_states, target_mean, target_cov)]
+        for name, a in zip(("uav_states", "target_mean", "target_cov"), arrays, strict=True):
+            if a.ndim < 1 or a.shape[0] != R:
+                raise ValueError(f"{name} must have one row per run ({R}), got shape {a.shape}")
+        meas = None if measurement_cov is None else np.asarray(measurement_cov, dtype=float)
+        controls = [
+            c.step(
+                arrays[0][r], arrays[1][r], arrays[2][r], measurement_cov=None if meas is None else meas[r]
+            )
+            for r, c in enumerate(self.controllers)
+        ]
+        last = [c.history[-1] for c in self.controllers]
+        return BatchStep(
+            controls=np.stack(controls),
+            plans=np.stack([c.plan for c in self.controllers]),
+            solve_ms=np.array([h.wall_time * 1e3 for h in last]),
+            iterations=np.array([h.iterations for h in last], dtype=float),
+            failed=np.array([h.status == "failed" for h in last], dtype=float),
+            fallback=np.array([h.fallback for h in last], dtype=float),
+            cost=np.array([h.cost for h in last]),
+            violation=np.array([h.violation for h in last]),
+            measurement_cov=meas,
+        )

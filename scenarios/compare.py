@@ -213,7 +213,12 @@ def record_shapes(scenario: Scenario) -> dict:
 def record(scenario: Scenario, seed: int) -> dict:
     """One seeded closed loop under the scenario's own planner; the planner's input at every step."""
     snaps: list = []
-    scenario.experiment.run_once(scenario.config, seed, record=snaps)
+
+    def planner_input(step):
+        if step.plan is not None:
+            snaps.append(step.snapshot())
+
+    scenario.experiment.run_once(scenario.config, seed, observer=planner_input)
     n = len(scenario.config.uavs)
     none = np.full((n, 2, 2), np.nan)
     return {

@@ -49,4 +49,5 @@ def rmse_end(sq, t, fraction: float = END_FRACTION) -> float:
 def nees(err, P):
     """Normalised estimation error squared ``e^T P^-1 e`` for ``err (..., n)`` and ``P (..., n, n)``."""
     err = np.asarray(err, dtype=float)
-    return np.einsum("...i,...i->...", err, np.linalg.solve(P, err[..., None])[..., 0])
+    # a product and a sum over the last axis: the same operations for one error as for a stack of them
+    return np.sum(err * np.linalg.solve(P, err[..., None])[..., 0], axis=-1)

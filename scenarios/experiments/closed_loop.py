@@ -1,35 +1,38 @@
 """The closed loop of the paper's section 6.2: several UAVs plan, observe, correct and fuse in one run.
 
-Every step ``t_k = k T_s``:
+The loop of :mod:`scenarios.experiments.loop` with these stages, every step ``t_k = k T_s`` and for
+every run of a batch at once:
 
 1. truth: the target on its coordinated-turn path; each UAV's state ``[x, y, psi, v, omega]`` at the
    planner's altitude, level with the heading of its velocity;
-2. each UAV observes the target and the cooperative platforms in its body frame through its true
-   attitude, with the systematic and random errors of its sensors; its RTK position and its
-   navigation attitude carry their errors (``estimation.sensors``);
-3. each UAV corrects its attitude from the platforms (``estimation.attitude``, one mapped call for
-   all UAVs) and localises the target twice, with the navigation and with the corrected attitude,
-   with first-order covariances turned into a range/bearing measurement from its RTK position;
+2. :class:`Sensing`: each UAV observes the target and the cooperative platforms in its body frame
+   through its true attitude, with the systematic and random errors of its sensors; its RTK position
+   and its navigation attitude carry their errors (``estimation.sensors``);
+3. :class:`Correction`: each UAV corrects its attitude from the platforms (``estimation.attitude``,
+   one mapped call for all runs and UAVs); :class:`Localisation`: each localises the target twice,
+   with the navigation and with the corrected attitude, with first-order covariances turned into a
+   range/bearing measurement from its RTK position;
 4. filters: per UAV a local IMM-CIF on its navigation localisation and one on its corrected
-   localisation (the single-UAV columns of the paper's tables), and one central IMM-CIF that fuses
-   all UAVs' corrected measurements model by model (``estimation.fusion.cif_update``);
-5. the planner (``nmpc.controller.Controller``) plans on the fused estimate and its covariance (with
-   ``planner.measurement_noise = "localisation"`` also on the range/bearing noise of every UAV's
-   corrected localisation, as the fused filter takes it); each UAV applies its first control through
-   the UAV model (``nmpc.uav``, controls inside their box).
+   localisation (the single-UAV columns of the paper's tables; one stack over runs, methods and
+   UAVs), and one central IMM-CIF per run that fuses all UAVs' corrected measurements model by model
+   (``estimation.fusion.cif_update``);
+5. the planner (``nmpc.controller.BatchController``) plans on the fused estimate and its covariance
+   (with ``planner.measurement_noise = "localisation"`` also on the range/bearing noise of every
+   UAV's corrected localisation, as the fused filter takes it); each UAV applies its first control
+   through the UAV model (``nmpc.uav``, controls inside their box).
 
-The filters and the controller are built once per run; the planner's solver, the attitude corrector
-and the localiser once per worker (:func:`~scenarios.experiments.common.planner_solver`,
-:func:`~scenarios.experiments.common.correction_tools`).
-One run returns, per UAV and method, the squared horizontal position and velocity errors of the
-local track and the squared 3-D error of the raw localisation; for the fused track the same and its
-NEES and mode probabilities; the UAV states and the planner's controls, solve times, iterations,
-failures, fallbacks, plan costs and constraint violations.
+The stages are built once per batch; the planner's solver, the attitude corrector and the localiser
+once per worker (:func:`~scenarios.experiments.common.planner_solver`,
+:func:`~scenarios.experiments.common.correction_tools`). One run returns (:class:`Recorder`), per
+UAV and method, the squared horizontal position and velocity errors of the local track and the
+squared 3-D error of the raw localisation; for the fused track the same and its NEES and mode
+probabilities; the UAV states and the planner's controls, solve times, iterations, failures,
+fallbacks, plan costs and constraint violations.
 """
 
 from __future__ import annotations
 
-import time as _time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Literal
 
@@ -43,8 +46,9 @@ from estimation.attitude import CorrectionConfig, ErrorModel, SystematicSplit, p
 from estimation.augmented import BiasedMeasurement, bias_std_ratio
 from estimation.config import Config, PositiveVec3, Vec3
 from estimation.filters import ImmFilter
+from estimation.imm import IMM
 from estimation.measurement import Observation, RangeBearing
-from nmpc import uav as uav_model
+from nmpc.controller import BatchController
 from nmpc.solvers import PlannerSettings
 from scenarios import plots
 from scenarios.config import Name, ScenarioConfig, unique_names
@@ -57,16 +61,23 @@ from scenarios.experiments.common import (
     fill_planner,
     initial_states,
     los_separation,
-    make_controller,
-    planner_records,
+    planner_solver,
     planner_summary,
     segment_masks,
+)
+from scenarios.experiments.loop import (
+    ClosedLoop,
+    FilterBank,
+    Measured,
+    Planning,
+    Step,
+    UavDynamics,
+    both,
 )
 from scenarios.metrics import nees, rmse, rmse_curve
 from scenarios.tables import markdown_table
 
 LOCAL = ("navigation", "corrected")
-STAGES = ("sensing", "correction", "localisation", "local filters", "fused filter", "planner", "dynamics")
 
 
 class Platform(Config):
@@ -162,218 +173,319 @@ def _errors(est, X):
     return e[..., 0] ** 2 + e[..., 3] ** 2, e[..., 1] ** 2 + e[..., 4] ** 2
 
 
-class _Clock:
-    """Seconds spent per stage of the loop (only when asked for)."""
+# ---- the loop's stages ----------------------------------------------------------------------------
+class _Draws:
+    """Every run's standard normal draws, from its own seed's stream, in blocks of steps: one step's
+    numbers are ``(R, width)``, the same whatever the batch."""
 
-    def __init__(self, totals):
-        self.totals, self.t = totals, _time.perf_counter()
+    def __init__(self, seeds, width: int, steps: int, block: int = 256):
+        self.rngs = [np.random.default_rng(s) for s in seeds]
+        self.width, self.steps, self.block = width, steps, block
+        self.k0, self.buffer = 0, None
 
-    def lap(self, stage):
-        if self.totals is not None:
-            now = _time.perf_counter()
-            self.totals[stage] = self.totals.get(stage, 0.0) + now - self.t
-            self.t = now
-
-
-class _White:
-    """``filter.bias = "white"``: the filters take the localisations' second-moment noise."""
-
-    jacobian = False
-
-    def local_observations(self, loc, rtk, rb):
-        return [Observation(loc.z[i], loc.R[i], rtk[i, :2], rb) for i in range(len(rtk))]
-
-    def fused_observations(self, local):
-        return local
-
-    def build(self, f, T, first, i):
-        return f.build(T, *f.initial(first.z, first.sensor, first.R))
+    def at(self, k: int) -> np.ndarray:
+        if self.buffer is None or not self.k0 <= k < self.k0 + self.block:
+            self.k0 = k
+            n = min(self.block, self.steps - k)
+            self.buffer = np.stack([g.standard_normal((n, self.width)) for g in self.rngs], axis=1)
+        return self.buffer[k - self.k0]
 
 
-class _Biases:
-    """``filter.bias = "consider"``: each UAV's systematic errors (target sensor, platform sensors,
-    navigation attitude) are biases with their own prior in its local filters, all UAVs' stacked in
-    the fused one."""
+@dataclass(frozen=True)
+class Seen:
+    """What every UAV of every run measures at one step: the true target position ``target (3,)``,
+    the UAVs' true positions and attitudes ``(R, n, 3)``, the body-frame spherical observations of
+    the target ``z_target (R, n, 3)`` and of the platforms ``z_platform (R, n, n_p, 3)``, the RTK
+    positions ``rtk (R, n, 3)`` and the navigation attitudes ``att_nav (R, n, 3)``."""
 
-    jacobian = True
+    target: np.ndarray
+    uav_pos: np.ndarray
+    attitude: np.ndarray
+    z_target: np.ndarray
+    z_platform: np.ndarray
+    rtk: np.ndarray
+    att_nav: np.ndarray
 
-    def __init__(self, cfg, problem):
+
+class Sensing:
+    """Each UAV observes the target and the cooperative platforms in its body frame through its true
+    attitude, with its sensors' systematic and random errors; its RTK position and navigation attitude
+    carry theirs (:mod:`estimation.sensors`). A run's white errors are, per step, ``(n, 3)`` for the
+    target, ``(n n_p, 3)`` for the platforms, then ``(n, 3)`` RTK and ``(n, 3)`` attitude numbers of
+    its seed's stream; with ``systematic = "drawn"`` its offsets come once from a stream of their own
+    (so that the white errors' draws stay the same)."""
+
+    def __init__(self, cfg: ClosedLoopScenario, seeds):
+        uavs, n = cfg.uavs, len(cfg.uavs)
+        self.truth = cfg.target.truth(cfg.time)
+        self.plats = np.array([p.position for p in cfg.platforms])  # (n_p, 3)
+        n_p = len(self.plats)
+        self.altitude = cfg.planner.uav.altitude
+        self.err_t = sensors.ErrorRows.of([u.target_sensor for u in uavs])
+        self.err_c = sensors.ErrorRows.of([u.platform_sensor for u in uavs])
+        self.err_a = sensors.ErrorRows.of([u.attitude for u in uavs])
+        if cfg.systematic == "drawn":  # (R, n, 3) offsets, one draw per sensor
+            d = np.stack([_drawn_offsets(seed, n) for seed in seeds])  # (R, 3, n, 3)
+            self.err_t = self.err_t._replace(systematic=d[:, 0] * self.err_t.systematic)
+            self.err_c = self.err_c._replace(systematic=d[:, 1] * self.err_c.systematic)
+            self.err_a = self.err_a._replace(systematic=d[:, 2] * self.err_a.systematic)
+        self.rtk_std = np.array([u.rtk_std for u in uavs])
+        self.held = np.array([u.attitude.random_model == "per-run" for u in uavs])
+        self.held_error = None
+        self.sizes = (3 * n, 3 * n * n_p, 3 * n, 3 * n)
+        self.draws = _Draws(seeds, sum(self.sizes), cfg.time.steps + 1)
+        self.n, self.n_p = n, n_p
+
+    def step(self, k: int, states) -> Seen:
+        R, n, n_p = states.shape[0], self.n, self.n_p
+        w_t, w_c, w_r, w_a = np.split(self.draws.at(k), np.cumsum(self.sizes)[:-1], axis=1)
+        pos = np.concatenate([states[..., :2], np.full((R, n, 1), self.altitude)], axis=-1)
+        att = np.concatenate([states[..., 2:3], np.zeros((R, n, 2))], axis=-1)  # level, heading psi
+        X = self.truth[k]
+        target = np.array([X[0], X[3], 0.0])
+        z_t = sensors.observe(
+            np.broadcast_to(target, pos.shape), pos, att, self.err_t, noise=w_t.reshape(R, n, 3)
+        )
+        rows = (R, n, n_p, 3)
+        err_c = sensors.ErrorRows(*(a[..., None, :] for a in self.err_c))  # one sensor for all platforms
+        z_c = sensors.observe(
+            np.broadcast_to(self.plats, rows),
+            np.broadcast_to(pos[:, :, None], rows),
+            np.broadcast_to(att[:, :, None], rows),
+            err_c,
+            noise=w_c.reshape(rows),
+        )
+        rtk = sensors.rtk_position(pos, self.rtk_std, noise=w_r.reshape(R, n, 3))
+        att_nav = sensors.navigation_attitude(att, self.err_a, noise=w_a.reshape(R, n, 3))
+        if self.held.any():  # the per-run random model: step 0's error held (same draws as white)
+            if k == 0:
+                self.held_error = att_nav - att
+            att_nav[:, self.held] = att[:, self.held] + self.held_error[:, self.held]
+        return Seen(target, pos, att, z_t, z_c, rtk, att_nav)
+
+
+def _drawn_offsets(seed, n) -> np.ndarray:
+    """``(3, n, 3)`` standard normal factors of a run's target-sensor, platform-sensor and attitude
+    offsets, from a stream spawned from its seed."""
+    rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])
+    return np.stack([rng.standard_normal((n, 3)) for _ in range(3)])
+
+
+class Correction:
+    """Each UAV corrects its attitude from the platforms (:mod:`estimation.attitude`): one mapped call
+    for every run and UAV. Returns the corrected attitudes ``(R, n, 3)`` and the parameter columns
+    ``(n_par, R n)`` the localisation takes (run-major)."""
+
+    def __init__(self, cfg: ClosedLoopScenario, corrector):
         n_p = len(cfg.platforms)
-        self.splits = [
-            SystematicSplit.of(problem, u.rtk_std, u.target_sensor, [u.platform_sensor] * n_p, u.attitude)
+        self.corrector, self.weight = corrector, cfg.correction.prior_weight
+        self.models = [
+            ErrorModel.from_errors(u.rtk_std, u.target_sensor, [u.platform_sensor] * n_p, u.attitude)
             for u in cfg.uavs
         ]
-        self.B = [np.diag(s.var_bias) for s in self.splits]
-        self.B_fused = block_diag(*self.B)
-        self.offsets = np.cumsum([0] + [s.n_bias for s in self.splits])
+        self.plats = np.array([p.position for p in cfg.platforms])
 
-    def local_observations(self, loc, rtk, rb):
+    def step(self, seen: Seen):
+        R, n = seen.rtk.shape[:2]
+        cols = [
+            pack_params(
+                seen.rtk[:, i], seen.att_nav[:, i], seen.z_platform[:, i], self.plats[None], m, self.weight
+            )
+            for i, m in enumerate(self.models)
+        ]
+        P = np.stack(cols, axis=-1).reshape(cols[0].shape[0], R * n)
+        return self.corrector.correct_many(P).reshape(R, n, 3), P
+
+
+class Localisation:
+    """Each UAV localises the target with its navigation and with its corrected attitude (first-order
+    covariances, one mapped call per method) and turns both into the filters' range/bearing
+    observations from its RTK position, their noise white (``filter.bias = "white"``) or split into
+    white noise and bias Jacobians (``consider``, ``estimate``; :class:`SystematicSplit`)."""
+
+    def __init__(self, cfg: ClosedLoopScenario, localiser, problem):
+        self.localiser = localiser
+        self.var_target = np.stack([u.target_sensor.second_moment for u in cfg.uavs])  # (n, 3)
+        self.white = cfg.filter.bias == "white"
+        self.splits = systematic_splits(cfg, problem)
+
+    def step(self, seen: Seen, corrected) -> Measured:
+        att_cor, P = corrected
+        R, n = seen.rtk.shape[:2]
+        K = R * n
+        vt = np.broadcast_to(self.var_target, (R, n, 3)).reshape(K, 3)
+        z_t = seen.z_target.reshape(K, 3)
+        locs = [
+            self.localiser.localise(method, att.reshape(K, 3), P, z_t, vt, jacobian=not self.white)
+            for method, att in (("navigation", seen.att_nav), ("corrected", att_cor))
+        ]
+        X = np.stack([loc.X.reshape(R, n, 3) for loc in locs], axis=1)
+        z = np.stack([loc.z.reshape(R, n, 2) for loc in locs], axis=1)
+        sensor = seen.rtk[..., :2]
+        if self.white:
+            Rz = np.stack([loc.R.reshape(R, n, 2, 2) for loc in locs], axis=1)
+            return Measured(z, Rz, sensor, None, X)
+        Rz, G = [], []
+        for loc in locs:
+            J = loc.J.reshape(R, n, *loc.J.shape[1:])
+            parts = [split.split(J[:, i]) for i, split in enumerate(self.splits)]
+            Rz.append(np.stack([w for w, _ in parts], axis=1))
+            G.append(np.stack([g for _, g in parts], axis=1))
+        return Measured(z, np.stack(Rz, axis=1), sensor, np.stack(G, axis=1), X)
+
+
+def systematic_splits(cfg, problem) -> list[SystematicSplit]:
+    """Each UAV's errors split into white noise and biases (target sensor, platform sensors, navigation
+    attitude; :class:`~estimation.attitude.SystematicSplit`)."""
+    n_p = len(cfg.platforms)
+    return [
+        SystematicSplit.of(problem, u.rtk_std, u.target_sensor, [u.platform_sensor] * n_p, u.attitude)
+        for u in cfg.uavs
+    ]
+
+
+def fused_bias_prior(splits) -> np.ndarray:
+    """The fused filter's bias covariance: every UAV's biases, stacked (:func:`bias_names`)."""
+    return block_diag(*[np.diag(s.var_bias) for s in splits])
+
+
+class _Filters:
+    """How the filters of ``filter.bias`` take a step's observations and start from the first ones.
+
+    ``white``: the localisations' second-moment noise; ``consider``: each UAV's systematic errors
+    (target sensor, platform sensors, navigation attitude) as biases with their own prior in its local
+    filters, all UAVs' stacked in the fused one; ``estimate``: the same biases appended to the filters'
+    states. The local filters are one stack over (run, method, UAV), the fused one a stack over runs.
+    """
+
+    def __init__(self, cfg: ClosedLoopScenario, splits):
+        self.f, self.T, self.mode = cfg.filter, cfg.time.dt, cfg.filter.bias
+        self.rb = RangeBearing()
+        self.B = np.stack([np.diag(s.var_bias) for s in splits])  # (n, n_b, n_b)
+        self.B_fused = fused_bias_prior(splits)
+        self.offsets = np.cumsum([0] + [s.n_bias for s in splits])
+
+    def _model(self, G):
+        return BiasedMeasurement(self.rb, G) if self.mode == "estimate" else self.rb
+
+    def _observation(self, z, R, sensor, G):
+        if self.mode == "white":
+            return Observation(z, R, sensor, self.rb)
+        return Observation(z, R, sensor, self._model(G), G=G)
+
+    def local(self, m: Measured) -> list[Observation]:
+        sensor = np.broadcast_to(m.sensor[:, None], m.z.shape)
+        return [self._observation(m.z, m.R, sensor, m.G)]
+
+    def fused(self, m: Measured) -> list[Observation]:
+        c = LOCAL.index("corrected")
         out = []
-        for i, split in enumerate(self.splits):
-            R_white, G = split.split(loc.J[i : i + 1])
-            out.append(Observation(loc.z[i], R_white[0], rtk[i, :2], rb, G=G[0]))
+        for i in range(m.z.shape[2]):
+            G = None
+            if m.G is not None:
+                G = np.zeros(m.G.shape[:1] + (2, self.offsets[-1]))
+                G[..., self.offsets[i] : self.offsets[i + 1]] = m.G[:, c, i]
+            out.append(self._observation(m.z[:, c, i], m.R[:, c, i], m.sensor[:, i], G))
         return out
 
-    def fused_observations(self, local):
-        out = []
-        for i, o in enumerate(local):
-            G = np.zeros((2, self.offsets[-1]))
-            G[:, self.offsets[i] : self.offsets[i + 1]] = o.G
-            out.append(Observation(o.z, o.R, o.sensor, o.model, G=G))
-        return out
-
-    def build(self, f, T, first, i):
-        """The consider filter of UAV ``i`` (``None``: the fused one) started from ``first``."""
-        B = self.B_fused if i is None else self.B[i]
+    def start(self, first: Observation, B) -> IMM:
+        """The filters started from their first observation (``B``: the biases' prior per filter)."""
+        f, T = self.f, self.T
+        if self.mode == "white":
+            return f.build(T, *f.initial(first.z, first.sensor, first.R))
         x0, P0, C0 = f.initial_consider(first.z, first.sensor, first.R, first.G, B)
+        if self.mode == "estimate":
+            return f.build_augmented(T, x0, P0, C0, B)
         return f.build(T, x0, P0, B, C0)
 
+    def start_local(self, observations) -> IMM:
+        (o,) = observations
+        B = (
+            None
+            if self.mode == "white"
+            else np.broadcast_to(self.B[None, None], o.z.shape[:3] + self.B.shape[1:])
+        )
+        return self.start(o, B)
 
-class _EstimatedBiases(_Biases):
-    """``filter.bias = "estimate"``: the same biases appended to the filters' states."""
-
-    def local_observations(self, loc, rtk, rb):
-        return [
-            Observation(o.z, o.R, o.sensor, BiasedMeasurement(rb, o.G), G=o.G)
-            for o in super().local_observations(loc, rtk, rb)
-        ]
-
-    def fused_observations(self, local):
-        return [
-            Observation(o.z, o.R, o.sensor, BiasedMeasurement(o.model.model, o.G), G=o.G)
-            for o in super().fused_observations(local)
-        ]
-
-    def build(self, f, T, first, i):
-        B = self.B_fused if i is None else self.B[i]
-        x0, P0, C0 = f.initial_consider(first.z, first.sensor, first.R, first.G, B)
-        return f.build_augmented(T, x0, P0, C0, B)
+    def start_fused(self, observations) -> IMM:
+        return self.start(observations[0], self.B_fused)
 
 
-def run_once(
-    cfg: ClosedLoopScenario, seed: int, timings: dict | None = None, record: list | None = None
-) -> dict[str, np.ndarray]:
-    """One seeded run: the arrays of :func:`outputs`. ``timings``, if given, accumulates the seconds
-    spent in each of :data:`STAGES` (the benchmark's breakdown); ``record``, if given, receives the
-    planner's input at every step (:class:`nmpc.problem.Snapshot`, for replays through other solvers)."""
-    rng = np.random.default_rng(seed)
-    K, T = cfg.time.steps, cfg.time.dt
-    X = cfg.target.truth(cfg.time)
-    uavs, n = cfg.uavs, len(cfg.uavs)
-    plats = np.array([p.position for p in cfg.platforms])  # (n_p, 3)
-    n_p = len(plats)
-    altitude = cfg.planner.uav.altitude
+def build(cfg: ClosedLoopScenario, seeds) -> ClosedLoop:
+    """The closed loop of ``cfg`` for the runs of ``seeds`` (one batch)."""
+    runs, n_p = len(seeds), len(cfg.platforms)
     corrector, localiser = correction_tools(cfg.correction, n_p)
-    controller = make_controller(cfg.planner, record=record is not None)
-    plan_noise = cfg.planner.measurement_noise == "localisation"  # R of the latest localisations
-    models = [
-        ErrorModel.from_errors(u.rtk_std, u.target_sensor, [u.platform_sensor] * n_p, u.attitude)
-        for u in uavs
-    ]
-    var_target = np.stack([m.var_target for m in models])  # (n, 3)
-    # every UAV's errors as rows, so that one call draws for all UAVs
-    err_t = sensors.ErrorRows.of([u.target_sensor for u in uavs])
-    err_c = sensors.ErrorRows(
-        *(np.repeat(a, n_p, axis=0) for a in sensors.ErrorRows.of([u.platform_sensor for u in uavs]))
+    localisation = Localisation(cfg, localiser, corrector.problem)
+    filters = _Filters(cfg, localisation.splits)
+    controller = BatchController(planner_solver(cfg.planner), runs, warm_start=cfg.planner.warm_start)
+    plan_noise = cfg.planner.measurement_noise == "localisation"
+    return ClosedLoop(
+        steps=cfg.time.steps,
+        start=np.repeat(initial_states(cfg.uavs, cfg.target)[None], runs, axis=0),
+        sensing=Sensing(cfg, seeds),
+        correction=Correction(cfg, corrector),
+        localisation=localisation,
+        local_filters=FilterBank(filters.start_local, filters.local),
+        fusion=FilterBank(filters.start_fused, filters.fused),
+        planning=Planning(controller, plan_noise, method=LOCAL.index("corrected")),
+        dynamics=UavDynamics(cfg.planner.uav),
     )
-    err_a = sensors.ErrorRows.of([u.attitude for u in uavs])
-    if cfg.systematic == "drawn":  # from their own stream: the white errors' draws stay the same
-        bias_rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])
-        d_t, d_c, d_a = (bias_rng.standard_normal((n, 3)) for _ in range(3))
-        err_t = err_t._replace(systematic=d_t * err_t.systematic)
-        err_c = err_c._replace(systematic=np.repeat(d_c, n_p, axis=0) * err_c.systematic)
-        err_a = err_a._replace(systematic=d_a * err_a.systematic)
-    held_run = np.array([u.attitude.random_model == "per-run" for u in uavs])
-    held = None
-    rtk_std = np.array([u.rtk_std for u in uavs])
-    plats_rows = np.tile(plats, (n, 1))  # (n n_p, 3): UAV 0's platforms, then UAV 1's, ...
-    rb = RangeBearing()
-    f = cfg.filter
-    noise = {"white": _White, "consider": _Biases, "estimate": _EstimatedBiases}[f.bias]
-    noise = noise() if f.bias == "white" else noise(cfg, corrector.problem)
-    out = {k: np.empty(shape) for k, shape in outputs(cfg).items()}
-    local = fused = None
-    states = initial_states(uavs, cfg.target)
-    clock = _Clock(timings)
-    for k in range(K + 1):
-        out["uav/states"][k] = states
-        pos = np.column_stack([states[:, :2], np.full(n, altitude)])
-        att = np.column_stack([states[:, 2], np.zeros((n, 2))])  # level, heading psi
-        target = np.array([[X[k, 0], X[k, 3], 0.0]])
-        z_t = sensors.observe(np.repeat(target, n, axis=0), pos, att, err_t, rng)
-        z_c = sensors.observe(
-            plats_rows, np.repeat(pos, n_p, axis=0), np.repeat(att, n_p, axis=0), err_c, rng
-        )
-        z_c = z_c.reshape(n, n_p, 3)
-        rtk = sensors.rtk_position(pos, rtk_std, rng)
-        att_nav = sensors.navigation_attitude(att, err_a, rng)
-        if held_run.any():  # the per-run random model: step 0's error held (same draws as white)
-            held = att_nav - att if k == 0 else held
-            att_nav[held_run] = att[held_run] + held[held_run]
-        clock.lap("sensing")
-        P = np.hstack(
-            [
-                pack_params(
-                    rtk[i : i + 1],
-                    att_nav[i : i + 1],
-                    z_c[i : i + 1],
-                    plats[None],
-                    models[i],
-                    cfg.correction.prior_weight,
-                )
-                for i in range(n)
-            ]
-        )
-        att_cor = corrector.correct_many(P)
-        clock.lap("correction")
-        J = noise.jacobian
-        locs = {
-            "navigation": localiser.localise("navigation", att_nav, P, z_t, var_target, jacobian=J),
-            "corrected": localiser.localise("corrected", att_cor, P, z_t, var_target, jacobian=J),
-        }
-        clock.lap("localisation")
-        obs = {m: noise.local_observations(locs[m], rtk, rb) for m in LOCAL}
-        obs_fused = noise.fused_observations(obs["corrected"])
-        if k == 0:
-            local = {(m, i): noise.build(f, T, o, i) for m in LOCAL for i, o in enumerate(obs[m])}
-            fused = noise.build(f, T, obs_fused[0], None)
-        else:
-            for (m, i), filt in local.items():
-                filt.predict()
-                filt.update(obs[m][i])
+
+
+class Recorder:
+    """The arrays of :func:`outputs` for every run of a batch, filled from each :class:`Step`."""
+
+    def __init__(self, cfg: ClosedLoopScenario, runs: int):
+        self.cfg, self.X = cfg, cfg.target.truth(cfg.time)
+        self.out = {k: np.empty((runs,) + shape) for k, shape in outputs(cfg).items()}
+        self.B_fused = None
+        if cfg.filter.bias == "estimate":  # how much a run told about each bias, at its end
+            corrector, _ = correction_tools(cfg.correction, len(cfg.platforms))
+            self.B_fused = fused_bias_prior(systematic_splits(cfg, corrector.problem))
+
+    def __call__(self, step: Step) -> None:
+        out, k, X = self.out, step.k, self.X[step.k]
         ix = [0, 1, 3, 4]
-        for (m, i), filt in local.items():
-            xs, Ps = filt.x[:6], filt.P[:6, :6]  # the target part of an augmented state
-            pos2, vel2 = _errors(xs, X[k])
-            key = f"{m}/{uavs[i].name}"
-            out[f"{key}/pos2"][k], out[f"{key}/vel2"][k] = pos2, vel2
-            out[f"{key}/loc3d2"][k] = np.sum((locs[m].X[i] - target[0]) ** 2)
-            out[f"{key}/nees"][k] = nees(xs[ix] - X[k, ix], Ps[np.ix_(ix, ix)])
-        clock.lap("local filters")
-        if k > 0:
-            fused.predict()
-            fused.update(obs_fused)
-        x, Pf = fused.x[:6], fused.P[:6, :6]
-        out["fused/pos2"][k], out["fused/vel2"][k] = _errors(x, X[k])
-        out["fused/nees"][k] = nees(x[ix] - X[k, ix], Pf[np.ix_(ix, ix)])
-        out["fused/mu"][k] = fused.mu
-        out["fused/xy"][k] = x[[0, 3]]
-        out["truth/xy"][k] = X[k, [0, 3]]
-        clock.lap("fused filter")
-        if k == K:
-            if f.bias == "estimate":
-                out["fused/bias_std_ratio"] = bias_std_ratio(fused.P, noise.B_fused)
-            break
-        R_plan = np.stack([o.R for o in obs_fused]) if plan_noise else None
-        u = controller.step(states, x, Pf, measurement_cov=R_plan)
-        out["planner/controls"][k] = u
-        clock.lap("planner")
-        states = uav_model.step(states, u, cfg.planner.uav)
-        clock.lap("dynamics")
-    out.update({f"planner/{k}": v for k, v in planner_records(controller.history).items()})
-    if record is not None:
-        record.extend(controller.snapshots)
-    return out
+        x, P = step.local.x[..., :6], step.local.P[..., :6, :6]  # the target part of an augmented state
+        pos2, vel2 = _errors(x, X)
+        nees_local = nees(x[..., ix] - X[ix], P[..., ix, :][..., :, ix])
+        loc3d2 = np.sum((step.measured.X - step.seen.target) ** 2, axis=-1)
+        for m, method in enumerate(LOCAL):
+            for i, u in enumerate(self.cfg.uavs):
+                key = f"{method}/{u.name}"
+                out[f"{key}/pos2"][:, k], out[f"{key}/vel2"][:, k] = pos2[:, m, i], vel2[:, m, i]
+                out[f"{key}/loc3d2"][:, k] = loc3d2[:, m, i]
+                out[f"{key}/nees"][:, k] = nees_local[:, m, i]
+        xf, Pf = step.fused.x[:, :6], step.fused.P[:, :6, :6]
+        out["fused/pos2"][:, k], out["fused/vel2"][:, k] = _errors(xf, X)
+        out["fused/nees"][:, k] = nees(xf[:, ix] - X[ix], Pf[:, ix, :][:, :, ix])
+        out["fused/mu"][:, k] = step.fused.mu
+        out["fused/xy"][:, k] = xf[:, [0, 3]]
+        out["truth/xy"][:, k] = X[[0, 3]]
+        out["uav/states"][:, k] = step.uav_states
+        if step.plan is not None:
+            for key in PLANNER_KEYS:
+                out[f"planner/{key}"][:, k] = getattr(step.plan, key)
+            out["planner/controls"][:, k] = step.plan.controls
+        if k == self.cfg.time.steps and self.B_fused is not None:
+            out["fused/bias_std_ratio"][:] = bias_std_ratio(step.fused.P, self.B_fused)
+
+    def results(self) -> list[dict[str, np.ndarray]]:
+        return [{k: v[r] for k, v in self.out.items()} for r in range(next(iter(self.out.values())).shape[0])]
+
+
+def run_batch(cfg: ClosedLoopScenario, seeds, observer=None) -> list[dict[str, np.ndarray]]:
+    """The runs of ``seeds`` stepped together: for each, the arrays of :func:`outputs` (each run's the
+    same as alone). ``observer``, if given, also receives every step's record
+    (:class:`~scenarios.experiments.loop.Step`: planner inputs, stage times)."""
+    recorder = Recorder(cfg, len(seeds))
+    build(cfg, list(seeds)).run(recorder if observer is None else both(recorder, observer))
+    return recorder.results()
+
+
+def run_once(cfg: ClosedLoopScenario, seed: int, observer=None) -> dict[str, np.ndarray]:
+    """One seeded run: the arrays of :func:`outputs` (see :func:`run_batch`)."""
+    return run_batch(cfg, [seed], observer)[0]
 
 
 #: The headline numbers of a summary, as flattened keys (``scenarios.sweep.flatten``): what a sweep

@@ -5,7 +5,9 @@ UAV measures its range and bearing with white noise (no attitude or sensor bias:
 of section 6.1 is taken as done), and one filter (the CV CIF or the IMM-CIF) fuses all UAVs'
 measurements additively. Without a ``[planner]`` table every UAV flies straight at constant speed;
 with one, the receding-horizon planner (:mod:`nmpc`) steers the UAVs on the fused estimate and its
-covariance at every step, and each UAV follows its first control through the UAV model.
+covariance at every step, and each UAV follows its first control through the UAV model. It is the
+loop of :mod:`scenarios.experiments.loop` without attitude correction and local filters, the runs of
+a batch stepped together.
 
 One run returns the per-step squared position and velocity errors, the NEES of position and
 velocity, the mode probabilities, run-0-style trajectories, and with a planner its statistics.
@@ -21,7 +23,7 @@ from pydantic import Field, model_validator
 
 from estimation.filters import ImmFilter
 from estimation.measurement import Observation, RangeBearing, RangeBearingNoise
-from nmpc import uav as uav_model
+from nmpc.controller import BatchController
 from nmpc.solvers import PlannerSettings
 from scenarios import plots
 from scenarios.config import Name, ScenarioConfig, unique_names
@@ -32,11 +34,21 @@ from scenarios.experiments.common import (
     UavStart,
     fill_planner,
     initial_states,
-    make_controller,
-    planner_records,
+    planner_solver,
     planner_summary,
     segment_masks,
     white_filter_only,
+)
+from scenarios.experiments.loop import (
+    ClosedLoop,
+    FilterBank,
+    Measured,
+    Planning,
+    Skip,
+    Step,
+    StraightFlight,
+    UavDynamics,
+    both,
 )
 from scenarios.metrics import nees, rmse, rmse_curve
 from scenarios.tables import markdown_table
@@ -108,69 +120,123 @@ def outputs(cfg: TrackingScenario) -> dict[str, tuple[int, ...]]:
     return out
 
 
-def run_once(
-    cfg: TrackingScenario, seed: int, on_step=None, record: list | None = None
-) -> dict[str, np.ndarray]:
-    """One seeded Monte-Carlo run (the arrays of :func:`outputs`). At step k the UAVs measure from
-    their positions at t_k, the filter updates, and the planner chooses the controls held until t_k+1.
-    ``on_step(k, uav_states, filter, plan)`` is called after the filter update of every step, before
-    the planner, with the planner's previous plan (unshifted; None at the first step and without a
-    planner): benchmarks record the planner's inputs with it. ``record``, if given, receives the
-    planner's input at every step (:class:`nmpc.problem.Snapshot`, for replays through other solvers)."""
-    rng = np.random.default_rng(seed)
-    T, K = cfg.time.dt, cfg.time.steps
-    X = cfg.target.truth(cfg.time)
-    n = len(cfg.uavs)
-    R = [u.sensor.R for u in cfg.uavs]
-    sd = np.array([[u.sensor.sigma_r, u.sensor.sigma_theta] for u in cfg.uavs])
-    noise = rng.normal(size=(K + 1, n, 2)) * sd
-    states = initial_states(cfg.uavs, cfg.target)
-    planned = cfg.planner is not None
-    if planned:
-        controller = make_controller(cfg.planner, record=record is not None)
-        R_plan = np.stack(R) if cfg.planner.measurement_noise == "localisation" else None
-        uav_xy = np.empty((K + 1, n, 2))
-        uav_xy[0] = states[:, :2]
+class RangeBearingSensing:
+    """Each UAV measures the target's range and bearing from its position with white noise (the ideal
+    localisation: no attitude or sensor bias); a run's noise ``(steps + 1, n, 2)`` is drawn at once
+    from its seed's stream."""
+
+    def __init__(self, cfg: TrackingScenario, seeds):
+        self.truth = cfg.target.truth(cfg.time)
+        sd = np.array([[u.sensor.sigma_r, u.sensor.sigma_theta] for u in cfg.uavs])
+        shape = (cfg.time.steps + 1, len(cfg.uavs), 2)
+        self.noise = np.stack([np.random.default_rng(s).normal(size=shape) * sd for s in seeds])
+        self.rb = RangeBearing()
+
+    def step(self, k: int, states):
+        sensor = states[..., :2]
+        return self.rb.h(self.truth[k], sensor, check=False) + self.noise[:, k], sensor
+
+
+class IdealLocalisation:
+    """The measurement is the filter's observation: ``z (R, 1, n, 2)`` with each UAV's noise ``R``."""
+
+    def __init__(self, cfg: TrackingScenario):
+        self.R = np.stack([u.sensor.R for u in cfg.uavs])  # (n, 2, 2)
+
+    def step(self, seen, attitude) -> Measured:
+        z, sensor = seen
+        return Measured(z[:, None], np.broadcast_to(self.R, z.shape[:1] + (1,) + self.R.shape), sensor)
+
+
+def build(cfg: TrackingScenario, seeds) -> ClosedLoop:
+    """The tracking loop of ``cfg`` for the runs of ``seeds`` (one batch)."""
+    runs, n = len(seeds), len(cfg.uavs)
+    rb, R = RangeBearing(), [u.sensor.R for u in cfg.uavs]
+    f, T = cfg.filter, cfg.time.dt
+
+    def observe(m: Measured):
+        return [Observation(m.z[:, 0, i], R[i], m.sensor[:, i], rb) for i in range(n)]
+
+    def start(observations):
+        first = observations[0]  # the first UAV's first measurement
+        return f.build(T, *f.initial(first.z, first.sensor, R[0]))
+
+    start_states = np.repeat(initial_states(cfg.uavs, cfg.target)[None], runs, axis=0)
+    if cfg.planner is None:
+        planning, dynamics = Skip(), StraightFlight(start_states, cfg.time.times)
     else:
-        velocity = states[:, 3:4] * np.column_stack([np.cos(states[:, 2]), np.sin(states[:, 2])])
-        uav_xy = states[None, :, :2] + cfg.time.times[:, None, None] * velocity[None]
-    rb = RangeBearing()
-    z0 = rb.h(X[0], uav_xy[0, 0]) + noise[0, 0]
-    filt = cfg.filter.build(T, *cfg.filter.initial(z0, uav_xy[0, 0], R[0]))
-    est = np.empty((K + 1, 6))
-    P = np.empty((K + 1, 6, 6))
-    mu = np.empty((K + 1, len(filt.mu)))
-    est[0], P[0], mu[0] = filt.x, filt.P, filt.mu
-    controls = np.empty((K, n, 2))
-    for k in range(K + 1):
-        if k > 0:
-            filt.predict()
-            z = [rb.h(X[k], uav_xy[k, i]) + noise[k, i] for i in range(n)]
-            filt.update([Observation(z[i], R[i], uav_xy[k, i], rb) for i in range(n)])
-            est[k], P[k], mu[k] = filt.x, filt.P, filt.mu
-        if on_step is not None:
-            on_step(k, states, filt, controller.plan if planned else None)
-        if planned and k < K:
-            controls[k] = u = controller.step(states, est[k], P[k], measurement_cov=R_plan)
-            states = uav_model.step(states, u, cfg.planner.uav)
-            uav_xy[k + 1] = states[:, :2]
-    ix = [0, 1, 3, 4]  # x, vx, y, vy
-    err = est[:, ix] - X[:, ix]
-    out = {
-        "pos2": err[:, 0] ** 2 + err[:, 2] ** 2,
-        "vel2": err[:, 1] ** 2 + err[:, 3] ** 2,
-        "nees": nees(err, P[:, ix][:, :, ix]),
-        "mu": mu,
-        "est_xy": est[:, [0, 3]],
-        "truth_xy": X[:, [0, 3]],
-        "uav_xy": uav_xy,
-    }
-    if planned:
-        out.update(planner_records(controller.history))
-        if record is not None:
-            record.extend(controller.snapshots)
-        out["controls"] = controls
-    return out
+        controller = BatchController(planner_solver(cfg.planner), runs, warm_start=cfg.planner.warm_start)
+        planning = Planning(controller, cfg.planner.measurement_noise == "localisation")
+        dynamics = UavDynamics(cfg.planner.uav)
+    return ClosedLoop(
+        steps=cfg.time.steps,
+        start=start_states,
+        sensing=RangeBearingSensing(cfg, seeds),
+        correction=Skip(),
+        localisation=IdealLocalisation(cfg),
+        local_filters=Skip(),
+        fusion=FilterBank(start, observe),
+        planning=planning,
+        dynamics=dynamics,
+    )
+
+
+class Recorder:
+    """The arrays of :func:`outputs` for every run of a batch, from each :class:`Step`."""
+
+    def __init__(self, cfg: TrackingScenario, runs: int):
+        self.cfg, K1, n, M = cfg, cfg.time.steps + 1, len(cfg.uavs), len(cfg.filter.names)
+        self.est, self.P = np.empty((runs, K1, 6)), np.empty((runs, K1, 6, 6))
+        self.mu, self.uav_xy = np.empty((runs, K1, M)), np.empty((runs, K1, n, 2))
+        self.planner = {k: np.empty((runs, K1 - 1) + s[1:]) for k, s in outputs(cfg).items() if k in PLANNED}
+
+    def __call__(self, step: Step) -> None:
+        k = step.k
+        self.est[:, k], self.P[:, k], self.mu[:, k] = step.fused.x, step.fused.P, step.fused.mu
+        self.uav_xy[:, k] = step.uav_states[..., :2]
+        if step.plan is not None:
+            for key, a in self.planner.items():
+                a[:, k] = getattr(step.plan, key)
+
+    def results(self) -> list[dict[str, np.ndarray]]:
+        X = self.cfg.target.truth(self.cfg.time)
+        ix = [0, 1, 3, 4]  # x, vx, y, vy
+        err = self.est[..., ix] - X[:, ix]
+        nees_ = nees(err, self.P[..., ix, :][..., :, ix])
+        out = []
+        for r in range(len(self.est)):
+            run = {
+                "pos2": err[r, :, 0] ** 2 + err[r, :, 2] ** 2,
+                "vel2": err[r, :, 1] ** 2 + err[r, :, 3] ** 2,
+                "nees": nees_[r],
+                "mu": self.mu[r],
+                "est_xy": self.est[r][:, [0, 3]],
+                "truth_xy": X[:, [0, 3]],
+                "uav_xy": self.uav_xy[r],
+            }
+            run.update({k: a[r] for k, a in self.planner.items()})
+            out.append(run)
+        return out
+
+
+#: the planner's per-step arrays of a planned run (:data:`PLANNER_KEYS` and the controls)
+PLANNED = (*PLANNER_KEYS, "controls")
+
+
+def run_batch(cfg: TrackingScenario, seeds, observer=None) -> list[dict[str, np.ndarray]]:
+    """The runs of ``seeds`` stepped together: for each, the arrays of :func:`outputs` (each run's the
+    same as alone). ``observer``, if given, also receives every step's record
+    (:class:`~scenarios.experiments.loop.Step`: planner inputs, stage times)."""
+    recorder = Recorder(cfg, len(seeds))
+    build(cfg, list(seeds)).run(recorder if observer is None else both(recorder, observer))
+    return recorder.results()
+
+
+def run_once(cfg: TrackingScenario, seed: int, observer=None) -> dict[str, np.ndarray]:
+    """One seeded Monte-Carlo run (the arrays of :func:`outputs`; see :func:`run_batch`). At step k
+    the UAVs measure from their positions at t_k, the filter updates, and the planner chooses the
+    controls held until t_k+1."""
+    return run_batch(cfg, [seed], observer)[0]
 
 
 #: The headline numbers of a summary (see :data:`scenarios.experiments.closed_loop.HEADLINE`).

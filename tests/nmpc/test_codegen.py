@@ -65,9 +65,7 @@ def recorded():
     """Every third planner input of the first 30 s of the tracking-6.2a closed loop."""
     cfg = load("tracking-6.2a", ["time.duration=30", "metrics.transient_s=0"]).config
     snaps = []
-    tracking.run_once(
-        cfg, 0, on_step=lambda k, s, f, p: snaps.append(Snapshot(s.copy(), f.x.copy(), f.P.copy()))
-    )
+    tracking.run_once(cfg, 0, observer=lambda step: snaps.append(step.snapshot()))
     return snaps[::3]
 
 

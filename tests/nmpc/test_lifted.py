@@ -46,11 +46,11 @@ def recorded():
     cfg = load("tracking-6.2a", ["time.duration=20", "metrics.transient_s=0"]).config
     kept = {}
 
-    def on_step(k, states, filt, plan):
-        if k in (10, 40):
-            kept[k] = Snapshot(states.copy(), filt.x.copy(), filt.P.copy())
+    def on_step(step):
+        if step.k in (10, 40):
+            kept[step.k] = step.snapshot()
 
-    tracking.run_once(cfg, 0, on_step=on_step)
+    tracking.run_once(cfg, 0, observer=on_step)
     return [kept[10], kept[40]]
 
 
