@@ -39,6 +39,16 @@ def _int_at_least(name, low):
     return parse
 
 
+def _batch(text):
+    """``--batch``: ``auto`` (None) or an integer >= 1."""
+    if text == "auto":
+        return None
+    try:
+        return _int_at_least("--batch", 1)(text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"--batch must be auto or an integer >= 1, got {text!r}") from None
+
+
 def _version() -> str:
     try:
         return metadata.version("cooptrack")
@@ -75,6 +85,14 @@ def _run_options(p, out_help):
         metavar="ADDRESS",
         help="a running Dask scheduler (tcp://host:8786); implies --executor dask. Without it, "
         "--executor dask starts a local cluster of --workers processes",
+    )
+    p.add_argument(
+        "--batch",
+        type=_batch,
+        default=None,
+        metavar="N",
+        help="runs a worker steps together in lockstep (default auto: the runs shared among the "
+        "workers, at most 32 at a time); results do not depend on it",
     )
     p.add_argument("--out", type=Path, help=out_help)
     _set_option(p)
@@ -197,7 +215,7 @@ def _overrides(args) -> tuple[list[str], dict[str, str]]:
 def _executor(args):
     from scenarios.executors import make_executor
 
-    return make_executor(args.workers, args.executor, args.scheduler)
+    return make_executor(args.workers, args.executor, args.scheduler, args.batch)
 
 
 def _run(name: str, args, default_out: Path | None = None) -> int:

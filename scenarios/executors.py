@@ -45,7 +45,11 @@ class ExecutorError(RuntimeError):
 
 
 class _Context:
-    """Executors are context managers; only the Dask one holds anything to release."""
+    """Executors are context managers; only the Dask one holds anything to release. ``batch``: how many
+    runs of one scenario a worker steps together (``None``: the runner's choice, see
+    :func:`scenarios.runner.batch_size`)."""
+
+    batch: int | None = None
 
     def __enter__(self):
         return self
@@ -307,9 +311,22 @@ class DaskExecutor(_Context):
 EXECUTORS = ("serial", "process", "dask")
 
 
-def make_executor(workers: int | None = None, kind: str | None = None, scheduler: str | None = None):
-    """The executor of the command line's ``--executor``, ``--workers`` and ``--scheduler``: by default
-    ``process`` (serial for one worker), ``dask`` when a scheduler address is given."""
+def make_executor(
+    workers: int | None = None,
+    kind: str | None = None,
+    scheduler: str | None = None,
+    batch: int | None = None,
+):
+    """The executor of the command line's ``--executor``, ``--workers``, ``--scheduler`` and ``--batch``:
+    by default ``process`` (serial for one worker), ``dask`` when a scheduler address is given."""
+    if batch is not None and (int(batch) != batch or batch < 1):
+        raise ExecutorError(f"--batch {batch}: must be an integer >= 1 (or auto)")
+    executor = _executor(workers, kind, scheduler)
+    executor.batch = batch
+    return executor
+
+
+def _executor(workers, kind, scheduler):
     if kind is None:
         kind = "dask" if scheduler else "process"
     if kind not in EXECUTORS:

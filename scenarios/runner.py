@@ -12,6 +12,12 @@ Underneath, a batch is a list of :class:`Task` (a picklable function, its argume
 result goes to and the header that binds it): :func:`compute` reads the valid files, runs the rest
 on an executor (:mod:`scenarios.executors`) and saves each result the moment it arrives.
 :func:`run_points` runs several scenarios (a sweep's points, a comparison's solvers) as one batch.
+
+**Runs in lockstep.** The runs of one scenario that are still missing are computed ``batch`` at a
+time by one call of the experiment's ``run_batch`` (all runs of a batch advance together, step by
+step), each saved to its own file when its batch returns. A run's results do not depend on its
+batch, so a resumed Monte Carlo may group its missing runs differently and still gives the same
+numbers; an interruption loses the batches in flight, never a saved run.
 """
 
 from __future__ import annotations
@@ -36,6 +42,9 @@ from scenarios.scenario import Scenario, from_data
 
 #: Largest total size of the runs' results held for the summary.
 MAX_RESULT_BYTES = 4 * 2**30
+#: Most runs stepped together by one worker (``--batch auto``): the stages around the planner cost
+#: little more per run-step beyond (docs/closed-loop.md, "Speed").
+MAX_BATCH = 32
 
 
 class RunFailed(RuntimeError):
@@ -102,7 +111,9 @@ class Task:
     """One unit of work: ``fn(*args)`` returns the arrays ``{name: shape}`` of ``shapes``, saved at
     ``path`` with the header ``meta`` (which binds the file to what computed it); ``label`` names the
     task in messages. ``fn`` is a module-level function and ``args`` picklable: a task may run in
-    another process or on another machine."""
+    another process or on another machine. ``together = (fn_many, common, item)``: tasks with the
+    same ``fn_many`` and ``common`` (the same objects) may be computed in one call
+    ``fn_many(*common, [item, ...])``, which returns their arrays in order."""
 
     path: Path
     meta: dict
@@ -110,30 +121,78 @@ class Task:
     fn: Callable
     args: tuple
     label: str
+    together: tuple | None = None
 
 
 def _call(payload):
-    """One task in whatever process the executor chose: ``(index, arrays, compute seconds)``."""
-    i, task = payload
+    """One unit of work in whatever process the executor chose: ``(indices, [arrays], compute
+    seconds)``; ``labels`` name its tasks in an error."""
+    indices, fn, args, labels = payload
     t0 = time.perf_counter()
     try:
-        arrays = task.fn(*task.args)
+        arrays = fn(*args)
     except Exception as e:
         msg = f"{type(e).__name__}: {e}".splitlines()[0]
-        raise RunFailed(f"{task.label} failed: {msg}") from e
-    return i, arrays, time.perf_counter() - t0
+        raise RunFailed(f"{_joined(labels)} failed: {msg}") from e
+    return indices, arrays, time.perf_counter() - t0
+
+
+def _joined(labels) -> str:
+    return labels[0] if len(labels) == 1 else f"{labels[0]} (in a batch of {len(labels)} runs)"
+
+
+def _one(fn, *args):
+    return [fn(*args)]
+
+
+def _work(tasks: list[Task], todo: list[int], batch: int) -> list[tuple]:
+    """The units of work for the tasks ``todo``: consecutive tasks that may be computed together, up
+    to ``batch`` at a time, else one by one."""
+    out, group = [], []
+
+    def flush():
+        if group:
+            fn_many, common, _ = tasks[group[0]].together
+            items = [tasks[i].together[2] for i in group]
+            out.append((tuple(group), fn_many, (*common, items), [tasks[i].label for i in group]))
+            group.clear()
+
+    for i in todo:
+        t = tasks[i].together
+        if t is None or batch <= 1:
+            flush()
+            out.append(((i,), _one, (tasks[i].fn, *tasks[i].args), [tasks[i].label]))
+            continue
+        head = tasks[group[0]].together if group else None
+        if group and (head[0] is not t[0] or head[1] is not t[1] or len(group) >= batch):
+            flush()
+        group.append(i)
+    flush()
+    return out
 
 
 def _run_once(scenario: Scenario, seed: int) -> dict:
     return scenario.experiment.run_once(scenario.config, seed)
 
 
+def _run_batch(scenario: Scenario, seeds: list[int]) -> list[dict]:
+    """The runs of ``seeds`` stepped together (an experiment without ``run_batch``: one by one)."""
+    many = getattr(scenario.experiment, "run_batch", None)
+    if many is None:
+        return [scenario.experiment.run_once(scenario.config, s) for s in seeds]
+    return many(scenario.config, seeds)
+
+
 def run_task(scenario: Scenario, out: Path, r: int) -> Task:
-    """Run ``r`` of ``scenario``'s Monte Carlo, saved in the run folder ``out``."""
+    """Run ``r`` of ``scenario``'s Monte Carlo, saved in the run folder ``out``; it may be computed
+    together with the other runs of the same scenario."""
     meta = _meta(scenario, r)
     label = f"run {r} (seed {meta['seed']}) of {scenario.name}"
     shapes = scenario.experiment.outputs(scenario.config)
-    return Task(run_file(out, r), meta, shapes, _run_once, (scenario, meta["seed"]), label)
+    seed = meta["seed"]
+    return Task(
+        run_file(out, r), meta, shapes, _run_once, (scenario, seed), label, (_run_batch, (scenario,), seed)
+    )
 
 
 def _check_size(runs: int, shapes: dict, labels: dict) -> None:
@@ -190,12 +249,24 @@ def load_runs(scenario: Scenario, out: Path, runs: int, then="computing it again
     return dict(saved([run_task(scenario, out, r) for r in range(runs)], then))
 
 
-def compute(tasks: list[Task], executor=None, progress=True, desc="", on_done=None, keep=True) -> dict:
+def batch_size(batch, todo: int, workers: int) -> int:
+    """Runs per unit of work: ``batch`` if given, else (``None``, ``--batch auto``) the missing runs
+    shared among the workers, at most :data:`MAX_BATCH` at a time."""
+    if batch is not None:
+        return int(batch)
+    return max(1, min(MAX_BATCH, math.ceil(todo / max(1, workers))))
+
+
+def compute(
+    tasks: list[Task], executor=None, progress=True, desc="", on_done=None, keep=True, batch=None
+) -> dict:
     """Every task's arrays, ``{index: arrays}``: the valid saved files are read, the others computed on
     ``executor`` (default serial) and saved the moment each arrives, so that an interruption loses no
-    finished task and a rerun computes only what is missing. ``on_done(index, arrays, seconds)`` is
-    called for each task as its file is read (``seconds`` ``None``) or after it is computed and saved;
-    with ``keep=False`` the arrays are left to ``on_done`` and the dictionary maps to ``None``.
+    finished task and a rerun computes only what is missing. Tasks that may be computed together
+    are, ``batch`` at a time (default: the executor's ``batch``; :func:`batch_size`).
+    ``on_done(index, arrays, seconds)`` is called for each task as its file is read (``seconds``
+    ``None``) or after it is computed and saved; with ``keep=False`` the arrays are left to
+    ``on_done`` and the dictionary maps to ``None``.
     """
     executor = executor or SerialExecutor()
     done = {}
@@ -208,19 +279,28 @@ def compute(tasks: list[Task], executor=None, progress=True, desc="", on_done=No
         where = folders[0] if len(folders) == 1 else f"{len(folders)} folders"
         print(f"resuming: {len(done)} of {len(tasks)} runs found in {where}", file=sys.stderr)
     todo = [i for i in range(len(tasks)) if i not in done]
+    if batch is None:
+        batch = getattr(executor, "batch", None)
+    work = _work(tasks, todo, batch_size(batch, len(todo), getattr(executor, "workers", 1)))
     bar = tqdm(total=len(tasks), initial=len(done), desc=desc, unit="run", disable=not progress)
     try:
-        for i, arrays, seconds in executor.map(_call, [(i, tasks[i]) for i in todo]):
-            task = tasks[i]
-            arrays = {k: np.asarray(v, dtype=float) for k, v in arrays.items()}
-            bad = _shape_problem(arrays, task.shapes)
-            if bad:
-                raise RunFailed(f"{task.label} returned wrong results: {bad}")
-            _save(task.path, arrays, {**task.meta, "compute_s": seconds, "code": _code()})
-            done[i] = arrays if keep else None
-            bar.update()
-            if on_done:
-                on_done(i, arrays, seconds)
+        for indices, results, seconds in executor.map(_call, work):
+            if len(results) != len(indices):
+                raise RunFailed(
+                    f"{_joined([tasks[i].label for i in indices])} returned {len(results)} results"
+                )
+            share = seconds / len(indices)  # the compute time of each run of a batch
+            for i, arrays in zip(indices, results, strict=True):
+                task = tasks[i]
+                arrays = {k: np.asarray(v, dtype=float) for k, v in arrays.items()}
+                bad = _shape_problem(arrays, task.shapes)
+                if bad:
+                    raise RunFailed(f"{task.label} returned wrong results: {bad}")
+                _save(task.path, arrays, {**task.meta, "compute_s": share, "code": _code()})
+                done[i] = arrays if keep else None
+                bar.update()
+                if on_done:
+                    on_done(i, arrays, share)
     finally:
         bar.close()
     return done

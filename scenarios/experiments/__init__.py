@@ -7,6 +7,9 @@ runner (:mod:`scenarios.runner`) knows nothing else about it:
 * ``outputs(config) -> {name: shape}``: the arrays one run returns (the runner checks saved runs
   against it);
 * ``run_once(config, seed) -> {name: array}``: one seeded Monte-Carlo run;
+* optionally ``run_batch(config, seeds) -> [{name: array}, ...]``: several runs computed together
+  (the loops of :mod:`scenarios.experiments.loop` step them in lockstep), each exactly as
+  ``run_once`` gives it; the runner uses it when present;
 * ``summarise(config, results) -> dict``: the JSON-ready numbers of a list of runs, with a
   ``metrics`` entry;
 * ``curves(config, results) -> {name: (K,) array}``: per-time curves (RMSE over the runs), saved as
@@ -18,7 +21,8 @@ runner (:mod:`scenarios.runner`) knows nothing else about it:
 * with a planner, ``planner_view(config, result) -> {name: array}``: one run as a solver comparison
   reads it (the fused track's ``pos2``/``vel2``, ``uav_xy``, ``truth_xy`` and the planner's per-step
   ``solve_ms``, ``iterations``, ``failed``, ``fallback``, ``cost``, ``violation``); ``run_once`` then
-  also takes ``record``, a list that receives the planner's input at every step.
+  also takes ``observer``, called with every step's record (:class:`scenarios.experiments.loop.Step`,
+  whose ``snapshot()`` is the planner's input).
 
 Adding an experiment is adding a module here and a line in :data:`EXPERIMENTS`.
 """

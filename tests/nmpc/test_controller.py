@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from nmpc import uav
-from nmpc.controller import Controller
+from nmpc.controller import BatchController, Controller
 from nmpc.problem import PlannerConfig, Problem, shift_plan
 from nmpc.solvers import IpoptOptions, IpoptSolver, ScaledGradientSolver, make_solver
 
@@ -116,3 +116,30 @@ def test_malformed_input_is_a_clear_value_error(snapshot2, problem2):
         ctl.step(snapshot2.uav_states, snapshot2.target_mean)
     with pytest.raises(ValueError, match="solver must be built for all UAVs"):
         Controller(ScaledGradientSolver(Problem(PlannerConfig(), free=(0,))))
+
+
+def test_a_batch_controller_falls_back_for_the_failing_run_only(snapshot2, problem2):
+    """Three runs stepped together; the solve of run 1 at step 1 crashes: only run 1 falls back, and
+    every run gets the controls a controller of its own gives it."""
+    runs = 3
+    modes = ["ok"] * runs + ["ok", "raise", "ok"] + ["ok"] * runs  # call order: step by step, run by run
+    batch = BatchController(_Flaky(ScaledGradientSolver(problem2), modes), runs)
+    alone = [Controller(_Flaky(ScaledGradientSolver(problem2), modes[r::runs])) for r in range(runs)]
+    X = np.stack([snapshot2.uav_states + [[10.0 * r, 0, 0, 0, 0]] * 2 for r in range(runs)])
+    x, P = np.repeat(snapshot2.target_mean[None], runs, 0), np.repeat(snapshot2.target_cov[None], runs, 0)
+    for _ in range(3):
+        step = batch.step(X, x, P)
+        U = np.stack([c.step(X[r], x[r], P[r]) for r, c in enumerate(alone)])
+        np.testing.assert_array_equal(step.controls, U)
+        X = uav.step(X, step.controls, problem2.uav)
+        x, P = _predict(problem2, x[0], P[0])
+        x, P = np.repeat(x[None], runs, 0), np.repeat(P[None], runs, 0)
+    flags = np.array([[h.fallback for h in c.history] for c in batch.controllers])
+    np.testing.assert_array_equal(flags, [[False, False, False], [False, True, False], [False, False, False]])
+    assert step.failed.shape == (runs,) and np.all(np.isfinite(step.cost))
+
+
+def test_a_batch_controller_refuses_arrays_of_another_batch(problem2, snapshot2):
+    batch = BatchController(ScaledGradientSolver(problem2), 2)
+    with pytest.raises(ValueError, match="one row per run"):
+        batch.step(snapshot2.uav_states[None], snapshot2.target_mean[None], snapshot2.target_cov[None])

@@ -276,6 +276,8 @@ def test_ctrl_c_stops_the_run_and_keeps_only_trustworthy_runs(tmp_path, workers)
         "40",
         "--workers",
         workers,
+        "--batch",
+        "2",
         "--quiet",
         "--out",
         str(out),
@@ -357,3 +359,42 @@ def test_a_worker_killed_by_the_system_fails_the_run_in_one_line(tmp_path):
             parent.kill()
     lines = err.decode().strip().splitlines()
     assert parent.returncode == 1 and len(lines) == 1 and "a worker process died" in lines[0]
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_a_worker_killed_mid_batch_loses_no_completed_run(tmp_path):
+    """Batches of two runs on two workers: once a batch is saved, a worker is killed in the middle of
+    the next; the saved runs stay, each as an uninterrupted run gives it, and a rerun computes only
+    the missing ones."""
+    out = tmp_path / "o"
+    overrides = ["time.duration=2500", "metrics.transient_s=2"]
+    cmd = [sys.executable, "-m", "scenarios.cli", "run", "tracking-1uav", "--runs", "6", "--workers", "2"]
+    cmd += ["--batch", "2", "--quiet", "--out", str(out), *sum((["--set", o] for o in overrides), [])]
+    parent = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline and len(list((out / "runs").glob("run-*.npz"))) < 2:
+            time.sleep(0.05)
+        workers = [
+            p for p in _children(parent.pid) if b"spawn_main" in Path(f"/proc/{p}/cmdline").read_bytes()
+        ]
+        os.kill(workers[0], signal.SIGKILL)
+        _, err = parent.communicate(timeout=60)
+    finally:
+        if parent.poll() is None:
+            parent.kill()
+    assert parent.returncode == 1 and "a worker process died" in err.decode()
+    saved = sorted((out / "runs").glob("run-*.npz"))
+    assert 2 <= len(saved) < 6 and not list(out.rglob("*.tmp"))
+    cfg = load("tracking-1uav", overrides).config
+    for path in saved:
+        r = int(path.stem.split("-")[1])
+        with np.load(path) as z:
+            np.testing.assert_array_equal(
+                z["est_xy"], tracking.run_once(cfg, runner.run_seed(0, r))["est_xy"]
+            )
+    stamps = {p: p.stat().st_mtime_ns for p in saved}
+    again = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+    assert again.returncode == 0, again.stderr
+    assert len(list((out / "runs").glob("run-*.npz"))) == 6
+    assert all(p.stat().st_mtime_ns == t for p, t in stamps.items())  # kept, not computed again

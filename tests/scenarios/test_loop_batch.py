@@ -1,0 +1,68 @@
+"""Runs stepped together in lockstep give each run exactly what it gives alone, whatever the batch:
+the closed loop with two and three UAVs and every filter.bias, the tracking loop planned and straight;
+and the runner's files do not depend on how runs are batched."""
+
+import numpy as np
+import pytest
+
+from scenarios.executors import ProcessExecutor, SerialExecutor
+from scenarios.runner import run_file, run_scenario, run_seed
+from scenarios.scenario import load
+
+SHORT = ["time.duration=12", "metrics.transient_s=2"]
+CASES = {
+    "6.2a-white": ("paper-6.2a", ['planner.solver="sqp"']),
+    "6.2a-consider-drawn": (
+        "paper-6.2a",
+        ['planner.solver="sqp"', 'filter.bias="consider"', 'systematic="drawn"'],
+    ),
+    "6.2c-estimate": ("paper-6.2c", ['planner.solver="sqp"', 'filter.bias="estimate"']),
+    "6.2c-consider-localisation": (
+        "paper-6.2c",
+        ['planner.solver="sqp"', 'filter.bias="consider"', 'planner.measurement_noise="localisation"'],
+    ),
+    "tracking-6.2a": ("tracking-6.2a", ['planner.solver="sqp"']),
+    "tracking-1uav": ("tracking-1uav", []),
+}
+TIMES = ("solve_ms",)  # wall times: measurements
+
+
+def _assert_same_run(got, want):
+    assert set(got) == set(want)
+    for key, w in want.items():
+        if key.split("/")[-1] not in TIMES:
+            np.testing.assert_allclose(got[key], w, rtol=1e-9, atol=1e-12, err_msg=key)
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_a_batch_gives_each_run_what_it_gives_alone(case):
+    name, overrides = CASES[case]
+    sc = load(name, [*SHORT, *overrides])
+    seeds = [run_seed(5, r) for r in range(3)]
+    together = sc.experiment.run_batch(sc.config, seeds)
+    for seed, got in zip(seeds, together, strict=True):
+        _assert_same_run(got, sc.experiment.run_once(sc.config, seed))
+
+
+def _runs(folder, n):
+    out = []
+    for r in range(n):
+        with np.load(run_file(folder, r)) as z:
+            out.append({k: z[k] for k in z.files if k != "__meta__"})
+    return out
+
+
+def test_the_saved_runs_do_not_depend_on_the_batch_or_the_workers(tmp_path):
+    sc = load("tracking-6.2a", [*SHORT, 'planner.solver="sqp"', "monte_carlo.runs=5"])
+    one = SerialExecutor()
+    one.batch = 1
+    run_scenario(sc, tmp_path / "alone", one, progress=False)
+    three = SerialExecutor()
+    three.batch = 3
+    run_scenario(sc, tmp_path / "three", three, progress=False)
+    with ProcessExecutor(2) as pool:  # auto: 3 + 2
+        run_scenario(sc, tmp_path / "pool", pool, progress=False)
+    want = _runs(tmp_path / "alone", 5)
+    for folder in ("three", "pool"):
+        for got, w in zip(_runs(tmp_path / folder, 5), want, strict=True):
+            _assert_same_run(got, w)
