@@ -325,6 +325,11 @@ class GeneratedPlanner:
     def __del__(self):
         self.close()
 
+    def batch(self, count: int) -> GeneratedBatch:
+        """``count`` workspaces solved together by ``{name}_solve_batch`` (each keeps its own problem's
+        multipliers from one call to the next)."""
+        return GeneratedBatch(self, count)
+
     def solve(self, uav_states, target_mean, target_cov, warm_plan=None, measurement_cov=None) -> dict:
         """``{"status", "u0", "plan", "cost", "iterations"}`` for one snapshot (numpy arrays in, out)."""
         if self._work is None:
@@ -358,4 +363,85 @@ class GeneratedPlanner:
             "plan": plan,
             "cost": cost.value,
             "iterations": it.value,
+        }
+
+
+class GeneratedBatch:
+    """``count`` planning problems solved in one call of ``{name}_solve_batch`` (the runs of a Monte
+    Carlo at one step), each on its own workspace; see :meth:`GeneratedPlanner.batch`."""
+
+    def __init__(self, planner: GeneratedPlanner, count: int, name: str = "ctp"):
+        import ctypes
+
+        if int(count) != count or count < 1:
+            raise ValueError(f"count must be an integer >= 1, got {count!r}")
+        self.planner, self.count, self._ctypes = planner, int(count), ctypes
+        lib = planner.lib
+        self._solve = getattr(lib, f"{name}_solve_batch")
+        self._solve.restype = ctypes.c_int
+        dbl, i32 = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
+        self._solve.argtypes = [ctypes.c_void_p, ctypes.c_int, *[dbl] * 8, i32, i32, dbl]
+        size = getattr(lib, f"{name}_work_size")
+        size.restype = ctypes.c_size_t
+        self._work = (ctypes.c_double * (self.count * size() // 8 + 1))()
+        self._release = getattr(lib, f"{name}_release_batch")
+        if getattr(lib, f"{name}_init_batch")(self._work, self.count) != 0:
+            self._work = None
+            raise RuntimeError(f"{name}_init_batch: no solver memory left (one per CASADI_MAX_NUM_THREADS)")
+
+    def close(self):
+        if self._work is not None:
+            self._release(self._work, self.count)
+            self._work = None
+
+    def __del__(self):
+        self.close()
+
+    def solve(self, uav_states, target_mean, target_cov, warm_plans=None, measurement_cov=None) -> dict:
+        """``{"status" (count,) str, "plan" (count, n, N, 2), "cost", "iterations", "seconds" (count,)}``
+        for the problems' states ``(count, n, 5)``, means ``(count, 6)``, covariances ``(count, 6,
+        6)``, warm plans ``(count, n, N, 2)`` or ``None`` and measurement covariances ``(count, n, 2,
+        2)`` or ``None``."""
+        if self._work is None:
+            raise RuntimeError("this GeneratedBatch was closed")
+        ct, R = self._ctypes, self.count
+        c = self.planner.config
+        n, N = c.n_uav, c.horizon
+
+        def arr(a, shape):
+            return (
+                None if a is None else np.ascontiguousarray(np.asarray(a, dtype=float).reshape((R, *shape)))
+            )
+
+        ins = [
+            arr(uav_states, (n, NX)),
+            arr(target_mean, (6,)),
+            arr(target_cov, (6, 6)),
+            arr(warm_plans, (n, N, NU)),
+            arr(measurement_cov, (n, 2, 2)),
+        ]
+        u0, plan = np.zeros((R, n, NU)), np.zeros((R, n, N, NU))
+        cost, seconds = np.zeros(R), np.zeros(R)
+        iterations, status = np.zeros(R, dtype=np.intc), np.zeros(R, dtype=np.intc)
+
+        def ptr(a, kind=ct.c_double):
+            return None if a is None else a.ctypes.data_as(ct.POINTER(kind))
+
+        self._solve(
+            self._work,
+            R,
+            *[ptr(a) for a in ins],
+            ptr(u0),
+            ptr(plan),
+            ptr(cost),
+            ptr(iterations, ct.c_int),
+            ptr(status, ct.c_int),
+            ptr(seconds),
+        )
+        return {
+            "status": [STATUSES[s] for s in status],
+            "plan": plan,
+            "cost": cost,
+            "iterations": iterations.astype(int),
+            "seconds": seconds,
         }

@@ -171,15 +171,20 @@ class BatchStep:
 class BatchController:
     """The receding-horizon controllers of the ``runs`` runs of a batch, stepped together around one
     solver: each run keeps its own plan, multipliers and history, and gets the same controls as a
-    :class:`Controller` of its own. A solver with ``solve_batch`` (the generated C planner) solves all
-    runs in one call; any other solver is called run by run."""
+    :class:`Controller` of its own. A solver with ``batch(runs)`` (the generated C planner) solves
+    all runs in one call and applies the same fallback as :class:`Controller` per run; any other
+    solver is called run by run through one :class:`Controller` per run (:attr:`controllers`)."""
 
     def __init__(self, solver, runs: int, warm_start: bool = True):
         if int(runs) != runs or runs < 1:
             raise ValueError(f"runs must be an integer >= 1, got {runs!r}")
         self.solver, self.runs, self.warm_start = solver, int(runs), bool(warm_start)
-        self.controllers = [Controller(solver, warm_start) for _ in range(self.runs)]
-        self.problem = self.controllers[0].problem
+        self.problem = getattr(solver, "problem", None)
+        if self.problem is None or self.problem.free != tuple(range(self.problem.config.n_uav)):
+            raise ValueError("solver must be built for all UAVs (a joint solver or a DistributedSolver)")
+        self._batch = solver.batch(self.runs) if hasattr(solver, "batch") else None
+        self.controllers = [] if self._batch else [Controller(solver, warm_start) for _ in range(self.runs)]
+        self.plans: np.ndarray | None = None  # (R, n_uav, N, 2), the plans applied at the last step
 
     def step(self, uav_states, target_mean, target_cov, measurement_cov=None) -> BatchStep:
         """The controls of every run from ``uav_states (R, n_uav, 5)``, ``target_mean (R, 6)``,
@@ -190,6 +195,8 @@ class BatchController:
             if a.ndim < 1 or a.shape[0] != R:
                 raise ValueError(f"{name} must have one row per run ({R}), got shape {a.shape}")
         meas = None if measurement_cov is None else np.asarray(measurement_cov, dtype=float)
+        if self._batch is not None:
+            return self._together(*arrays, meas)
         controls = [
             c.step(
                 arrays[0][r], arrays[1][r], arrays[2][r], measurement_cov=None if meas is None else meas[r]
@@ -197,14 +204,53 @@ class BatchController:
             for r, c in enumerate(self.controllers)
         ]
         last = [c.history[-1] for c in self.controllers]
+        self.plans = np.stack([c.plan for c in self.controllers])
         return BatchStep(
             controls=np.stack(controls),
-            plans=np.stack([c.plan for c in self.controllers]),
+            plans=self.plans,
             solve_ms=np.array([h.wall_time * 1e3 for h in last]),
             iterations=np.array([h.iterations for h in last], dtype=float),
             failed=np.array([h.status == "failed" for h in last], dtype=float),
             fallback=np.array([h.fallback for h in last], dtype=float),
             cost=np.array([h.cost for h in last]),
             violation=np.array([h.violation for h in last]),
+            measurement_cov=meas,
+        )
+
+    def _together(self, X, x, P, meas) -> BatchStep:
+        """One call of the batch solver for every run; a run whose solve failed (or did not converge,
+        or gave non-finite values) flies its fallback plan (:func:`fallback_plan`)."""
+        pb, R = self.problem, self.runs
+        n, N = pb.config.n_uav, pb.N
+        for name, a, shape in (
+            ("uav_states", X, (n, NX)),
+            ("target_mean", x, (6,)),
+            ("target_cov", P, (6, 6)),
+        ):
+            if a.shape != (R, *shape):
+                raise ValueError(f"{name} must have shape {(R, *shape)}, got {a.shape}")
+        if (meas is None) != (pb.config.measurement_noise == "fixed"):
+            pb.check_measurement_cov(None if meas is None else meas[0])  # the error naming the field
+        previous = None if self.plans is None else shift_plan(self.plans)
+        guess = previous if self.warm_start else None
+        try:
+            sol = self._batch.solve(X, x, P, guess, meas)
+            status, plan, cost = sol.status, sol.plan, sol.cost
+            ok = sol.success & np.all(np.isfinite(plan), axis=(1, 2, 3)) & np.isfinite(cost)
+            iterations, wall = sol.iterations, sol.wall_time
+        except Exception:  # a failed solve must never stop the simulation
+            status, plan, cost = ("failed",) * R, np.full((R, n, N, 2), np.nan), np.full(R, np.nan)
+            ok, iterations, wall = np.zeros(R, dtype=bool), np.zeros(R), np.zeros(R)
+        fallback = fallback_plan(pb, previous)
+        self.plans = np.where(ok[:, None, None, None], plan, fallback)
+        return BatchStep(
+            controls=self.plans[:, :, 0, :].copy(),
+            plans=self.plans,
+            solve_ms=np.asarray(wall, dtype=float) * 1e3,
+            iterations=np.asarray(iterations, dtype=float),
+            failed=np.array([s == "failed" for s in status], dtype=float),
+            fallback=(~ok).astype(float),
+            cost=np.where(ok, cost, np.nan),
+            violation=np.full(R, np.nan),
             measurement_cov=meas,
         )

@@ -1,10 +1,14 @@
 /* pfx: the planning step around the CasADi-generated functions (template of nmpc.codegen).
  * The same solve as the Python sqp solver: validate, pack the parameters, start from the warm plan
  * or straight flight, scale the cost, re-simulate, iterate the SQP, project onto the bounds. */
+#if defined(__unix__) || defined(__APPLE__)
+#define _POSIX_C_SOURCE 199309L /* clock_gettime, for the batch's solve times */
+#endif
 #include "pfx.h"
 
 #include <math.h>
 #include <string.h>
+#include <time.h>
 
 #include "pfx_casadi.h"
 
@@ -327,4 +331,48 @@ int pfx_solve(void *work, const double *uav_states, const double *target_mean, c
   }
   outputs(m->U, J, it, u0, plan, cost, iterations);
   return status;
+}
+
+/* Seconds on a monotonic clock (POSIX), else processor time. */
+static double now(void) {
+#if defined(CLOCK_MONOTONIC)
+  struct timespec t;
+  clock_gettime(CLOCK_MONOTONIC, &t);
+  return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
+#else
+  return (double)clock() / CLOCKS_PER_SEC;
+#endif
+}
+
+static struct pfx_work *nth(void *works, int r) { return (struct pfx_work *)works + r; }
+
+int pfx_init_batch(void *works, int count) {
+  if (count < 1 || pfx_init(works)) return -1;
+  for (int r = 1; r < count; ++r) {
+    memset(nth(works, r), 0, sizeof(struct pfx_work));
+    nth(works, r)->mem = nth(works, 0)->mem; /* one solver memory for the batch's one thread */
+  }
+  return 0;
+}
+
+void pfx_release_batch(void *works, int count) {
+  pfx_release(works);
+  for (int r = 1; r < count; ++r) nth(works, r)->mem = -1;
+}
+
+int pfx_solve_batch(void *works, int count, const double *uav_states, const double *target_mean,
+                    const double *target_cov, const double *warm_plan, const double *meas_cov, double *u0,
+                    double *plan, double *cost, int *iterations, int *status, double *seconds) {
+  int converged = 0;
+  if (count < 1 || !u0 || !plan || !cost || !iterations || !status) return -1;
+  for (int r = 0; r < count; ++r) {
+    double t0 = seconds ? now() : 0.0;
+    status[r] = pfx_solve(nth(works, r), uav_states ? uav_states + r * NUAV * PFX_NX : NULL,
+                          target_mean ? target_mean + 6 * r : NULL, target_cov ? target_cov + 36 * r : NULL,
+                          warm_plan ? warm_plan + r * NPLAN : NULL, meas_cov ? meas_cov + 4 * NUAV * r : NULL,
+                          u0 + 2 * NUAV * r, plan + r * NPLAN, cost + r, iterations + r);
+    converged += status[r] == PFX_CONVERGED;
+    if (seconds) seconds[r] = now() - t0;
+  }
+  return converged;
 }

@@ -52,6 +52,27 @@ int pfx_solve(void *work, const double *uav_states, const double *target_mean, c
               const double *warm_plan, const double *meas_cov, double *u0, double *plan, double *cost,
               int *iterations);
 
+/* Workspaces for pfx_solve_batch: `count` of them, one after another (count * pfx_work_size() bytes,
+ * aligned for double), each keeping its own problem's multipliers from one step to the next; they
+ * share one solver memory (a batch is solved in one thread). Returns 0, or -1 when count < 1 or no
+ * solver memory is left. */
+int pfx_init_batch(void *works, int count);
+
+/* Give the solver memory of a batch of workspaces back. */
+void pfx_release_batch(void *works, int count);
+
+/* pfx_solve for `count` problems in one call, e.g. the Monte-Carlo runs of one step: every array
+ * holds the problems one after another (uav_states [count][PFX_N_UAV][5], target_mean [count][6],
+ * target_cov [count][6][6], warm_plan [count][PFX_N_UAV][PFX_HORIZON][2] or NULL for none,
+ * meas_cov [count][PFX_N_UAV][2][2] or NULL; u0, plan, cost, iterations likewise). Problem r uses
+ * workspace r of pfx_init_batch, so its warm start is its own previous solve. status [count]
+ * receives each problem's enum pfx_status; seconds [count], unless NULL, each solve's time
+ * (CLOCK_MONOTONIC where POSIX provides it, else processor time). Returns the number of problems
+ * solved to PFX_CONVERGED, or -1 for a count < 1 or a NULL output. */
+int pfx_solve_batch(void *works, int count, const double *uav_states, const double *target_mean,
+                    const double *target_cov, const double *warm_plan, const double *meas_cov, double *u0,
+                    double *plan, double *cost, int *iterations, int *status, double *seconds);
+
 /* The covariance P = Y^-1 of an information matrix Y [6][6] (symmetrised), for callers that keep the
  * estimate in information form. Returns 0, or PFX_BAD_INPUT (P zeroed) when Y is not finite and
  * positive definite. */

@@ -20,6 +20,7 @@ import shutil
 import subprocess
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated
 
@@ -143,6 +144,11 @@ class CodegenSolver:
         self.folder = build(problem.config, o)
         self.planner = codegen.GeneratedPlanner(self.folder / "libctp.so", problem.config)
 
+    def batch(self, runs: int) -> CodegenBatch:
+        """A batch solver of ``runs`` problems per call on workspaces of its own (for
+        :class:`nmpc.controller.BatchController`)."""
+        return CodegenBatch(self, runs)
+
     def solve(self, snapshot, warm_start: WarmStart | None = None) -> Solution:
         t0 = time.perf_counter()
         pb = self.problem
@@ -172,3 +178,40 @@ class CodegenSolver:
             message=r["status"],
             violation=float("nan"),
         )
+
+
+@dataclass(frozen=True, eq=False)
+class BatchSolution:
+    """The solves of one call for ``R`` problems: ``plan (R, n_uav, N, 2)`` (inside the input box),
+    and per problem its ``status`` (:data:`~nmpc.solution.Status`), ``success`` (converged),
+    ``cost`` (the problem cost of the plan, evaluated in C by the same function as the Python
+    solvers'), ``iterations`` and ``wall_time`` (s: the C solve plus an equal share of the call's
+    Python overhead)."""
+
+    plan: np.ndarray
+    status: tuple
+    success: np.ndarray
+    cost: np.ndarray
+    iterations: np.ndarray
+    wall_time: np.ndarray
+
+
+class CodegenBatch:
+    """The generated planner solving the ``runs`` problems of a step in one C call (no CasADi
+    evaluation around it); each run's workspace keeps its multipliers for its next warm start."""
+
+    def __init__(self, solver: CodegenSolver, runs: int):
+        self.problem, self.runs = solver.problem, int(runs)
+        self.generated = solver.planner.batch(self.runs)
+
+    def solve(
+        self, uav_states, target_mean, target_cov, warm_plans=None, measurement_cov=None
+    ) -> BatchSolution:
+        t0 = time.perf_counter()
+        r = self.generated.solve(uav_states, target_mean, target_cov, warm_plans, measurement_cov)
+        status = tuple(
+            {"converged": "converged", "max_iter": "max_iter"}.get(s, "failed") for s in r["status"]
+        )
+        wall = r["seconds"] + (time.perf_counter() - t0 - r["seconds"].sum()) / self.runs
+        success = np.array([s == "converged" for s in status])
+        return BatchSolution(r["plan"], status, success, r["cost"], r["iterations"], wall)

@@ -119,6 +119,60 @@ def test_bad_input_gives_a_status_and_finite_outputs(built, recorded):
     gen.close()
 
 
+def test_one_batch_call_solves_each_problem_as_its_own_workspace_does(built, recorded):
+    """Three warm-started chains of solves: one batch of three workspaces gives, problem by problem,
+    what three planners of one workspace each give (status, iterations, plan, cost); a problem with
+    bad input gets its status and straight flight without touching the others."""
+    cfg, out = built
+    R = 3
+    chains = [recorded[r::R] for r in range(R)]
+    steps = min(len(c) for c in chains)
+    alone = [codegen.GeneratedPlanner(out / "libctp.so", cfg) for _ in range(R)]
+    batch = codegen.GeneratedPlanner(out / "libctp.so", cfg).batch(R)
+    plans = None
+    for k in range(steps):
+        snaps = [c[k] for c in chains]
+        states = np.stack([s.uav_states for s in snaps])
+        cov = np.stack([s.target_cov for s in snaps])
+        if k == steps - 1:
+            cov[1, 0, 0] = np.nan  # bad input for the middle problem only
+        warm = None if plans is None else shift_plan(plans)
+        got = batch.solve(states, np.stack([s.target_mean for s in snaps]), cov, warm)
+        for r, gen in enumerate(alone):
+            want = gen.solve(states[r], snaps[r].target_mean, cov[r], None if warm is None else warm[r])
+            assert got["status"][r] == want["status"] and got["iterations"][r] == want["iterations"]
+            np.testing.assert_array_equal(got["plan"][r], want["plan"])
+            assert got["cost"][r] == want["cost"]
+        plans = got["plan"]
+    assert got["status"][1] == "bad_input" and got["status"][0] == "converged"
+    assert np.all(got["seconds"] > 0)
+    batch.close()
+    for gen in alone:
+        gen.close()
+
+
+def test_a_batch_of_closed_loops_with_the_generated_planner_gives_each_run_what_it_gives_alone(built):
+    cache = built[1].parent
+    options = ['planner.options.cflags="-O1"', f'planner.options.build_dir="{cache}"']
+    cfg = load(
+        "tracking-6.2a",
+        [
+            "time.duration=15",
+            "metrics.transient_s=0",
+            "planner.horizon=4",
+            'planner.solver="codegen"',
+            *options,
+        ],
+    ).config
+    seeds = [3, 4, 5]
+    together = tracking.run_batch(cfg, seeds)
+    for seed, got in zip(seeds, together, strict=True):
+        want = tracking.run_once(cfg, seed)
+        for key in want:
+            if key != "solve_ms":
+                np.testing.assert_allclose(got[key], want[key], rtol=1e-9, atol=1e-12, err_msg=key)
+
+
 def test_the_covariance_from_an_information_matrix_is_its_inverse(built, recorded):
     import ctypes
 
