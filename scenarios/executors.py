@@ -51,6 +51,10 @@ class _Context:
 
     batch: int | None = None
 
+    def slots(self) -> int:
+        """How many tasks run at once (what an automatic batch size divides the runs by)."""
+        return self.workers
+
     def __enter__(self):
         return self
 
@@ -299,6 +303,13 @@ class DaskExecutor(_Context):
         except BaseException:  # an error, Ctrl-C, or the consumer stopped early
             client.cancel(futures)
             raise
+
+    def slots(self) -> int:
+        """The local cluster's workers, or the threads of the scheduler's workers (connecting)."""
+        if self.scheduler is None:
+            return self.workers
+        workers = self._connect().scheduler_info().get("workers", {})
+        return max(1, sum(int(w.get("nthreads", 1)) for w in workers.values()))
 
     def close(self) -> None:
         if self._client is not None:

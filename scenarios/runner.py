@@ -281,7 +281,8 @@ def compute(
     todo = [i for i in range(len(tasks)) if i not in done]
     if batch is None:
         batch = getattr(executor, "batch", None)
-    work = _work(tasks, todo, batch_size(batch, len(todo), getattr(executor, "workers", 1)))
+    slots = executor.slots() if todo and batch is None and hasattr(executor, "slots") else 1
+    work = _work(tasks, todo, batch_size(batch, len(todo), slots))
     bar = tqdm(total=len(tasks), initial=len(done), desc=desc, unit="run", disable=not progress)
     try:
         for indices, results, seconds in executor.map(_call, work):

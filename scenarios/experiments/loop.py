@@ -100,22 +100,26 @@ class ClosedLoop:
         self, steps, start, sensing, correction, localisation, local_filters, fusion, planning, dynamics
     ):
         self.steps, self.start = steps, np.asarray(start, dtype=float)
-        stages = (sensing, correction, localisation, local_filters, fusion, planning, dynamics)
-        self.stages = dict(zip(STAGES, stages, strict=True))
+        self.sensing, self.correction, self.localisation = sensing, correction, localisation
+        self.local_filters, self.fusion, self.planning, self.dynamics = (
+            local_filters,
+            fusion,
+            planning,
+            dynamics,
+        )
 
     def run(self, observer: Callable[[Step], None]) -> None:
         """Step every run from t = 0 to the end, handing each step's record to ``observer``."""
-        s, last = self.stages, self.steps
-        states = self.start
+        states, last = self.start, self.steps
         for k in range(last + 1):
             t = _Clock()
-            seen = t.lap("sensing", s["sensing"].step(k, states))
-            attitude = t.lap("correction", s["correction"].step(seen))
-            measured = t.lap("localisation", s["localisation"].step(seen, attitude))
-            local = t.lap("local filters", s["local filters"].step(k, measured))
-            fused = t.lap("fused filter", s["fused filter"].step(k, measured))
-            plan = t.lap("planner", s["planner"].step(k, states, fused, measured) if k < last else None)
-            after = t.lap("dynamics", s["dynamics"].step(k, states, plan) if k < last else states)
+            seen = t.lap("sensing", self.sensing.step(k, states))
+            attitude = t.lap("correction", self.correction.step(seen))
+            measured = t.lap("localisation", self.localisation.step(seen, attitude))
+            local = t.lap("local filters", self.local_filters.step(k, measured))
+            fused = t.lap("fused filter", self.fusion.step(k, measured))
+            plan = t.lap("planner", self.planning.step(k, states, fused, measured) if k < last else None)
+            after = t.lap("dynamics", self.dynamics.step(k, states, plan) if k < last else states)
             observer(Step(k, states, seen, measured, local, fused, plan, t.seconds))
             states = after
 
