@@ -76,7 +76,9 @@ _SOURCES = [Path(__file__).resolve().parents[2] / pkg for pkg in ("nmpc", "estim
 
 
 def recipe_digest(config, options: CodegenOptions, name: str, flags: str) -> str:
-    """SHA-256 of everything the built planner follows from: the configuration, the options, the
+    """SHA-256 of everything the built planner follows from: the configuration (its planner fields
+    as :func:`nmpc.codegen.check_config` gives them to the generator, so planner settings and a
+    bare configuration of the same planner share a build), the options but the build folder, the
     compiler flags, the CasADi version and the sources of ``nmpc`` and ``estimation`` (Python and C
     templates). Computed without generating, so that a cached build costs no generation."""
     digest = hashlib.sha256()
@@ -84,7 +86,7 @@ def recipe_digest(config, options: CodegenOptions, name: str, flags: str) -> str
         ca.__version__,
         flags,
         name,
-        config.model_dump_json(),
+        codegen.check_config(config).model_dump_json(),  # the planner's own fields, as generated
         options.model_dump_json(exclude={"build_dir"}),
     )
     for part in recipe:

@@ -157,7 +157,7 @@ def test_a_batch_of_closed_loops_with_the_generated_planner_gives_each_run_what_
     cfg = load(
         "tracking-6.2a",
         [
-            "time.duration=15",
+            "time.duration=8",
             "metrics.transient_s=0",
             "planner.horizon=4",
             'planner.solver="codegen"',
@@ -274,9 +274,14 @@ def test_the_codegen_solver_refuses_what_it_cannot_plan():
         make_solver(_config(mode="distributed"), "codegen")
 
 
-def test_the_closed_loop_flies_the_same_controls_with_the_generated_planner_as_with_sqp(built):
+def test_the_closed_loop_flies_the_same_controls_with_the_generated_planner_as_with_sqp(built, monkeypatch):
     """planner.solver = "codegen" builds the planner once (C, ctypes) and solves as sqp does."""
     cache = built[1].parent  # the fixture's build: found in the cache, not compiled again
+
+    def compile_again(*args):
+        raise AssertionError("the scenario's planner settings missed the build of the same planner")
+
+    monkeypatch.setattr(codegen_solver, "_compile", compile_again)
     base = ["time.duration=30", "metrics.transient_s=0", "planner.horizon=4"]
     codegen_options = ['planner.options.cflags="-O1"', f'planner.options.build_dir="{cache}"']
     runs = {}

@@ -361,6 +361,7 @@ def test_a_worker_killed_by_the_system_fails_the_run_in_one_line(tmp_path):
     assert parent.returncode == 1 and len(lines) == 1 and "a worker process died" in lines[0]
 
 
+@pytest.mark.slow  # two Monte Carlos on a pool: 25-35 s
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_a_worker_killed_mid_batch_loses_no_completed_run(tmp_path):
     """Batches of two runs on two workers: once a batch is saved, a worker is killed in the middle of

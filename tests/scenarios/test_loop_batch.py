@@ -53,7 +53,10 @@ def _runs(folder, n):
 
 
 def test_the_saved_runs_do_not_depend_on_the_batch_or_the_workers(tmp_path):
-    sc = load("tracking-6.2a", [*SHORT, 'planner.solver="sqp"', "monte_carlo.runs=5"])
+    sc = load(
+        "tracking-6.2a",
+        ["time.duration=6", "metrics.transient_s=2", 'planner.solver="sqp"', "monte_carlo.runs=5"],
+    )
     one = SerialExecutor()
     one.batch = 1
     run_scenario(sc, tmp_path / "alone", one, progress=False)
