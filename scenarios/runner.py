@@ -163,12 +163,16 @@ def _work(tasks: list[Task], todo: list[int], batch: int) -> list[tuple]:
             flush()
             out.append(((i,), _one, (tasks[i].fn, *tasks[i].args), [tasks[i].label]))
             continue
-        head = tasks[group[0]].together if group else None
-        if group and (head[0] is not t[0] or head[1] is not t[1] or len(group) >= batch):
+        if group and (not _together(tasks[group[0]].together, t) or len(group) >= batch):
             flush()
         group.append(i)
     flush()
     return out
+
+
+def _together(a: tuple, b: tuple) -> bool:
+    """Whether two tasks' ``together`` share their ``fn_many`` and ``common`` (the same objects)."""
+    return a[0] is b[0] and len(a[1]) == len(b[1]) and all(x is y for x, y in zip(a[1], b[1], strict=True))
 
 
 def _run_once(scenario: Scenario, seed: int) -> dict:
