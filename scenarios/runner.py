@@ -42,8 +42,8 @@ from scenarios.scenario import Scenario, from_data
 
 #: Largest total size of the runs' results held for the summary.
 MAX_RESULT_BYTES = 4 * 2**30
-#: Most runs stepped together by one worker (``--batch auto``): the stages around the planner cost
-#: little more per run-step beyond (docs/closed-loop.md, "Speed").
+#: Most runs stepped together by one worker with ``--batch auto``: the stages around the planner cost
+#: little less per run-step beyond (docs/closed-loop.md, "Speed").
 MAX_BATCH = 32
 
 
@@ -146,27 +146,27 @@ def _one(fn, *args):
 
 
 def _work(tasks: list[Task], todo: list[int], batch: int) -> list[tuple]:
-    """The units of work for the tasks ``todo``: consecutive tasks that may be computed together, up
-    to ``batch`` at a time, else one by one."""
-    out, group = [], []
-
-    def flush():
-        if group:
-            fn_many, common, _ = tasks[group[0]].together
-            items = [tasks[i].together[2] for i in group]
-            out.append((tuple(group), fn_many, (*common, items), [tasks[i].label for i in group]))
-            group.clear()
-
+    """The units of work for the tasks ``todo``: each run of consecutive tasks that may be computed
+    together is cut into the fewest units of at most ``batch`` tasks, of sizes that differ by at most
+    one (8 runs at ``batch`` 5: two units of 4); the other tasks go one by one."""
+    groups = []
     for i in todo:
-        t = tasks[i].together
-        if t is None or batch <= 1:
-            flush()
-            out.append(((i,), _one, (tasks[i].fn, *tasks[i].args), [tasks[i].label]))
+        t, last = tasks[i].together, tasks[groups[-1][0]].together if groups else None
+        if t is not None and last is not None and batch > 1 and _together(last, t):
+            groups[-1].append(i)
+        else:
+            groups.append([i])
+    out = []
+    for group in groups:
+        head = tasks[group[0]]
+        if head.together is None or batch <= 1:  # a group of one
+            out.append(((group[0],), _one, (head.fn, *head.args), [head.label]))
             continue
-        if group and (not _together(tasks[group[0]].together, t) or len(group) >= batch):
-            flush()
-        group.append(i)
-    flush()
+        fn_many, common, _ = head.together
+        for part in np.array_split(np.array(group), math.ceil(len(group) / batch)):
+            part = [int(i) for i in part]
+            items = [tasks[i].together[2] for i in part]
+            out.append((tuple(part), fn_many, (*common, items), [tasks[i].label for i in part]))
     return out
 
 
@@ -253,12 +253,18 @@ def load_runs(scenario: Scenario, out: Path, runs: int, then="computing it again
     return dict(saved([run_task(scenario, out, r) for r in range(runs)], then))
 
 
+#: With ``--batch auto``, the units of work each worker gets when there are runs enough: several, so
+#: that the workers finish together (the last units of a sweep's heavier points balance out) and the
+#: progress bar moves.
+UNITS_PER_WORKER = 4
+
+
 def batch_size(batch, todo: int, workers: int) -> int:
-    """Runs per unit of work: ``batch`` if given, else (``None``, ``--batch auto``) the missing runs
-    shared among the workers, at most :data:`MAX_BATCH` at a time."""
+    """Runs per unit of work at most: ``batch`` if given, else (``None``, ``--batch auto``) the missing
+    runs shared among :data:`UNITS_PER_WORKER` units per worker, at most :data:`MAX_BATCH`."""
     if batch is not None:
         return int(batch)
-    return max(1, min(MAX_BATCH, math.ceil(todo / max(1, workers))))
+    return max(1, min(MAX_BATCH, math.ceil(todo / (UNITS_PER_WORKER * max(1, workers)))))
 
 
 def compute(

@@ -53,7 +53,8 @@ def _runs(folder, n):
 
 
 def test_the_runner_steps_the_missing_runs_of_a_point_in_batches(tmp_path, monkeypatch):
-    """Batches of at most --batch runs of one scenario, the runs already saved left out."""
+    """Batches of at most --batch runs of one scenario, of sizes that differ by one at most, the runs
+    already saved left out."""
     from scenarios import runner
 
     sizes = []
@@ -68,16 +69,16 @@ def test_the_runner_steps_the_missing_runs_of_a_point_in_batches(tmp_path, monke
     ex = SerialExecutor()
     ex.batch = 3
     run_scenario(sc, tmp_path, ex, progress=False)
-    assert sizes == [3, 3, 1]
+    assert sizes == [3, 2, 2]
     run_file(tmp_path, 1).unlink()
     run_file(tmp_path, 4).unlink()
     sizes.clear()
     run_scenario(sc, tmp_path, ex, progress=False)
     assert sizes == [2]  # the two missing runs, together
     sizes.clear()
-    more = load("tracking-1uav", ["time.duration=5", "metrics.transient_s=1", "monte_carlo.runs=9"])
+    more = load("tracking-1uav", ["time.duration=5", "metrics.transient_s=1", "monte_carlo.runs=20"])
     run_scenario(more, tmp_path, SerialExecutor(), progress=False)
-    assert sizes == [2]  # auto: the 2 missing runs on one worker
+    assert sizes == [4, 3, 3, 3]  # auto: the 13 missing runs in 4 units for the one worker
 
 
 def test_the_saved_runs_do_not_depend_on_the_batch_or_the_workers(tmp_path):
