@@ -42,8 +42,8 @@ from scenarios.scenario import Scenario, from_data
 
 #: Largest total size of the runs' results held for the summary.
 MAX_RESULT_BYTES = 4 * 2**30
-#: Most runs stepped together by one worker with ``--batch auto``: the stages around the planner cost
-#: little less per run-step beyond (docs/closed-loop.md, "Speed").
+#: Most runs stepped together by one worker with ``--batch auto``: beyond 32 the stages around the
+#: planner cost hardly less per run-step (docs/closed-loop.md, "Speed").
 MAX_BATCH = 32
 
 
@@ -272,8 +272,8 @@ def compute(
 ) -> dict:
     """Every task's arrays, ``{index: arrays}``: the valid saved files are read, the others computed on
     ``executor`` (default serial) and saved the moment each arrives, so that an interruption loses no
-    finished task and a rerun computes only what is missing. Tasks that may be computed together
-    are, ``batch`` at a time (default: the executor's ``batch``; :func:`batch_size`).
+    finished task and a rerun computes only what is missing. Tasks that may be computed together are,
+    at most ``batch`` at a time (default: the executor's ``batch``; :func:`batch_size`).
     ``on_done(index, arrays, seconds)`` is called for each task as its file is read (``seconds``
     ``None``) or after it is computed and saved; with ``keep=False`` the arrays are left to
     ``on_done`` and the dictionary maps to ``None``.

@@ -24,6 +24,8 @@ def test_demo_runs_the_closed_loop_and_says_where_its_figures_are(tmp_path, caps
         (["demo", "--runs", "many"], "--runs must be an integer >= 1"),
         (["demo", "--seed", "-3"], "--seed must be an integer >= 0"),
         (["demo", "--workers", "0"], "--workers must be an integer >= 1"),
+        (["demo", "--batch", "0"], "--batch must be auto or an integer >= 1, got '0'"),
+        (["sweep", "paper-6.2a", "--grid", "planner.horizon=5", "--batch", "x"], "--batch must be auto or"),
         (
             ["run", "paper-6.1a", "--runs", "100000000"],
             "monte_carlo.runs = 100000000 (from --runs): must be <= 100000",
