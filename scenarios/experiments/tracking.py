@@ -106,17 +106,8 @@ def outputs(cfg: TrackingScenario) -> dict[str, tuple[int, ...]]:
         "uav_xy": (K1, n, 2),
     }
     if cfg.planner is not None:
-        out.update(
-            {
-                "solve_ms": (K1 - 1,),
-                "iterations": (K1 - 1,),
-                "failed": (K1 - 1,),
-                "fallback": (K1 - 1,),
-                "cost": (K1 - 1,),
-                "violation": (K1 - 1,),
-                "controls": (K1 - 1, n, 2),
-            }
-        )
+        out.update({k: (K1 - 1,) for k in PLANNER_KEYS})
+        out["controls"] = (K1 - 1, n, 2)
     return out
 
 
@@ -188,7 +179,8 @@ class Recorder:
         self.cfg, K1, n, M = cfg, cfg.time.steps + 1, len(cfg.uavs), len(cfg.filter.names)
         self.est, self.P = np.empty((runs, K1, 6)), np.empty((runs, K1, 6, 6))
         self.mu, self.uav_xy = np.empty((runs, K1, M)), np.empty((runs, K1, n, 2))
-        self.planner = {k: np.empty((runs, K1 - 1) + s[1:]) for k, s in outputs(cfg).items() if k in PLANNED}
+        planned = (*PLANNER_KEYS, "controls")
+        self.planner = {k: np.empty((runs,) + s) for k, s in outputs(cfg).items() if k in planned}
 
     def __call__(self, step: Step) -> None:
         k = step.k
@@ -217,10 +209,6 @@ class Recorder:
             run.update({k: a[r] for k, a in self.planner.items()})
             out.append(run)
         return out
-
-
-#: the planner's per-step arrays of a planned run (:data:`PLANNER_KEYS` and the controls)
-PLANNED = (*PLANNER_KEYS, "controls")
 
 
 def run_batch(cfg: TrackingScenario, seeds, observer=None) -> list[dict[str, np.ndarray]]:
