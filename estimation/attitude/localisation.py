@@ -94,46 +94,48 @@ class SystematicSplit:
     """A UAV's errors split into their white and systematic parts, for a consider filter
     (:mod:`estimation.consider`).
 
-    The inputs ``w = (z_target, p)`` of a localisation carry errors whose second moments make
-    ``R_rb``. Here the random parts stay white noise, ``R_white = J diag(var_white) J^T``, and the
-    constant offsets become biases ``b`` with ``G = J[:, columns]`` and prior variances
-    ``var_bias`` (the systematic errors squared), so that ``R_white + G diag(var_bias) G^T = R_rb``.
-    The biases, in order: the target sensor's (range, azimuth, elevation), each platform sensor's,
-    and the navigation attitude's (yaw, pitch, roll).
+    The inputs ``w = (z_target, p)`` of a localisation carry errors. Their random parts stay white
+    noise, ``R_white = J diag(var_white) J^T``, and the constant offsets become biases ``b``: one per
+    physical sensor axis, ``G = J bias_map`` with prior variances ``var_bias`` (the systematic errors
+    squared). The biases, in order: the target sensor's (range, azimuth, elevation), the platform
+    sensor's and the navigation attitude's (yaw, pitch, roll). A UAV observes every platform with its
+    one platform sensor, so that sensor's offset moves every platform's observation alike: its column
+    of ``G`` is the sum of the platforms' columns of ``J``. With one platform,
+    ``R_white + G diag(var_bias) G^T`` is the localisation's second-moment noise ``R_rb``.
     """
 
     var_white: np.ndarray
-    columns: np.ndarray
+    """(3 + n_par,) the random errors' variances of ``(z_target, p)``."""
+    bias_map: np.ndarray
+    """(3 + n_par, n_bias): how each bias enters ``(z_target, p)`` (ones and zeros)."""
     var_bias: np.ndarray
+    """(n_bias,) the biases' prior variances."""
 
     @classmethod
-    def of(cls, problem: CorrectionProblem, rtk_std, target, platforms, attitude) -> SystematicSplit:
-        """From the error objects (:class:`estimation.sensors.SensorErrors`) of one UAV."""
+    def of(cls, problem: CorrectionProblem, rtk_std, target, platform, attitude) -> SystematicSplit:
+        """From the error objects (:class:`estimation.sensors.SensorErrors`) of one UAV: its target
+        sensor, its platform sensor (which observes every platform) and its navigation attitude."""
         sl = {k: slice(3 + v.start, 3 + v.stop) for k, v in problem.slices.items()}  # p after z_target
+        n_p = problem.n_platforms
         var_white = np.zeros(3 + problem.n_par)
         var_white[:3] = np.asarray(target.random_std, dtype=float) ** 2
         var_white[sl["uav_pos"]] = np.asarray(rtk_std, dtype=float) ** 2
         var_white[sl["att_nav"]] = np.asarray(attitude.random_std, dtype=float) ** 2
-        var_white[sl["z_platform"]] = np.concatenate(
-            [np.asarray(e.random_std, dtype=float) ** 2 for e in platforms]
-        )
-        columns = np.concatenate(
-            [
-                np.arange(3),
-                np.arange(sl["z_platform"].start, sl["z_platform"].stop),
-                np.arange(sl["att_nav"].start, sl["att_nav"].stop),
-            ]
-        )
+        var_white[sl["z_platform"]] = np.tile(np.asarray(platform.random_std, dtype=float) ** 2, n_p)
+        bias_map = np.zeros((3 + problem.n_par, 9))
+        bias_map[:3, :3] = np.eye(3)
+        bias_map[sl["z_platform"], 3:6] = np.tile(np.eye(3), (n_p, 1))
+        bias_map[sl["att_nav"], 6:9] = np.eye(3)
         var_bias = np.concatenate(
-            [np.asarray(e.systematic, dtype=float) ** 2 for e in (target, *platforms, attitude)]
+            [np.asarray(e.systematic, dtype=float) ** 2 for e in (target, platform, attitude)]
         )
-        return cls(var_white, columns, var_bias)
+        return cls(var_white, bias_map, var_bias)
 
     @property
     def n_bias(self) -> int:
-        return self.columns.size
+        return self.bias_map.shape[1]
 
     def split(self, J) -> tuple[np.ndarray, np.ndarray]:
-        """``(R_white (K, 2, 2), G (K, 2, n_bias))`` from the sensitivities ``J (K, 2, 3 + n_par)``."""
-        R_white = np.einsum("kij,j,klj->kil", J, self.var_white, J)
-        return R_white, J[..., self.columns]
+        """``(R_white (..., 2, 2), G (..., 2, n_bias))`` from the sensitivities ``J (..., 2, 3 + n_par)``."""
+        R_white = np.einsum("...ij,j,...lj->...il", J, self.var_white, J)
+        return R_white, J @ self.bias_map

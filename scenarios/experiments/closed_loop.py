@@ -156,13 +156,13 @@ def outputs(cfg: ClosedLoopScenario) -> dict[str, tuple[int, ...]]:
 
 
 def bias_names(cfg) -> list[str]:
-    """The fused filter's biases in order: per UAV its target sensor's, each platform sensor's and
-    its navigation attitude's offsets."""
+    """The fused filter's biases in order: per UAV its target sensor's, its platform sensor's (one
+    for all platforms) and its navigation attitude's offsets."""
     sph, att = ("range", "azimuth", "elevation"), ("yaw", "pitch", "roll")
     out = []
     for u in cfg.uavs:
         out += [f"{u.name} target {c}" for c in sph]
-        out += [f"{u.name} platform{j + 1} {c}" for j in range(len(cfg.platforms)) for c in sph]
+        out += [f"{u.name} platform {c}" for c in sph]
         out += [f"{u.name} attitude {c}" for c in att]
     return out
 
@@ -336,10 +336,10 @@ class Localisation:
 
 def systematic_splits(cfg, problem) -> list[SystematicSplit]:
     """Each UAV's errors split into white noise and biases (target sensor, platform sensors, navigation
-    attitude; :class:`~estimation.attitude.SystematicSplit`)."""
-    n_p = len(cfg.platforms)
+    attitude; :class:`~estimation.attitude.SystematicSplit`): one bias per sensor axis, the platform
+    sensor's shared by every platform it observes, as :class:`Sensing` applies its offset."""
     return [
-        SystematicSplit.of(problem, u.rtk_std, u.target_sensor, [u.platform_sensor] * n_p, u.attitude)
+        SystematicSplit.of(problem, u.rtk_std, u.target_sensor, u.platform_sensor, u.attitude)
         for u in cfg.uavs
     ]
 

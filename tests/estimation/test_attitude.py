@@ -199,21 +199,22 @@ def test_without_prior_the_covariance_stays_finite_and_matches_the_weak_prior():
 
 @pytest.mark.parametrize("method", ["navigation", "corrected", "static"])
 def test_the_systematic_split_recomposes_the_second_moment_noise_and_its_jacobian_is_the_derivative(method):
+    # one platform: R_rb treats every input's second moment as independent, as the split does
     rng = np.random.default_rng(21)
     n = 4
     uav, att = np.tile(UAV, (n, 1)), np.tile(TRUE_ATT, (n, 1))
     zt = sensors.observe(np.tile(TARGET, (n, 1)), uav, att, ERR_T, rng)
-    plats = PLATFORMS[:2]
+    plats = PLATFORMS[:1]
     zc = np.stack([sensors.observe(np.tile(pl, (n, 1)), uav, att, ERR_P, rng) for pl in plats], axis=1)
     an = sensors.navigation_attitude(att, ERR_A, rng)
-    em = ErrorModel.from_errors(np.ones(3), ERR_T, [ERR_P] * 2, ERR_A)
+    em = ErrorModel.from_errors(np.ones(3), ERR_T, [ERR_P], ERR_A)
     P = pack_params(uav, an, zc, plats[None], em, 1e-6)
-    corrector = AttitudeCorrector(n_platforms=2)
+    corrector = AttitudeCorrector(CorrectionConfig(prior_weight=1e-6), n_platforms=1)
     used = {"static": att, "navigation": an, "corrected": corrector.correct_many(P)}[method]
-    localiser = Localiser(2, corrector.problem)
+    localiser = Localiser(1, corrector.problem)
     L = localiser.localise(method, used, P, zt, em.var_target, jacobian=True)
-    split = SystematicSplit.of(corrector.problem, np.ones(3), ERR_T, [ERR_P] * 2, ERR_A)
-    assert split.n_bias == 3 + 3 * 2 + 3
+    split = SystematicSplit.of(corrector.problem, np.ones(3), ERR_T, ERR_P, ERR_A)
+    assert split.n_bias == 9
     R_white, G = split.split(L.J)
     scale = np.sqrt(np.diagonal(L.R, axis1=1, axis2=2))  # compare in units of each channel's std
     recomposed = R_white + G @ np.diag(split.var_bias) @ G.swapaxes(1, 2)
@@ -234,3 +235,47 @@ def test_the_systematic_split_recomposes_the_second_moment_noise_and_its_jacobia
     fd = np.column_stack(fd)  # its rounding: ~1e-11 relative of a 190 km range over a 2e-5 step
     np.testing.assert_allclose(L.J[k][0, :3], fd[0], rtol=1e-3, atol=1e-5)
     np.testing.assert_allclose(L.J[k][1, :3], fd[1], rtol=1e-3, atol=1e-10)
+
+
+@pytest.mark.parametrize("method", ["navigation", "corrected"])
+def test_a_platform_sensor_observing_two_platforms_is_one_bias_whose_g_is_the_pipelines_derivative(method):
+    """The simulation applies a UAV's platform-sensor offset to every platform it observes; the
+    split's G must be the derivative of the localisation's (range, bearing) with respect to each
+    sensor offset applied that way (central differences through sensing, correction, localisation),
+    and its bias covariance the truth's."""
+    uav, att = UAV[None], TRUE_ATT[None]
+    plats = PLATFORMS[:2]
+    em = ErrorModel.from_errors(np.ones(3), ERR_T, [ERR_P] * 2, ERR_A)
+    corrector = AttitudeCorrector(CorrectionConfig(prior_weight=1e-6, iterations=20), n_platforms=2)
+    localiser = Localiser(2, corrector.problem)
+    split = SystematicSplit.of(corrector.problem, np.ones(3), ERR_T, ERR_P, ERR_A)
+
+    def measured(b):  # (range, bearing) with the 9 offsets b = (target, platform sensor, attitude)
+        err_t = sensors.ErrorRows(b[None, :3], np.zeros((1, 3)))
+        err_p = sensors.ErrorRows(b[None, 3:6], np.zeros((1, 3)))
+        zt = sensors.observe(TARGET[None], uav, att, err_t, noise=np.zeros((1, 3)))
+        zc = np.stack(
+            [sensors.observe(pl[None], uav, att, err_p, noise=np.zeros((1, 3))) for pl in plats], axis=1
+        )
+        an = att + b[6:9]
+        P = pack_params(uav, an, zc, plats[None], em, 1e-6)
+        used = an if method == "navigation" else corrector.correct_many(P)
+        return localiser.localise(method, used, P, zt, em.var_target, jacobian=True)
+
+    L = measured(np.zeros(9))
+    R_white, G = split.split(L.J)
+    assert G.shape == (1, 2, 9)
+    h = np.array([1.0] + [1e-5] * 8)  # m, then rad
+    fd = np.column_stack(
+        [
+            (measured(np.eye(9)[i] * h[i]).z - measured(-np.eye(9)[i] * h[i]).z)[0] / (2 * h[i])
+            for i in range(9)
+        ]
+    )
+    np.testing.assert_allclose(G[0][0], fd[0], rtol=1e-4, atol=1e-3)  # range (m per m or rad): its
+    # rounding is ~1e-5 of a 195 km range over a 2e-5 step
+    np.testing.assert_allclose(G[0][1], fd[1], rtol=1e-4, atol=1e-9)  # bearing (rad per m or rad): the
+    # entries are ~1, the correction's convergence moves the 1e-8 ones by ~1e-9
+    truth = fd @ np.diag(split.var_bias) @ fd.T  # the offsets' covariance, one draw per sensor
+    model = G[0] @ np.diag(split.var_bias) @ G[0].T
+    np.testing.assert_allclose(model, truth, rtol=1e-4, atol=1e-12 * np.abs(truth).max())
