@@ -126,15 +126,29 @@ class Task:
 
 def _call(payload):
     """One unit of work in whatever process the executor chose: ``(indices, [arrays], compute
-    seconds)``; ``labels`` name its tasks in an error."""
-    indices, fn, args, labels = payload
+    seconds, error)``; ``labels`` name its tasks in an error. If a batch of several tasks raises, its
+    tasks are computed again one by one (``alone``: each task's ``(fn, args)``), so that one failing
+    run neither loses its batchmates nor hides which run it was: a failed task's arrays are ``None``
+    and ``error`` names the first failure."""
+    indices, fn, args, labels, alone = payload
     t0 = time.perf_counter()
     try:
-        arrays = fn(*args)
+        return indices, fn(*args), time.perf_counter() - t0, None
     except Exception as e:
-        msg = f"{type(e).__name__}: {e}".splitlines()[0]
-        raise RunFailed(f"{_joined(labels)} failed: {msg}") from e
-    return indices, arrays, time.perf_counter() - t0
+        if len(indices) == 1:
+            raise RunFailed(f"{labels[0]} failed: {_first_line(e)}") from e
+    results, error = [], None
+    for (f, a), label in zip(alone, labels, strict=True):
+        try:
+            results.append(f(*a))
+        except Exception as e:
+            results.append(None)
+            error = error or f"{label} failed: {_first_line(e)}"
+    return indices, results, time.perf_counter() - t0, error
+
+
+def _first_line(e: Exception) -> str:
+    return f"{type(e).__name__}: {e}".splitlines()[0]
 
 
 def _joined(labels) -> str:
@@ -160,13 +174,14 @@ def _work(tasks: list[Task], todo: list[int], batch: int) -> list[tuple]:
     for group in groups:
         head = tasks[group[0]]
         if head.together is None or batch <= 1:  # a group of one
-            out.append(((group[0],), _one, (head.fn, *head.args), [head.label]))
+            out.append(((group[0],), _one, (head.fn, *head.args), [head.label], None))
             continue
         fn_many, common, _ = head.together
         for part in np.array_split(np.array(group), math.ceil(len(group) / batch)):
             part = [int(i) for i in part]
             items = [tasks[i].together[2] for i in part]
-            out.append((tuple(part), fn_many, (*common, items), [tasks[i].label for i in part]))
+            alone = [(tasks[i].fn, tasks[i].args) for i in part]
+            out.append((tuple(part), fn_many, (*common, items), [tasks[i].label for i in part], alone))
     return out
 
 
@@ -295,13 +310,15 @@ def compute(
     work = _work(tasks, todo, batch_size(batch, len(todo), slots))
     bar = tqdm(total=len(tasks), initial=len(done), desc=desc, unit="run", disable=not progress)
     try:
-        for indices, results, seconds in executor.map(_call, work):
+        for indices, results, seconds, error in executor.map(_call, work):
             if len(results) != len(indices):
                 raise RunFailed(
                     f"{_joined([tasks[i].label for i in indices])} returned {len(results)} results"
                 )
             share = seconds / len(indices)  # the compute time of each run of a batch
             for i, arrays in zip(indices, results, strict=True):
+                if arrays is None:  # failed: its batchmates are saved, then the error is raised
+                    continue
                 task = tasks[i]
                 arrays = {k: np.asarray(v, dtype=float) for k, v in arrays.items()}
                 bad = _shape_problem(arrays, task.shapes)
@@ -312,6 +329,8 @@ def compute(
                 bar.update()
                 if on_done:
                     on_done(i, arrays, share)
+            if error:
+                raise RunFailed(error)
     finally:
         bar.close()
     return done

@@ -399,3 +399,41 @@ def test_a_worker_killed_mid_batch_loses_no_completed_run(tmp_path):
     assert again.returncode == 0, again.stderr
     assert len(list((out / "runs").glob("run-*.npz"))) == 6
     assert all(p.stat().st_mtime_ns == t for p, t in stamps.items())  # kept, not computed again
+
+
+def test_a_run_failing_in_a_batch_loses_none_of_its_batchmates_and_is_named(tmp_path, monkeypatch):
+    sc = load("tracking-1uav", ["time.duration=20", "metrics.transient_s=2", "monte_carlo.runs=4"])
+    bad = runner.run_seed(sc.config.monte_carlo.seed, 2)
+    real_batch, real_once = tracking.run_batch, tracking.run_once
+
+    def batch(cfg, seeds, observer=None):  # a stacked computation fails for the whole stack
+        if bad in seeds:
+            raise np.linalg.LinAlgError("Matrix is not positive definite")
+        return real_batch(cfg, seeds, observer)
+
+    def once(cfg, seed, observer=None):
+        if seed == bad:
+            raise np.linalg.LinAlgError("Matrix is not positive definite")
+        return real_once(cfg, seed, observer)
+
+    monkeypatch.setattr(tracking, "run_batch", batch)
+    monkeypatch.setattr(tracking, "run_once", once)
+    serial = SerialExecutor()
+    serial.batch = 4
+    with pytest.raises(
+        runner.RunFailed, match=rf"^run 2 \(seed {bad}\) of tracking-1uav failed: LinAlgError"
+    ):
+        run_scenario(sc, tmp_path, serial, progress=False)
+    assert sorted(p.name for p in (tmp_path / "runs").glob("run-*.npz")) == [
+        "run-00000.npz",
+        "run-00001.npz",
+        "run-00003.npz",
+    ]
+    monkeypatch.setattr(tracking, "run_batch", real_batch)
+    monkeypatch.setattr(tracking, "run_once", real_once)
+    computed = []
+    monkeypatch.setattr(
+        runner, "_save", lambda path, *a, real=runner._save: computed.append(path.name) or real(path, *a)
+    )
+    summary = run_scenario(sc, tmp_path, serial, progress=False)
+    assert computed == ["run-00002.npz"] and summary["provenance"]["runs_resumed"] == 3
