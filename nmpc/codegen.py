@@ -291,7 +291,8 @@ class GeneratedPlanner:
         import ctypes
 
         self.config = check_config(config)
-        self.lib = lib = ctypes.CDLL(str(library))
+        self.library, self.name = str(library), name
+        self.lib = lib = ctypes.CDLL(self.library)
         self._solve = getattr(lib, f"{name}_solve")
         self._solve.restype = ctypes.c_int
         dbl = ctypes.POINTER(ctypes.c_double)
@@ -328,7 +329,7 @@ class GeneratedPlanner:
     def batch(self, count: int) -> GeneratedBatch:
         """``count`` workspaces solved together by ``{name}_solve_batch`` (each keeps its own problem's
         multipliers from one call to the next)."""
-        return GeneratedBatch(self, count)
+        return GeneratedBatch(self.library, self.config, count, self.name)
 
     def solve(self, uav_states, target_mean, target_cov, warm_plan=None, measurement_cov=None) -> dict:
         """``{"status", "u0", "plan", "cost", "iterations"}`` for one snapshot (numpy arrays in, out)."""
@@ -368,26 +369,29 @@ class GeneratedPlanner:
 
 class GeneratedBatch:
     """``count`` planning problems solved in one call of ``{name}_solve_batch`` (the runs of a Monte
-    Carlo at one step), each on its own workspace; see :meth:`GeneratedPlanner.batch`."""
+    Carlo at one step), each on its own workspace, all of them on one solver memory; see
+    :meth:`GeneratedPlanner.batch`. ``library``: the built planner's shared library (loaded once
+    per process, whoever loads it)."""
 
-    def __init__(self, planner: GeneratedPlanner, count: int, name: str = "ctp"):
+    def __init__(self, library, config: PlannerConfig, count: int, name: str = "ctp"):
         import ctypes
 
+        self._work = None  # nothing to release until the workspaces are initialised
         if int(count) != count or count < 1:
             raise ValueError(f"count must be an integer >= 1, got {count!r}")
-        self.planner, self.count, self._ctypes = planner, int(count), ctypes
-        lib = planner.lib
+        self.config, self.count, self._ctypes = check_config(config), int(count), ctypes
+        lib = ctypes.CDLL(str(library))
         self._solve = getattr(lib, f"{name}_solve_batch")
         self._solve.restype = ctypes.c_int
         dbl, i32 = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
         self._solve.argtypes = [ctypes.c_void_p, ctypes.c_int, *[dbl] * 8, i32, i32, dbl]
         size = getattr(lib, f"{name}_work_size")
         size.restype = ctypes.c_size_t
-        self._work = (ctypes.c_double * (self.count * size() // 8 + 1))()
         self._release = getattr(lib, f"{name}_release_batch")
-        if getattr(lib, f"{name}_init_batch")(self._work, self.count) != 0:
-            self._work = None
+        work = (ctypes.c_double * (self.count * size() // 8 + 1))()
+        if getattr(lib, f"{name}_init_batch")(work, self.count) != 0:
             raise RuntimeError(f"{name}_init_batch: no solver memory left (one per CASADI_MAX_NUM_THREADS)")
+        self._work = work
 
     def close(self):
         if self._work is not None:
@@ -405,7 +409,7 @@ class GeneratedBatch:
         if self._work is None:
             raise RuntimeError("this GeneratedBatch was closed")
         ct, R = self._ctypes, self.count
-        c = self.planner.config
+        c = self.config
         n, N = c.n_uav, c.horizon
 
         def arr(a, shape):

@@ -3,8 +3,8 @@
 Every call of :meth:`Controller.step` builds a :class:`nmpc.problem.Snapshot` from the UAV states
 and the fused target estimate, warm-starts the solver from the previous plan shifted by one step
 (primal, and the solver's multipliers; ``warm_start=False`` solves cold every step), and returns the
-first control of each UAV. ``record=True`` keeps every step's inputs (:attr:`Controller.snapshots`,
-without the warm start) so that the same states can be replayed through other solvers.
+first control of each UAV. (A closed loop's observer receives every step's inputs, for replays
+through other solvers: :meth:`scenarios.experiments.loop.Step.snapshot`.)
 
 **Failures never raise into the simulation.** If the solver raises, returns ``success = False`` or
 non-finite values, the controller applies the previous plan shifted by one step (projected onto the
@@ -56,7 +56,7 @@ def fallback_plan(problem, previous) -> np.ndarray:
 class Controller:
     """Receding-horizon stepping around one solver built for all UAVs (joint or distributed)."""
 
-    def __init__(self, solver, warm_start: bool = True, record: bool = False):
+    def __init__(self, solver, warm_start: bool = True):
         problem = getattr(solver, "problem", None)
         if problem is None or problem.free != tuple(range(problem.config.n_uav)):
             raise ValueError("solver must be built for all UAVs (a joint solver or a DistributedSolver)")
@@ -64,8 +64,6 @@ class Controller:
         self.problem = problem
         self.warm_start = bool(warm_start)
         self.history: list[StepRecord] = []
-        self.record = bool(record)
-        self.snapshots: list[Snapshot] = []  # with record: every step's inputs, plan None
         self.plan: np.ndarray | None = None  # (n_uav, N, 2), the plan applied at the last step
         self._duals = None
         self._k = 0
@@ -73,7 +71,6 @@ class Controller:
     def reset(self):
         """Forget the previous plan and the history."""
         self.history.clear()
-        self.snapshots.clear()
         self.plan, self._duals, self._k = None, None, 0
 
     def _check_shapes(self, uav_states, target_mean, target_cov):
@@ -113,9 +110,6 @@ class Controller:
                 snap = Snapshot.from_information(X, x, M, guess, R)
             else:
                 snap = Snapshot(X, x, M, guess, R)
-            if self.record:
-                copy = None if R is None else np.array(R)
-                self.snapshots.append(Snapshot(X.copy(), x.copy(), np.array(snap.target_cov), None, copy))
             warm = None if guess is None else WarmStart(guess, self._duals, 1)
             sol = self.solver.solve(snap, warm)
         except Exception as e:  # a failed solve must never stop the simulation
@@ -186,6 +180,13 @@ class BatchController:
         self.controllers = [] if self._batch else [Controller(solver, warm_start) for _ in range(self.runs)]
         self.plans: np.ndarray | None = None  # (R, n_uav, N, 2), the plans applied at the last step
 
+    def close(self) -> None:
+        """Give back what the batch solver holds (the generated planner's solver memory) now rather
+        than when the object is collected."""
+        close = getattr(getattr(self._batch, "generated", None), "close", None)
+        if close is not None:
+            close()
+
     def step(self, uav_states, target_mean, target_cov, measurement_cov=None) -> BatchStep:
         """The controls of every run from ``uav_states (R, n_uav, 5)``, ``target_mean (R, 6)``,
         ``target_cov (R, 6, 6)`` and, with localisation noise, ``measurement_cov (R, n_uav, 2, 2)``."""
@@ -231,6 +232,8 @@ class BatchController:
                 raise ValueError(f"{name} must have shape {(R, *shape)}, got {a.shape}")
         if (meas is None) != (pb.config.measurement_noise == "fixed"):
             pb.check_measurement_cov(None if meas is None else meas[0])  # the error naming the field
+        if meas is not None and meas.shape != (R, n, 2, 2):  # malformed input is an error, not a fallback
+            raise ValueError(f"measurement_cov must have shape {(R, n, 2, 2)}, got {meas.shape}")
         previous = None if self.plans is None else shift_plan(self.plans)
         guess = previous if self.warm_start else None
         try:

@@ -355,7 +355,9 @@ int pfx_init_batch(void *works, int count) {
   return 0;
 }
 
+/* Only this releases a batch: its workspaces share the first one's solver memory. */
 void pfx_release_batch(void *works, int count) {
+  if (!works || count < 1) return; /* never initialised (pfx_init_batch refused count < 1) */
   pfx_release(works);
   for (int r = 1; r < count; ++r) nth(works, r)->mem = -1;
 }

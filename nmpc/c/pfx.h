@@ -58,7 +58,8 @@ int pfx_solve(void *work, const double *uav_states, const double *target_mean, c
  * solver memory is left. */
 int pfx_init_batch(void *works, int count);
 
-/* Give the solver memory of a batch of workspaces back. */
+/* Give the solver memory of a batch of workspaces back (with the count it was initialised with;
+ * not pfx_release on one of its workspaces, which share one memory). Nothing for count < 1. */
 void pfx_release_batch(void *works, int count);
 
 /* pfx_solve for `count` problems in one call, e.g. the Monte-Carlo runs of one step: every array

@@ -13,7 +13,6 @@ point does not return its final iterate's constraint violation, so ``Solution.vi
 
 from __future__ import annotations
 
-import fcntl
 import hashlib
 import os
 import shutil
@@ -35,6 +34,11 @@ from nmpc.single_shooting import SingleShooting
 from nmpc.solution import Solution, WarmStart
 from nmpc.solvers._common import check_transcription, finish
 from nmpc.solvers.sqp import SqpOptions
+
+try:
+    import fcntl
+except ImportError:  # no POSIX file locks (Windows)
+    fcntl = None
 
 #: generated solver memories per loaded library: several solvers of one configuration in a process
 MAX_WORKSPACES = 16
@@ -110,7 +114,8 @@ def build(config, options: CodegenOptions, name: str = "ctp") -> Path:
         raise RuntimeError("codegen needs make and a C compiler")
     # one build per recipe: workers starting together wait for the first one's build
     with open(cache / f".{target.name}.lock", "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
+        if fcntl is not None:  # without POSIX locks (Windows) two workers may build it twice
+            fcntl.flock(lock, fcntl.LOCK_EX)
         if not (target / f"lib{name}.so").exists():
             _compile(config, options, name, flags, cache, target)
     return target
@@ -144,7 +149,17 @@ class CodegenSolver:
         self.options = o = options or CodegenOptions()
         self.ss = SingleShooting(problem)
         self.folder = build(problem.config, o)
-        self.planner = codegen.GeneratedPlanner(self.folder / "libctp.so", problem.config)
+        self.library = self.folder / "libctp.so"
+        self._planner = None
+
+    @property
+    def planner(self) -> codegen.GeneratedPlanner:
+        """The planner of :meth:`solve` on a workspace of its own (one solver memory of the
+        library's :data:`MAX_WORKSPACES`), made at the first solve: a solver used only through
+        :meth:`batch` takes none."""
+        if self._planner is None:
+            self._planner = codegen.GeneratedPlanner(self.library, self.problem.config)
+        return self._planner
 
     def batch(self, runs: int) -> CodegenBatch:
         """A batch solver of ``runs`` problems per call on workspaces of its own (for
@@ -204,7 +219,7 @@ class CodegenBatch:
 
     def __init__(self, solver: CodegenSolver, runs: int):
         self.problem, self.runs = solver.problem, int(runs)
-        self.generated = solver.planner.batch(self.runs)
+        self.generated = codegen.GeneratedBatch(solver.library, solver.problem.config, self.runs)
 
     def solve(
         self, uav_states, target_mean, target_cov, warm_plans=None, measurement_cov=None

@@ -110,6 +110,14 @@ class ClosedLoop:
 
     def run(self, observer: Callable[[Step], None]) -> None:
         """Step every run from t = 0 to the end, handing each step's record to ``observer``."""
+        try:
+            self._run(observer)
+        finally:  # the planner's solver memory back at once, also when a run fails
+            close = getattr(self.planning, "close", None)
+            if close is not None:
+                close()
+
+    def _run(self, observer) -> None:
         states, last = self.start, self.steps
         for k in range(last + 1):
             t = _Clock()
@@ -182,6 +190,9 @@ class Planning:
 
     def __init__(self, controller: BatchController, localisation_noise: bool, method: int = 0):
         self.controller, self.localisation_noise, self.method = controller, localisation_noise, method
+
+    def close(self) -> None:
+        self.controller.close()
 
     def step(self, k, states, fused: Estimate, measured: Measured) -> BatchStep:
         R = measured.R[:, self.method] if self.localisation_noise else None

@@ -151,6 +151,41 @@ def test_one_batch_call_solves_each_problem_as_its_own_workspace_does(built, rec
         gen.close()
 
 
+def test_a_batch_controller_on_the_generated_planner_falls_back_for_the_bad_run_only(built, recorded):
+    """Three chains of recorded states in one C call a step, twice: the second time run 1's covariance
+    is bad at the last step. Run 1 then flies its previous plan shifted (the fallback) and runs 0 and
+    2 fly exactly what they fly without it; malformed arrays are an error, not a fallback; a solver
+    used only through its batch holds no single-problem workspace."""
+    from nmpc.controller import BatchController, fallback_plan
+
+    cfg, folder = built
+    solver = codegen_solver.CodegenSolver(
+        Problem(cfg), CodegenOptions(cflags="-O1", build_dir=str(folder.parent))
+    )
+    good, bad = BatchController(solver, 3), BatchController(solver, 3)
+    assert solver._planner is None
+    chains = [recorded[r::3] for r in range(3)]
+    steps = min(len(c) for c in chains)
+    for k in range(steps):
+        snaps = [c[k] for c in chains]
+        X = np.stack([s.uav_states for s in snaps])
+        x, P = np.stack([s.target_mean for s in snaps]), np.stack([s.target_cov for s in snaps])
+        previous = None if bad.plans is None else shift_plan(bad.plans)
+        want = good.step(X, x, P)
+        if k == steps - 1:
+            P[1, 0, 0] = np.nan
+        got = bad.step(X, x, P)
+        np.testing.assert_array_equal(got.plans[[0, 2]], want.plans[[0, 2]])
+        np.testing.assert_array_equal(got.fallback[[0, 2]], want.fallback[[0, 2]])
+    assert got.fallback[1] == 1.0 and np.isfinite(got.plans).all()
+    np.testing.assert_array_equal(got.plans[1], fallback_plan(bad.problem, previous[1]))
+    assert not want.fallback.all()  # the good chains converge by then
+    with pytest.raises(ValueError, match="target_cov must have shape"):
+        bad.step(X, x, P[:, :4, :4])
+    good.close()
+    bad.close()
+
+
 def test_a_batch_of_closed_loops_with_the_generated_planner_gives_each_run_what_it_gives_alone(built):
     cache = built[1].parent
     options = ['planner.options.cflags="-O1"', f'planner.options.build_dir="{cache}"']
