@@ -21,12 +21,14 @@ if __name__ == "__main__":
     bench_nmpc.main(jit=shutil.which("gcc") is not None or shutil.which("cc") is not None)
     print()
     bench_horizon.main()
-    if shutil.which("make") and (shutil.which("gcc") or shutil.which("cc")):
+    compiler = shutil.which("make") and (shutil.which("gcc") or shutil.which("cc"))
+    if compiler:
         print()
         bench_codegen.main()  # builds the generated planners once into ./codegen_cache
     print()
     bench_attitude.main()
     print()
-    bench_closed_loop.main()
+    # the stage table of docs/closed-loop.md (about 10 min); the generated planner needs a compiler
+    bench_closed_loop.main(solvers=bench_closed_loop.SOLVERS if compiler else ("ipopt",))
     print()
     bench_sweep.main()

@@ -91,8 +91,9 @@ def _run_options(p, out_help):
         type=_batch,
         default=None,
         metavar="N",
-        help="runs a worker steps together in lockstep (default auto: the missing runs of a scenario "
-        "in about 4 batches per worker, at most 32 runs each); results do not depend on it",
+        help="runs a worker steps together in lockstep, all of one scenario or sweep point (default "
+        "auto: all missing runs in about 4 batches per worker, at most 32 runs each); results do not "
+        "depend on it",
     )
     p.add_argument("--out", type=Path, help=out_help)
     _set_option(p)

@@ -63,9 +63,9 @@ def planner_records(history) -> dict[str, np.ndarray]:
     }
 
 
-def make_controller(settings, record: bool = False) -> Controller:
+def make_controller(settings) -> Controller:
     """A new receding-horizon controller (fresh plan and history) around the cached solver."""
-    return Controller(planner_solver(settings), warm_start=settings.warm_start, record=record)
+    return Controller(planner_solver(settings), warm_start=settings.warm_start)
 
 
 class Target(Config):

@@ -33,7 +33,7 @@ def _assert_same_run(got, want):
     assert set(got) == set(want)
     for key, w in want.items():
         if key.split("/")[-1] not in TIMES:
-            np.testing.assert_allclose(got[key], w, rtol=1e-9, atol=1e-12, err_msg=key)
+            np.testing.assert_array_equal(got[key], w, err_msg=key)  # bit for bit
 
 
 @pytest.mark.parametrize("case", sorted(CASES))
@@ -94,7 +94,8 @@ def test_the_saved_runs_do_not_depend_on_the_batch_or_the_workers(tmp_path):
     three = SerialExecutor()
     three.batch = 3
     run_scenario(sc, tmp_path / "three", three, progress=False)
-    with ProcessExecutor(2) as pool:  # auto: 3 + 2
+    with ProcessExecutor(2) as pool:  # batches of 3 + 2 on two processes
+        pool.batch = 3
         run_scenario(sc, tmp_path / "pool", pool, progress=False)
     folders = ["three", "pool"]
     if importlib.util.find_spec("distributed") is not None:  # the dask extra
