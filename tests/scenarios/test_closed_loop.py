@@ -50,6 +50,7 @@ def test_the_loop_runs_on_the_lifted_transcription_at_a_long_horizon(solver):
     assert out["planner/fallback"].sum() == 0 and out["planner/failed"].sum() == 0
 
 
+@pytest.mark.slow  # a Monte-Carlo check, 18 s
 def test_fusion_beats_correction_beats_navigation():
     sc = load("paper-6.2a", ["time.duration=300", "metrics.transient_s=50", "monte_carlo.runs=2"])
     results = [closed_loop.run_once(sc.config, run_seed(sc.config.monte_carlo.seed, r)) for r in range(2)]

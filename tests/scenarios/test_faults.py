@@ -260,7 +260,7 @@ def test_killing_the_parent_leaves_no_worker_processes(tmp_path):
             parent.kill()
 
 
-@pytest.mark.parametrize("workers", ["1", "2"])
+@pytest.mark.parametrize("workers", ["1", pytest.param("2", marks=pytest.mark.slow)])  # 2: 20 s
 def test_ctrl_c_stops_the_run_and_keeps_only_trustworthy_runs(tmp_path, workers):
     """CasADi swallows an interrupt inside a solve; the runner must still stop, exit 130, and never
     save a run that was computed across the interrupt."""

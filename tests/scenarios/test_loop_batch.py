@@ -1,13 +1,11 @@
 """Runs stepped together in lockstep give each run exactly what it gives alone, whatever the batch:
 the closed loop with two and three UAVs and every filter.bias, the tracking loop planned and straight;
-and the runner's files do not depend on how runs are batched, nor on the executor."""
-
-import importlib.util
+and the runner's files do not depend on how runs are batched."""
 
 import numpy as np
 import pytest
 
-from scenarios.executors import DaskExecutor, ProcessExecutor, SerialExecutor
+from scenarios.executors import ProcessExecutor, SerialExecutor
 from scenarios.runner import run_file, run_scenario, run_seed
 from scenarios.scenario import load
 
@@ -97,13 +95,7 @@ def test_the_saved_runs_do_not_depend_on_the_batch_or_the_workers(tmp_path):
     with ProcessExecutor(2) as pool:  # batches of 3 + 2 on two processes
         pool.batch = 3
         run_scenario(sc, tmp_path / "pool", pool, progress=False)
-    folders = ["three", "pool"]
-    if importlib.util.find_spec("distributed") is not None:  # the dask extra
-        with DaskExecutor(2) as dask:  # a 2-worker LocalCluster, batches of 2 + 2 + 1
-            dask.batch = 2
-            run_scenario(sc, tmp_path / "dask", dask, progress=False)
-        folders.append("dask")
     want = _runs(tmp_path / "alone", 5)
-    for folder in folders:
+    for folder in ("three", "pool"):  # Dask with batches: tests/scenarios/test_sweep.py
         for got, w in zip(_runs(tmp_path / folder, 5), want, strict=True):
             _assert_same_run(got, w)

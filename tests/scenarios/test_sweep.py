@@ -124,7 +124,8 @@ def test_the_rows_are_identical_on_every_executor(serial, tmp_path):
     pytest.importorskip("distributed")
     rows, _ = run_sweep("tracking-6.2a", GRID, tmp_path / "p", ProcessExecutor(2), False, overrides=TINY)
     assert _numbers(rows) == _numbers(ref)
-    with DaskExecutor(2) as dask:  # a 2-worker LocalCluster
+    with DaskExecutor(2) as dask:  # a 2-worker LocalCluster, each point's 2 runs stepped together
+        dask.batch = 2
         rows, _ = run_sweep("tracking-6.2a", GRID, tmp_path / "d", dask, False, overrides=TINY)
     assert _numbers(rows) == _numbers(ref)
 
