@@ -42,7 +42,7 @@ from scipy.linalg import block_diag
 from scipy.stats import chi2
 
 from estimation import sensors
-from estimation.attitude import CorrectionConfig, ErrorModel, SystematicSplit, pack_params
+from estimation.attitude import CorrectionConfig, ErrorModel, SystematicSplit, localise, pack_params
 from estimation.augmented import BiasedMeasurement, bias_std_ratio
 from estimation.config import Config, PositiveVec3, Vec3
 from estimation.filters import ImmFilter
@@ -123,6 +123,10 @@ class ClosedLoopScenario(ScenarioConfig):
     per run from N(0, s^2), s the configured value, which is what the consider and estimate filters
     assume of them (their NEES over runs is then chi-square). One draw per sensor: a UAV's platform
     sensor has the same offset on every platform."""
+    noise_point: Literal["measurements", "prediction"] = "measurements"
+    """Where the localisation's noise R and bias Jacobians G are evaluated: at the step's own
+    measurements (``measurements``), where they follow the step's error, or at the prediction of the
+    filter that takes the observation (``prediction``), away from it (:class:`Localisation`)."""
     planner: PlannerSettings
     """The receding-horizon planner; ``n_uav``, ``uav.T_s``, ``sigma_r`` and ``sigma_theta`` default to
     the number of UAVs, ``time.dt`` and the first UAV's target-sensor random errors. The UAVs fly at
@@ -298,18 +302,66 @@ class Correction:
 
 
 class Localisation:
-    """Each UAV localises the target with its navigation and with its corrected attitude (first-order
-    covariances, one mapped call per method) and turns both into the filters' range/bearing
-    observations from its RTK position, their noise white (``filter.bias = "white"``) or split into
-    white noise and bias Jacobians (``consider``, ``estimate``; :class:`SystematicSplit`)."""
+    """Each UAV localises the target with its navigation and with its corrected attitude and turns
+    both into the filters' range/bearing observations from its RTK position, their noise white
+    (``filter.bias = "white"``) or split into white noise and bias Jacobians (``consider``,
+    ``estimate``; :class:`SystematicSplit`).
+
+    The observation ``z`` comes from the step's measurements. Its noise ``R`` and bias Jacobians
+    ``G`` (first order, one mapped call per method) are evaluated at those measurements too
+    (``noise_point = "measurements"``, the default so far) or, with ``"prediction"``, away from
+    the step's own errors, at the prediction of the filter that takes the observation: the target
+    where that filter predicts it (on the sea surface) seen through the attitude the method uses,
+    and for the corrected method the platforms' observations that attitude expects. Evaluated at
+    the noisy measurements, ``R`` and ``G`` correlate with the step's error (a long measured range
+    gives a large ``R``) and the filters weight each step by its own error. The local filters take
+    the noise at their own predictions, the fused filter at its prediction
+    (:attr:`Measured.R_fused`).
+    At the first step, before any prediction, the localised target is the point."""
 
     def __init__(self, cfg: ClosedLoopScenario, localiser, problem):
-        self.localiser = localiser
+        self.localiser, self.problem = localiser, problem
         self.var_target = np.stack([u.target_sensor.second_moment for u in cfg.uavs])  # (n, 3)
+        self.plats = np.array([p.position for p in cfg.platforms])  # (n_p, 3)
         self.white = cfg.filter.bias == "white"
         self.splits = systematic_splits(cfg, problem)
+        self.at_prediction = cfg.noise_point == "prediction"
 
-    def step(self, seen: Seen, corrected) -> Measured:
+    def step(self, seen: Seen, corrected, priors=(None, None)) -> Measured:
+        """``priors``: the local filters' and the fused filter's predictions to this step
+        (:class:`~scenarios.experiments.loop.Estimate`, ``None`` at the first step); used with
+        ``noise_point = "prediction"``."""
+        if not self.at_prediction:
+            return self._at_measurements(seen, corrected)
+        att_cor, P = corrected
+        local, fused = priors
+        R, n = seen.rtk.shape[:2]
+        atts = (seen.att_nav, att_cor)  # (R, n, 3) per method, in LOCAL's order
+        X = np.stack([localise(seen.rtk, att, seen.z_target) for att in atts], axis=1)  # (R, L, n, 3)
+        d = X[..., :2] - seen.rtk[:, None, :, :2]
+        z = np.stack([np.hypot(d[..., 0], d[..., 1]), np.arctan2(d[..., 1], d[..., 0])], axis=-1)
+        if local is None:  # the first step, before any prediction: the localised target
+            points = (X[:, 0], X[:, 1], X[:, 1])
+        else:  # per receiver: the local filters (navigation, corrected) and the fused filter
+            points = (*(_on_surface(local.x[:, m]) for m in range(len(LOCAL))), _on_surface(fused.x)[:, None])
+        nav = self._noise("navigation", seen.rtk, seen.att_nav, P, points[0])
+        at = np.concatenate([points[1], np.broadcast_to(points[2], points[1].shape)])  # local, fused
+        twice = (
+            np.concatenate([seen.rtk] * 2),
+            np.concatenate([att_cor] * 2),
+            np.concatenate([P, P], axis=1),
+        )
+        cor = self._noise("corrected", *twice, at)
+        Rz = np.stack([nav[0], cor[0][:R]], axis=1)
+        sensor = seen.rtk[..., :2]
+        if self.white:
+            return Measured(z, Rz, sensor, None, X, R_fused=cor[0][R:])
+        G = np.stack([nav[1], cor[1][:R]], axis=1)
+        return Measured(z, Rz, sensor, G, X, R_fused=cor[0][R:], G_fused=cor[1][R:])
+
+    def _at_measurements(self, seen: Seen, corrected) -> Measured:
+        """Observations, noise and bias Jacobians all from the step's measurements (one mapped call
+        per method); the fused filter takes the corrected method's."""
         att_cor, P = corrected
         R, n = seen.rtk.shape[:2]
         K = R * n
@@ -322,16 +374,51 @@ class Localisation:
         X = np.stack([loc.X.reshape(R, n, 3) for loc in locs], axis=1)
         z = np.stack([loc.z.reshape(R, n, 2) for loc in locs], axis=1)
         sensor = seen.rtk[..., :2]
+        c = LOCAL.index("corrected")
         if self.white:
             Rz = np.stack([loc.R.reshape(R, n, 2, 2) for loc in locs], axis=1)
-            return Measured(z, Rz, sensor, None, X)
+            return Measured(z, Rz, sensor, None, X, R_fused=Rz[:, c])
         Rz, G = [], []
         for loc in locs:
             J = loc.J.reshape(R, n, *loc.J.shape[1:])
             parts = [split.split(J[:, i]) for i, split in enumerate(self.splits)]
             Rz.append(np.stack([w for w, _ in parts], axis=1))
             G.append(np.stack([g for _, g in parts], axis=1))
-        return Measured(z, np.stack(Rz, axis=1), sensor, np.stack(G, axis=1), X)
+        Rz, G = np.stack(Rz, axis=1), np.stack(G, axis=1)
+        return Measured(z, Rz, sensor, G, X, R_fused=Rz[:, c], G_fused=G[:, c])
+
+    def _noise(self, method, rtk, att, P, at):
+        """``R (B, n, 2, 2)`` and ``G (B, n, 2, n_b)`` (``None`` for white filters) of ``method``'s
+        localisations from the RTK positions ``rtk (B, n, 3)``, evaluated at the targets
+        ``at (B, n, 3)`` seen through ``att (B, n, 3)``; ``P`` the correction's parameter columns
+        (``n_par, B n``, run-major)."""
+        B, n = att.shape[:2]
+        K = B * n
+        z_t = sensors.true_spherical(at, rtk, att)
+        if method == "corrected":  # the platforms as the corrected attitude expects to see them
+            rows = (B, n, len(self.plats), 3)
+            zp = sensors.true_spherical(
+                np.broadcast_to(self.plats, rows),
+                np.broadcast_to(rtk[:, :, None], rows),
+                np.broadcast_to(att[:, :, None], rows),
+            )
+            P = P.copy()
+            P[self.problem.slices["z_platform"]] = zp.reshape(K, -1).T
+        vt = np.broadcast_to(self.var_target, (B, n, 3)).reshape(K, 3)
+        loc = self.localiser.localise(
+            method, att.reshape(K, 3), P, z_t.reshape(K, 3), vt, jacobian=not self.white
+        )
+        Rz = loc.R.reshape(B, n, 2, 2)
+        if self.white:
+            return Rz, None
+        J = loc.J.reshape(B, n, *loc.J.shape[1:])
+        parts = [split.split(J[:, i]) for i, split in enumerate(self.splits)]
+        return np.stack([w for w, _ in parts], axis=1), np.stack([g for _, g in parts], axis=1)
+
+
+def _on_surface(x) -> np.ndarray:
+    """The target positions ``(..., 3)`` of estimates ``x (..., 6+)`` on the sea surface (z = 0)."""
+    return np.stack([x[..., 0], x[..., 3], np.zeros(x.shape[:-1])], axis=-1)
 
 
 def systematic_splits(cfg, problem) -> list[SystematicSplit]:
@@ -382,10 +469,10 @@ class _Filters:
         out = []
         for i in range(m.z.shape[2]):
             G = None
-            if m.G is not None:
-                G = np.zeros(m.G.shape[:1] + (2, self.offsets[-1]))
-                G[..., self.offsets[i] : self.offsets[i + 1]] = m.G[:, c, i]
-            out.append(self._observation(m.z[:, c, i], m.R[:, c, i], m.sensor[:, i], G))
+            if m.G_fused is not None:
+                G = np.zeros(m.G_fused.shape[:1] + (2, self.offsets[-1]))
+                G[..., self.offsets[i] : self.offsets[i + 1]] = m.G_fused[:, i]
+            out.append(self._observation(m.z[:, c, i], m.R_fused[:, i], m.sensor[:, i], G))
         return out
 
     def start(self, first: Observation, B) -> IMM:

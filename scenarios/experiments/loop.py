@@ -4,9 +4,10 @@ One step ``t_k = k T_s`` of every run of a batch, each stage one object with one
 
     seen = sensing.step(k, states)                    # what each UAV measures (each run's own draws)
     attitude = correction.step(seen)                  # the attitudes corrected from the platforms
-    measured = localisation.step(seen, attitude)      # the filters' range/bearing observations
-    local = local_filters.step(k, measured)           # per run, UAV and method
-    fused = fusion.step(k, measured)                  # per run: the central filter
+    priors = local_filters.predict(k), fusion.predict(k)  # the filters' predictions to t_k
+    measured = localisation.step(seen, attitude, priors)  # the filters' range/bearing observations
+    local = local_filters.step(k, measured)           # per run, UAV and method: the update
+    fused = fusion.step(k, measured)                  # per run: the central filter's update
     plan = planning.step(k, states, fused, measured)  # the controls to t_k+1 (None at the last step)
     observer(Step(k, states, seen, measured, local, fused, plan, seconds))
     states = dynamics.step(k, states, plan)
@@ -45,6 +46,9 @@ class Measured:
     ``G (R, L, n, 2, n_b)`` the bias Jacobians (``None`` for white filters), ``sensor (R, n, 2)`` the
     UAVs' measured positions; ``X (R, L, n, 3)`` the localised target positions (``None`` when the
     observation is the range/bearing itself). ``L`` indexes the methods (navigation, corrected).
+    ``R_fused (R, n, 2, 2)`` and ``G_fused (R, n, 2, n_b)``: the corrected observations' noise and
+    bias Jacobians as the fused filter takes them (evaluated at its own prediction; ``None`` when the
+    noise does not depend on the receiving filter).
     """
 
     z: np.ndarray
@@ -52,6 +56,8 @@ class Measured:
     sensor: np.ndarray
     G: np.ndarray | None = None
     X: np.ndarray | None = None
+    R_fused: np.ndarray | None = None
+    G_fused: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -123,7 +129,10 @@ class ClosedLoop:
             t = _Clock()
             seen = t.lap("sensing", self.sensing.step(k, states))
             attitude = t.lap("correction", self.correction.step(seen))
-            measured = t.lap("localisation", self.localisation.step(seen, attitude))
+            prior_local = t.lap("local filters", self.local_filters.predict(k))
+            prior_fused = t.lap("fused filter", self.fusion.predict(k))
+            priors = (prior_local, prior_fused)
+            measured = t.lap("localisation", self.localisation.step(seen, attitude, priors))
             local = t.lap("local filters", self.local_filters.step(k, measured))
             fused = t.lap("fused filter", self.fusion.step(k, measured))
             plan = t.lap("planner", self.planning.step(k, states, fused, measured) if k < last else None)
@@ -150,7 +159,7 @@ class _Clock:
 
     def lap(self, stage, value):
         now = time.perf_counter()
-        self.seconds[stage] = now - self.t
+        self.seconds[stage] = self.seconds.get(stage, 0.0) + now - self.t
         self.t = now
         return value
 
@@ -160,6 +169,9 @@ class Skip:
     """A stage the loop does not have (no attitude correction, no local filters): returns ``None``."""
 
     def step(self, *args):
+        return None
+
+    def predict(self, k):
         return None
 
 
@@ -172,12 +184,21 @@ class FilterBank:
         self.start, self.observe = start, observe
         self.filter: IMM | None = None
 
+    def predict(self, k: int) -> Estimate | None:
+        """The stack's prediction to step ``k`` (``None`` before its first step): where the step's
+        observations are linearised."""
+        if self.filter is None:
+            return None
+        f = self.filter
+        f.predict()
+        return Estimate(f.x, f.P, f.mu)
+
     def step(self, k: int, measured: Measured) -> Estimate:
+        """The stack started from, or updated with, step ``k``'s observations (after :meth:`predict`)."""
         observations = self.observe(measured)
         if self.filter is None:
             self.filter = self.start(observations)
         else:
-            self.filter.predict()
             self.filter.update(observations)
         f = self.filter
         return Estimate(f.x, f.P, f.mu)
@@ -186,7 +207,7 @@ class FilterBank:
 class Planning:
     """The receding-horizon planner of every run on its fused estimate (the target's 6 states) and,
     with ``measurement_noise = "localisation"``, each UAV's range/bearing noise as the fused filter
-    takes it (the corrected method's ``R``, index ``method`` of :attr:`Measured.R`)."""
+    takes it (:attr:`Measured.R_fused`, or index ``method`` of :attr:`Measured.R`)."""
 
     def __init__(self, controller: BatchController, localisation_noise: bool, method: int = 0):
         self.controller, self.localisation_noise, self.method = controller, localisation_noise, method
@@ -195,7 +216,9 @@ class Planning:
         self.controller.close()
 
     def step(self, k, states, fused: Estimate, measured: Measured) -> BatchStep:
-        R = measured.R[:, self.method] if self.localisation_noise else None
+        R = None
+        if self.localisation_noise:
+            R = measured.R[:, self.method] if measured.R_fused is None else measured.R_fused
         return self.controller.step(states, fused.x[:, :6], fused.P[:, :6, :6], measurement_cov=R)
 
 

@@ -134,7 +134,7 @@ class IdealLocalisation:
     def __init__(self, cfg: TrackingScenario):
         self.R = np.stack([u.sensor.R for u in cfg.uavs])  # (n, 2, 2)
 
-    def step(self, seen, attitude) -> Measured:
+    def step(self, seen, attitude, priors=None) -> Measured:
         z, sensor = seen
         return Measured(z[:, None], np.broadcast_to(self.R, z.shape[:1] + (1,) + self.R.shape), sensor)
 

@@ -21,6 +21,10 @@ CASES = {
         "paper-6.2c",
         ['planner.solver="sqp"', 'filter.bias="consider"', 'planner.measurement_noise="localisation"'],
     ),
+    "6.2a-consider-at-prediction": (
+        "paper-6.2a",
+        ['planner.solver="sqp"', 'filter.bias="consider"', 'noise_point="prediction"'],
+    ),
     "tracking-6.2a": ("tracking-6.2a", ['planner.solver="sqp"']),
     "tracking-1uav": ("tracking-1uav", []),
 }
