@@ -186,7 +186,7 @@ class FilterBank:
 
     def predict(self, k: int) -> Estimate | None:
         """The stack's prediction to step ``k`` (``None`` before its first step): where the step's
-        observations are linearised."""
+        observations' noise may be evaluated (``noise_point = "prediction"``)."""
         if self.filter is None:
             return None
         f = self.filter
