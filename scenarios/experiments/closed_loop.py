@@ -325,13 +325,13 @@ class Localisation:
         self.plats = np.array([p.position for p in cfg.platforms])  # (n_p, 3)
         self.white = cfg.filter.bias == "white"
         self.splits = systematic_splits(cfg, problem)
-        self.at_prediction = cfg.noise_point == "prediction"
+        self.uses_priors = cfg.noise_point == "prediction"  # the filters' predictions, or not
 
     def step(self, seen: Seen, corrected, priors=(None, None)) -> Measured:
         """``priors``: the local filters' and the fused filter's predictions to this step
         (:class:`~scenarios.experiments.loop.Estimate`, ``None`` at the first step); used with
         ``noise_point = "prediction"``."""
-        if not self.at_prediction:
+        if not self.uses_priors:
             return self._at_measurements(seen, corrected)
         att_cor, P = corrected
         local, fused = priors
@@ -378,12 +378,7 @@ class Localisation:
         if self.white:
             Rz = np.stack([loc.R.reshape(R, n, 2, 2) for loc in locs], axis=1)
             return Measured(z, Rz, sensor, None, X, R_fused=Rz[:, c])
-        Rz, G = [], []
-        for loc in locs:
-            J = loc.J.reshape(R, n, *loc.J.shape[1:])
-            parts = [split.split(J[:, i]) for i, split in enumerate(self.splits)]
-            Rz.append(np.stack([w for w, _ in parts], axis=1))
-            G.append(np.stack([g for _, g in parts], axis=1))
+        Rz, G = zip(*(self._split(loc.J.reshape(R, n, *loc.J.shape[1:])) for loc in locs), strict=True)
         Rz, G = np.stack(Rz, axis=1), np.stack(G, axis=1)
         return Measured(z, Rz, sensor, G, X, R_fused=Rz[:, c], G_fused=G[:, c])
 
@@ -408,10 +403,13 @@ class Localisation:
         loc = self.localiser.localise(
             method, att.reshape(K, 3), P, z_t.reshape(K, 3), vt, jacobian=not self.white
         )
-        Rz = loc.R.reshape(B, n, 2, 2)
         if self.white:
-            return Rz, None
-        J = loc.J.reshape(B, n, *loc.J.shape[1:])
+            return loc.R.reshape(B, n, 2, 2), None
+        return self._split(loc.J.reshape(B, n, *loc.J.shape[1:]))
+
+    def _split(self, J):
+        """Each UAV's white noise ``(B, n, 2, 2)`` and bias Jacobians ``(B, n, 2, n_b)`` from the
+        sensitivities ``J (B, n, 2, 3 + n_par)`` (:class:`SystematicSplit`)."""
         parts = [split.split(J[:, i]) for i, split in enumerate(self.splits)]
         return np.stack([w for w, _ in parts], axis=1), np.stack([g for _, g in parts], axis=1)
 

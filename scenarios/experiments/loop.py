@@ -123,14 +123,20 @@ class ClosedLoop:
             if close is not None:
                 close()
 
+    @property
+    def localisation_uses_priors(self) -> bool:
+        """Whether the localisation takes the filters' predictions (else they are not combined)."""
+        return bool(getattr(self.localisation, "uses_priors", False))
+
     def _run(self, observer) -> None:
         states, last = self.start, self.steps
         for k in range(last + 1):
             t = _Clock()
             seen = t.lap("sensing", self.sensing.step(k, states))
             attitude = t.lap("correction", self.correction.step(seen))
-            prior_local = t.lap("local filters", self.local_filters.predict(k))
-            prior_fused = t.lap("fused filter", self.fusion.predict(k))
+            wanted = self.localisation_uses_priors
+            prior_local = t.lap("local filters", self.local_filters.predict(k, wanted))
+            prior_fused = t.lap("fused filter", self.fusion.predict(k, wanted))
             priors = (prior_local, prior_fused)
             measured = t.lap("localisation", self.localisation.step(seen, attitude, priors))
             local = t.lap("local filters", self.local_filters.step(k, measured))
@@ -171,7 +177,7 @@ class Skip:
     def step(self, *args):
         return None
 
-    def predict(self, k):
+    def predict(self, k, estimate=True):
         return None
 
 
@@ -184,14 +190,15 @@ class FilterBank:
         self.start, self.observe = start, observe
         self.filter: IMM | None = None
 
-    def predict(self, k: int) -> Estimate | None:
-        """The stack's prediction to step ``k`` (``None`` before its first step): where the step's
-        observations' noise may be evaluated (``noise_point = "prediction"``)."""
+    def predict(self, k: int, estimate: bool = True) -> Estimate | None:
+        """Predict the stack to step ``k``; its combined prediction if ``estimate`` (``None`` before
+        its first step, or when not asked for): where the step's observations' noise may be
+        evaluated (``noise_point = "prediction"``)."""
         if self.filter is None:
             return None
         f = self.filter
         f.predict()
-        return Estimate(f.x, f.P, f.mu)
+        return Estimate(f.x, f.P, f.mu) if estimate else None
 
     def step(self, k: int, measured: Measured) -> Estimate:
         """The stack started from, or updated with, step ``k``'s observations (after :meth:`predict`)."""
