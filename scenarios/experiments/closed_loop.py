@@ -146,11 +146,22 @@ class ClosedLoopScenario(ScenarioConfig):
 Config = ClosedLoopScenario
 
 
+#: every track's NEES, stored per step: of (x, vx, y, vy) (4 dof), of (x, y) and of (vx, vy) (2 dof each),
+#: with their indices in the 6-state [x, vx, ax, y, vy, ay]
+NEES_KEYS = {"nees": [0, 1, 3, 4], "nees_pos": [0, 3], "nees_vel": [1, 4]}
+
+
+def _nees_all(x, P, X) -> dict[str, np.ndarray]:
+    """The NEES of :data:`NEES_KEYS` of 6-state estimates ``x (..., 6)``, ``P (..., 6, 6)``, truth ``X``."""
+    return {k: nees(x[..., ix] - X[ix], P[..., ix, :][..., :, ix]) for k, ix in NEES_KEYS.items()}
+
+
 def outputs(cfg: ClosedLoopScenario) -> dict[str, tuple[int, ...]]:
     K1, n, M = cfg.time.steps + 1, len(cfg.uavs), len(cfg.filter.names)
-    per_track = ("pos2", "vel2", "loc3d2", "nees")
+    per_track = ("pos2", "vel2", "loc3d2", *NEES_KEYS)
     out = {f"{m}/{u.name}/{k}": (K1,) for m in LOCAL for u in cfg.uavs for k in per_track}
-    out.update({"fused/pos2": (K1,), "fused/vel2": (K1,), "fused/nees": (K1,), "fused/mu": (K1, M)})
+    out.update({"fused/pos2": (K1,), "fused/vel2": (K1,), "fused/mu": (K1, M)})
+    out.update({f"fused/{k}": (K1,) for k in NEES_KEYS})
     out.update({"fused/xy": (K1, 2), "truth/xy": (K1, 2), "uav/states": (K1, n, 5)})
     out.update({f"planner/{k}": (K1 - 1,) for k in PLANNER_KEYS})
     out["planner/controls"] = (K1 - 1, n, 2)
@@ -530,20 +541,21 @@ class Recorder:
 
     def __call__(self, step: Step) -> None:
         out, k, X = self.out, step.k, self.X[step.k]
-        ix = [0, 1, 3, 4]
         x, P = step.local.x[..., :6], step.local.P[..., :6, :6]  # the target part of an augmented state
         pos2, vel2 = _errors(x, X)
-        nees_local = nees(x[..., ix] - X[ix], P[..., ix, :][..., :, ix])
+        nees_local = _nees_all(x, P, X)
         loc3d2 = np.sum((step.measured.X - step.seen.target) ** 2, axis=-1)
         for m, method in enumerate(LOCAL):
             for i, u in enumerate(self.cfg.uavs):
                 key = f"{method}/{u.name}"
                 out[f"{key}/pos2"][:, k], out[f"{key}/vel2"][:, k] = pos2[:, m, i], vel2[:, m, i]
                 out[f"{key}/loc3d2"][:, k] = loc3d2[:, m, i]
-                out[f"{key}/nees"][:, k] = nees_local[:, m, i]
+                for name, e in nees_local.items():
+                    out[f"{key}/{name}"][:, k] = e[:, m, i]
         xf, Pf = step.fused.x[:, :6], step.fused.P[:, :6, :6]
         out["fused/pos2"][:, k], out["fused/vel2"][:, k] = _errors(xf, X)
-        out["fused/nees"][:, k] = nees(xf[:, ix] - X[ix], Pf[:, ix, :][:, :, ix])
+        for name, e in _nees_all(xf, Pf, X).items():
+            out[f"fused/{name}"][:, k] = e
         out["fused/mu"][:, k] = step.fused.mu
         out["fused/xy"][:, k] = xf[:, [0, 3]]
         out["truth/xy"][:, k] = X[[0, 3]]
@@ -661,7 +673,9 @@ def summarise(cfg: ClosedLoopScenario, results: list[dict]) -> dict:
             "horizontal position, the target's height (0, the sea surface) being known",
             "nees": "fused track, (x, vx, y, vy), 4 degrees of freedom: 4 if consistent; t >= transient_s",
             "consistency": "every track's NEES as above, on the straight segments and in the turns; "
-            "inside_band: share of steps whose NEES averaged over the runs is inside band_95",
+            "inside_band: share of steps whose NEES averaged over the runs is inside band_95; "
+            "nees_pos_*, nees_vel_*: of (x, y) and of (vx, vy) alone, 2 degrees of freedom each "
+            "(2 if consistent, band band_95_2dof)",
             "los_separation_deg": "angle between two UAVs' lines of sight to the target, per UAV pair",
             "min_range_m": "smallest horizontal UAV-target range over all runs, UAVs and steps",
             "cost_mean": "planner: mean over runs and solved steps of the cost J of the applied plan",
@@ -700,7 +714,12 @@ def _consistency(cfg, results) -> dict:
     straight = np.any([sel for label, _, _, sel in masks if label == "straight"], axis=0) & keep
     turns = np.any([sel for label, _, _, sel in masks if label != "straight"] or [t < 0], axis=0) & keep
     lo, hi = nees_band(len(results))
-    out = {"filter_bias": cfg.filter.bias, "dof": 4, "band_95": [lo, hi]}
+    out = {
+        "filter_bias": cfg.filter.bias,
+        "dof": 4,
+        "band_95": [lo, hi],
+        "band_95_2dof": list(nees_band(len(results), 2)),
+    }
     if cfg.filter.bias == "estimate":  # 1: nothing learnt about the bias; small: observable
         ratio = np.nanmean(_stack(results, "fused/bias_std_ratio"), axis=0)
         out["bias_std_ratio"] = dict(
@@ -714,6 +733,10 @@ def _consistency(cfg, results) -> dict:
             "nees_turns": float(e[:, turns].mean()) if turns.any() else None,
             "inside_band": float(np.mean((per_step >= lo) & (per_step <= hi))),
         }
+        for part in ("pos", "vel"):  # 2 dof each: which half of the state the excess is in
+            e = _stack(results, f"{prefix}/nees_{part}")
+            out[name][f"nees_{part}_straight"] = float(e[:, straight].mean()) if straight.any() else None
+            out[name][f"nees_{part}_turns"] = float(e[:, turns].mean()) if turns.any() else None
     return out
 
 

@@ -80,7 +80,13 @@ def test_the_summary_has_every_track_planner_and_geometry(tmp_path):
     c = s["consistency"]
     lo, hi = c["band_95"]
     assert c["filter_bias"] == "white" and c["dof"] == 4 and lo < 4 < hi
-    assert set(c["fused"]) == {"nees_straight", "nees_turns", "inside_band"} and "corrected/uav3" in c
+    assert set(c["fused"]) == {
+        "nees_straight",
+        "nees_turns",
+        "inside_band",
+        *(f"nees_{part}_{seg}" for part in ("pos", "vel") for seg in ("straight", "turns")),
+    }
+    assert "corrected/uav3" in c and c["band_95_2dof"][0] < 2 < c["band_95_2dof"][1]
     pa = s["platform_angle"]
     assert pa["bins_deg"] == [0, 30, 60, 90, 120, 150, 180] and sum(pa["uav3"]["share"]) == pytest.approx(1.0)
     header = (tmp_path / "curves.csv").read_text().splitlines()[0]
@@ -127,6 +133,13 @@ def test_the_consider_filters_carry_the_systematic_errors_that_the_white_ones_ig
     for key in ("fused/nees", "corrected/uav1/nees", "navigation/uav2/nees"):
         assert consider[key][20:].mean() < 0.5 * white[key][20:].mean(), key
     assert np.all(np.isfinite(consider["fused/pos2"]))
+    # a marginal's NEES is at most the joint's (its Schur complement), and differs from it
+    for run in (white, consider):
+        for track in ("fused", "corrected/uav1"):
+            joint = run[f"{track}/nees"]
+            for part in ("pos", "vel"):
+                e = run[f"{track}/nees_{part}"]
+                assert np.all(e >= 0) and np.all(e <= joint * (1 + 1e-9)) and np.any(e < 0.99 * joint)
 
 
 def test_estimated_biases_report_how_much_each_run_told_about_them(tmp_path):
