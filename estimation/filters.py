@@ -1,5 +1,6 @@
 """Tracking-filter settings (SPEC section 3): the CV cubature information filter or the IMM-CIF over
-{CV, CA, CT(|Omega|)}, and how a filter is started from a first range/bearing measurement.
+{CV, CA, CT(|Omega|)} or {CV, CT(+Omega), CT(-Omega)}, and how a filter is started from a first
+range/bearing measurement.
 
 ``FilterConfig`` is a discriminated union on ``model``: :class:`CvFilter` (``"cv"``) or
 :class:`ImmFilter` (``"imm"``); a key that only one of them has is an error in the other
@@ -96,8 +97,9 @@ class CvFilter(_Start):
 
 
 class ImmFilter(_Start):
-    """The IMM-CIF over CV, CA and CT(|Omega|). The defaults of ``acc_floor``, ``q_ca``, ``q_ct`` and
-    ``p_stay`` are those of the consistency study in docs/estimation.md."""
+    """The IMM-CIF over CV, CA and CT(|Omega|), or with ``turn = "signed"`` over CV and the coordinated
+    turns CT(+Omega), CT(-Omega). The defaults of ``acc_floor``, ``q_ca``, ``q_ct`` and ``p_stay`` are
+    those of the consistency study in docs/estimation.md."""
 
     model: Literal["imm"] = "imm"
     """The interacting multiple model filter (the other choice is ``"cv"``)."""
@@ -112,14 +114,26 @@ class ImmFilter(_Start):
     q_ct: PositiveFloat = 1e-6
     """CT white jerk variance (m^2/s^6)."""
     ct_rate: Annotated[float, Field(gt=0.0, le=math.pi / 2), ANGLE] = math.radians(0.2)
-    """|turn rate| Omega of the CT model (rad/s)."""
+    """|turn rate| Omega of the CT model(s) (rad/s)."""
+    turn: Literal["axis", "signed"] = "axis"
+    """The manoeuvre models beside CV: ``axis``, CA and CT(|Omega|), which per axis obeys
+    d^3x/dt^3 = -Omega^2 dx/dt and follows a turn of either sign through its acceleration states
+    (``q_ca``, ``q_ct``); ``signed``, the coordinated turns CT(+Omega) and CT(-Omega), whose velocity
+    turns at the known rate, to the left and to the right, with white acceleration noise ``q_turn``
+    and no acceleration state (docs/estimation.md)."""
+    q_turn: PositiveFloat = 1e-5
+    """White acceleration variance of the signed turns CT(+Omega), CT(-Omega) (m^2/s^4; ``turn =
+    "signed"``): it covers the difference between the target's turn rate and Omega, about (|v|
+    dOmega)^2."""
     p_stay: StayProbabilities = (0.998, 0.97, 0.97)
     """Probability of keeping the mode over one step (the rest is shared equally by the other two
-    modes): one value for all modes, or one per mode (CV, CA, CT)."""
+    modes): one value for all modes, or one per mode (CV, CA, CT; or CV, CT+, CT-)."""
     mu0: Probabilities3 = (1 / 3, 1 / 3, 1 / 3)
-    """Initial mode probabilities of (CV, CA, CT); they sum to 1."""
+    """Initial mode probabilities of (CV, CA, CT), or (CV, CT+, CT-); they sum to 1."""
 
-    names: ClassVar[tuple[str, ...]] = ("CV", "CA", "CT")
+    @property
+    def names(self) -> tuple[str, ...]:
+        return ("CV", "CA", "CT") if self.turn == "axis" else ("CV", "CT+", "CT-")
 
     @model_validator(mode="after")
     def _mu0_sums_to_one(self):
@@ -128,11 +142,11 @@ class ImmFilter(_Start):
         return self
 
     def motion_models(self, T: float):
-        return [
-            models.cv(T, self.q, self.acc_floor),
-            models.ca(T, self.q_ca),
-            models.ct(T, self.ct_rate, self.q_ct),
-        ]
+        cv = models.cv(T, self.q, self.acc_floor)
+        if self.turn == "signed":
+            w, q = self.ct_rate, self.q_turn
+            return [cv, models.ct_signed(T, w, q, self.acc_floor), models.ct_signed(T, -w, q, self.acc_floor)]
+        return [cv, models.ca(T, self.q_ca), models.ct(T, self.ct_rate, self.q_ct)]
 
     def transition(self) -> np.ndarray:
         stay = np.asarray(self.p_stay, dtype=float)

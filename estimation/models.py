@@ -1,4 +1,4 @@
-"""Target motion models CV, CA and CT (SPEC section 1.2; paper eq. 5-8).
+"""Target motion models CV, CA, CT(|W|) and the signed CT(+W), CT(-W) (SPEC section 1.2; paper eq. 5-8).
 
 State ``x_t = [x, vx, ax, y, vy, ay]`` (per-axis blocks, block-diagonal over the two axes). Each
 model is the discrete pair ``x_{k+1} = F x_k + w_k``, ``w_k ~ N(0, Q)`` with ``Q = G diag(q_x, q_y) G^T``:
@@ -9,6 +9,13 @@ model is the discrete pair ``x_{k+1} = F x_k + w_k``, ``w_k ~ N(0, Q)`` with ``Q
   ``G1 = [T^3/6, T^2/2, T]^T``. Per axis it obeys ``x''' = -W^2 x'``, so one model of rate |W|
   serves left and right turns. As W -> 0 it tends to CA; the entries are evaluated through ``sinc``
   so W = 0 is exact and never divides by zero.
+
+* CT(+W), CT(-W) (:func:`ct_signed`): the coordinated turn of known signed rate W (Bar-Shalom, Li &
+  Kirubarajan 2001, section 11.7.1): the velocity turns by W T per step, ``v' = Rot(W T) v``, and the
+  position follows the arc, ``p' = p + (sin(WT)/W I + (1-cos(WT))/W J) v`` (J the rotation by +90 deg);
+  the acceleration is zeroed as in CV, and the noise is CV's white acceleration. At W = 0 it is CV.
+  Unlike CT(|W|) it needs no acceleration state to follow a turn: one of its two models *is* the
+  turn, so the turn's acceleration ``W x v`` is there from the mode switch on.
 
 The CV block zeroes the acceleration, so its predicted covariance would be singular and its
 information matrix would not exist; the CV model therefore carries a small acceleration variance
@@ -109,6 +116,26 @@ def ct_matrices(T, omega, q):
     return _block(F1, G1, _q_pair(q))
 
 
+def ct_signed_matrices(T, omega, q, acc_floor=DEFAULT_ACC_FLOOR):
+    """Coordinated turn of known signed rate omega (rad/s, + to the left) with CV's white acceleration
+    noise q and acceleration floor: (F, G, Q). At omega = 0 it is :func:`cv_matrices` exactly."""
+    F0, G, Q = cv_matrices(T, q, acc_floor)
+    w = float(omega)
+    if not np.isfinite(w):
+        raise ValueError(f"omega must be finite, got {omega!r}")
+    wt = w * T
+    s_w = T * np.sinc(wt / np.pi)  # sin(wT)/w
+    c_w = w * 0.5 * T**2 * np.sinc(wt / (2 * np.pi)) ** 2  # (1 - cos wT)/w
+    c, s = np.cos(wt), np.sin(wt)
+    F = F0.copy()
+    x, vx, y, vy = 0, 1, 3, 4
+    F[x, [vx, vy]] = s_w, -c_w
+    F[y, [vx, vy]] = c_w, s_w
+    F[vx, [vx, vy]] = c, -s
+    F[vy, [vx, vy]] = s, c
+    return F, G, Q
+
+
 def cv(T, q, acc_floor=DEFAULT_ACC_FLOOR) -> MotionModel:
     F, _, Q = cv_matrices(T, q, acc_floor)
     return MotionModel("CV", F, Q, float(T))
@@ -122,6 +149,11 @@ def ca(T, q) -> MotionModel:
 def ct(T, omega, q) -> MotionModel:
     F, _, Q = ct_matrices(T, omega, q)
     return MotionModel("CT", F, Q, float(T))
+
+
+def ct_signed(T, omega, q, acc_floor=DEFAULT_ACC_FLOOR) -> MotionModel:
+    F, _, Q = ct_signed_matrices(T, omega, q, acc_floor)
+    return MotionModel("CT+" if omega > 0 else "CT-" if omega < 0 else "CT0", F, Q, float(T))
 
 
 def cv4(T, q) -> MotionModel:

@@ -81,6 +81,39 @@ def test_ct_obeys_the_turn_ode_and_serves_both_directions():
     np.testing.assert_allclose(Fp, Fm, atol=1e-15)
 
 
+@pytest.mark.parametrize("omega", [0.0035, -0.0035, 0.3])
+def test_signed_ct_flies_the_exact_arc_of_a_coordinated_turn(omega):
+    """k steps of CT(W) from (p0, v0) land where the circle of rate W puts the target: velocity
+    Rot(W t) v0, position p0 + (sin(Wt) I + (1 - cos(Wt)) J) v0 / W (J the rotation by +90 deg)."""
+    T, k = 0.5, 700
+    F, _, _ = models.ct_signed_matrices(T, omega, 0.0)
+    x = np.array([100.0, 10.0, 0.0, -50.0, 7.0, 0.0])
+    for _ in range(k):
+        x = F @ x
+    th = omega * T * k
+    c, s = np.cos(th), np.sin(th)
+    v0 = np.array([10.0, 7.0])
+    v = np.array([[c, -s], [s, c]]) @ v0
+    p = np.array([100.0, -50.0]) + np.array([[s, -(1 - c)], [1 - c, s]]) @ v0 / omega
+    np.testing.assert_allclose(x[[1, 4]], v, rtol=1e-10)
+    np.testing.assert_allclose(x[[0, 3]], p, rtol=1e-10, atol=1e-8)
+    assert x[2] == x[5] == 0.0  # no acceleration state: the turn is in the model
+
+
+def test_signed_ct_is_cv_at_zero_rate_and_mirrors_across_the_x_axis():
+    Fcv, _, Qcv = models.cv_matrices(0.5, 1e-5, acc_floor=1e-3)
+    F0, _, Q0 = models.ct_signed_matrices(0.5, 0.0, 1e-5, acc_floor=1e-3)
+    np.testing.assert_array_equal(F0, Fcv)
+    np.testing.assert_array_equal(Q0, Qcv)
+    Fp, _, Qp = models.ct_signed_matrices(0.5, 0.01, 1e-5)
+    Fm, _, _ = models.ct_signed_matrices(0.5, -0.01, 1e-5)
+    M = np.diag([1.0, 1.0, 1.0, -1.0, -1.0, -1.0])  # y -> -y turns a left turn into a right one
+    np.testing.assert_allclose(M @ Fp @ M, Fm, atol=1e-16)
+    assert np.linalg.eigvalsh(Qp).min() > -1e-18  # CV's noise and floor: the prediction stays invertible
+    assert np.linalg.eigvalsh(Fp @ Fp.T + Qp).min() > 0
+    assert [models.ct_signed(0.5, w, 1e-5).name for w in (0.01, -0.01)] == ["CT+", "CT-"]
+
+
 def test_cv4_is_the_marginal_of_cv():
     F6, _, Q6 = models.cv_matrices(0.5, 0.2, acc_floor=0.0)
     m4 = models.cv4(0.5, 0.2)
@@ -96,6 +129,8 @@ def test_cv4_is_the_marginal_of_cv():
         (lambda: models.cv(0.0, 1.0), "T"),
         (lambda: models.ca(1.0, -1.0), "q_x"),
         (lambda: models.ct(1.0, float("nan"), 1.0), "omega"),
+        (lambda: models.ct_signed(1.0, float("inf"), 1.0), "omega"),
+        (lambda: models.ct_signed(1.0, 0.1, -1.0), "q_x"),
         (lambda: models.cv(1.0, 1.0, acc_floor=-1), "acc_floor"),
     ],
 )
