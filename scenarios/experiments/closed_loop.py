@@ -673,7 +673,8 @@ def summarise(cfg: ClosedLoopScenario, results: list[dict]) -> dict:
             "horizontal position, the target's height (0, the sea surface) being known",
             "nees": "fused track, (x, vx, y, vy), 4 degrees of freedom: 4 if consistent; t >= transient_s",
             "consistency": "every track's NEES as above, on the straight segments and in the turns; "
-            "inside_band: share of steps whose NEES averaged over the runs is inside band_95; "
+            "inside_band: share of steps whose NEES averaged over the runs is inside band_95 (all, "
+            "straight, turns); "
             "nees_pos_*, nees_vel_*: of (x, y) and of (vx, vy) alone, 2 degrees of freedom each "
             "(2 if consistent, band band_95_2dof)",
             "los_separation_deg": "angle between two UAVs' lines of sight to the target, per UAV pair",
@@ -728,10 +729,13 @@ def _consistency(cfg, results) -> dict:
     for name, prefix in _tracks(cfg):
         e = _stack(results, f"{prefix}/nees")
         per_step = e.mean(axis=0)[keep]
+        inside = (per_step >= lo) & (per_step <= hi)
         out[name] = {
             "nees_straight": float(e[:, straight].mean()) if straight.any() else None,
             "nees_turns": float(e[:, turns].mean()) if turns.any() else None,
-            "inside_band": float(np.mean((per_step >= lo) & (per_step <= hi))),
+            "inside_band": float(np.mean(inside)),
+            "inside_band_straight": float(np.mean(inside[straight[keep]])) if straight.any() else None,
+            "inside_band_turns": float(np.mean(inside[turns[keep]])) if turns.any() else None,
         }
         for part in ("pos", "vel"):  # 2 dof each: which half of the state the excess is in
             e = _stack(results, f"{prefix}/nees_{part}")

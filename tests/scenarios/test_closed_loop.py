@@ -84,6 +84,8 @@ def test_the_summary_has_every_track_planner_and_geometry(tmp_path):
         "nees_straight",
         "nees_turns",
         "inside_band",
+        "inside_band_straight",
+        "inside_band_turns",
         *(f"nees_{part}_{seg}" for part in ("pos", "vel") for seg in ("straight", "turns")),
     }
     assert "corrected/uav3" in c and c["band_95_2dof"][0] < 2 < c["band_95_2dof"][1]
