@@ -117,9 +117,12 @@ class SystematicSplit:
         sensor, its platform sensor (which observes every platform) and its navigation attitude."""
         sl = {k: slice(3 + v.start, 3 + v.stop) for k, v in problem.slices.items()}  # p after z_target
         n_p = problem.n_platforms
+        rtk_std = finite(rtk_std, "rtk_std", "SystematicSplit.of", (3,))
+        if np.any(rtk_std <= 0):
+            raise InvalidInputError(f"SystematicSplit.of: rtk_std must be > 0 per axis (m), got {rtk_std}")
         var_white = np.zeros(3 + problem.n_par)
         var_white[:3] = np.asarray(target.random_std, dtype=float) ** 2
-        var_white[sl["uav_pos"]] = np.asarray(rtk_std, dtype=float) ** 2
+        var_white[sl["uav_pos"]] = rtk_std**2
         var_white[sl["att_nav"]] = np.asarray(attitude.random_std, dtype=float) ** 2
         var_white[sl["z_platform"]] = np.tile(np.asarray(platform.random_std, dtype=float) ** 2, n_p)
         bias_map = np.zeros((3 + problem.n_par, 9))
@@ -137,5 +140,11 @@ class SystematicSplit:
 
     def split(self, J) -> tuple[np.ndarray, np.ndarray]:
         """``(R_white (..., 2, 2), G (..., 2, n_bias))`` from the sensitivities ``J (..., 2, 3 + n_par)``."""
+        J = finite(J, "J", "SystematicSplit.split")
+        if J.ndim < 2 or J.shape[-2:] != (2, self.var_white.size):
+            raise InvalidInputError(
+                f"SystematicSplit.split: J must be (..., 2, {self.var_white.size}) (range and bearing by the "
+                f"errors of (z_target, p)), got shape {J.shape}"
+            )
         R_white = np.einsum("...ij,j,...lj->...il", J, self.var_white, J)
         return R_white, J @ self.bias_map

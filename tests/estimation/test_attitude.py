@@ -13,6 +13,7 @@ from estimation.attitude import (
     localise,
     pack_params,
 )
+from estimation.checks import InvalidInputError
 from estimation.frames import attitude_from_rotation, rotation, spherical_to_cartesian
 
 D2R = np.pi / 180
@@ -279,3 +280,19 @@ def test_a_platform_sensor_observing_two_platforms_is_one_bias_whose_g_is_the_pi
     truth = fd @ np.diag(split.var_bias) @ fd.T  # the offsets' covariance, one draw per sensor
     model = G[0] @ np.diag(split.var_bias) @ G[0].T
     np.testing.assert_allclose(model, truth, rtol=1e-4, atol=1e-12 * np.abs(truth).max())
+
+
+@pytest.mark.parametrize(
+    "call, field",
+    [
+        (lambda s: SystematicSplit.of(CorrectionProblem(1), [1.0, 1.0], ERR_T, ERR_P, ERR_A), "rtk_std"),
+        (lambda s: SystematicSplit.of(CorrectionProblem(1), [1.0, 0.0, 1.0], ERR_T, ERR_P, ERR_A), "rtk_std"),
+        (lambda s: s.split(np.zeros((4, 2, 5))), "J must be"),
+        (lambda s: s.split(np.full((2, s.var_white.size), np.nan)), "J has non-finite"),
+    ],
+)
+def test_bad_input_to_the_systematic_split_is_a_one_line_error_naming_it(call, field):
+    split = SystematicSplit.of(CorrectionProblem(1), np.ones(3), ERR_T, ERR_P, ERR_A)
+    with pytest.raises(InvalidInputError, match=field) as e:
+        call(split)
+    assert "\n" not in str(e.value)
