@@ -138,7 +138,7 @@ def nees_figure(path: Path, t, nees: dict, names, band, turns, transient_s, titl
     ax.yaxis.set_major_formatter(plt.FuncFormatter(lambda v, _: f"{v:g}"))
     ax.yaxis.set_minor_formatter(plt.FuncFormatter(lambda v, _: f"{v:g}"))
     ax.set(xlabel="time (s)", ylabel="NEES of (x, vx, y, vy) (-)")
-    ax.set_title(f"{title}: NEES averaged over {runs} runs (4 if consistent; grey: transient)")
+    ax.set_title(f"{title}\nNEES averaged over {runs} runs (4 if consistent; grey: transient)", fontsize=10)
     ax.grid(alpha=0.3, which="both")
     fig.legend(*ax.get_legend_handles_labels(), loc="outside right upper", fontsize=8)
     return save_figure(fig, path)
