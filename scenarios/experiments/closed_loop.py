@@ -897,7 +897,8 @@ def figures(cfg: ClosedLoopScenario, summary: dict, results: list[dict], folder:
             nees_band(n_runs),
             cfg.target.turns,
             summary["transient_s"],
-            f"{cfg.name} (filter.bias = {cfg.filter.bias}, noise at the {cfg.noise_point})",
+            f"{cfg.name} (filter.bias = {cfg.filter.bias}, noise at the {cfg.noise_point}"
+            + (", signed turns)" if getattr(cfg.filter, "turn", None) == "signed" else ")"),
             n_runs,
         ),
     ]

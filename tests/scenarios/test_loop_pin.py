@@ -1,6 +1,6 @@
 """The closed loop and the tracking loop reproduce the runs recorded before they became steppers
 (``fixtures/loop_pin.npz``, recorded by ``fixtures/record_loop_pin.py``): every per-run array of
-every case, the planner's wall times excepted."""
+every case, the planner's wall times excepted (an output added since is not in the pin)."""
 
 import sys
 from pathlib import Path
@@ -27,7 +27,7 @@ def _recorded(case, r):
 def test_the_loop_reproduces_the_recorded_run(case, r):
     want = _recorded(case, r)
     got = run(case, r)
-    assert set(want) == set(got)
+    assert set(want) <= set(got), set(want) - set(got)  # outputs added since the recording are not pinned
     for key, w in want.items():
         if key.split("/")[-1] in TIMES:
             continue
