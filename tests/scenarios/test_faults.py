@@ -317,12 +317,13 @@ def _swallows_an_interrupt(x):
 
 
 def test_a_task_that_swallowed_a_ctrl_c_is_not_returned():
+    before = signal.getsignal(signal.SIGINT)  # Python's default, or SIG_IGN in a background job
     results = []
     with pytest.raises(KeyboardInterrupt):
         for r in SerialExecutor().map(_swallows_an_interrupt, [1, 2, 3]):
             results.append(r)
     assert results == []
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the handler is restored
+    assert signal.getsignal(signal.SIGINT) is before  # the handler is restored
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
