@@ -260,6 +260,12 @@ def test_killing_the_parent_leaves_no_worker_processes(tmp_path):
             parent.kill()
 
 
+def _foreground_sigint():
+    """A child that takes Ctrl-C as a terminal's foreground job does (a suite started as a background
+    job hands its children SIGINT ignored, and Python then installs no KeyboardInterrupt handler)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.mark.parametrize("workers", ["1", pytest.param("2", marks=pytest.mark.slow)])  # 2: 20 s
 def test_ctrl_c_stops_the_run_and_keeps_only_trustworthy_runs(tmp_path, workers):
     """CasADi swallows an interrupt inside a solve; the runner must still stop, exit 130, and never
@@ -284,7 +290,12 @@ def test_ctrl_c_stops_the_run_and_keeps_only_trustworthy_runs(tmp_path, workers)
         *sum((["--set", o] for o in overrides), []),
     ]
     p = subprocess.Popen(
-        cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True
+        cmd,
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+        preexec_fn=_foreground_sigint,
     )
     try:
         deadline = time.time() + 120
