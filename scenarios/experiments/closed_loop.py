@@ -726,21 +726,20 @@ def _consistency(cfg, results) -> dict:
         out["bias_std_ratio"] = dict(
             zip(bias_names(cfg), [None if np.isnan(r) else float(r) for r in ratio], strict=True)
         )
+
+    def mean_over(a, sel):
+        return float(a[..., sel].mean()) if sel.any() else None
+
     for name, prefix in _tracks(cfg):
-        e = _stack(results, f"{prefix}/nees")
-        per_step = e.mean(axis=0)[keep]
+        row = out[name] = {}
+        for key in NEES_KEYS:  # the 4-dof NEES, and the position's and velocity's (2 dof each)
+            e = _stack(results, f"{prefix}/{key}")
+            row[f"{key}_straight"], row[f"{key}_turns"] = mean_over(e, straight), mean_over(e, turns)
+        per_step = _stack(results, f"{prefix}/nees").mean(axis=0)
         inside = (per_step >= lo) & (per_step <= hi)
-        out[name] = {
-            "nees_straight": float(e[:, straight].mean()) if straight.any() else None,
-            "nees_turns": float(e[:, turns].mean()) if turns.any() else None,
-            "inside_band": float(np.mean(inside)),
-            "inside_band_straight": float(np.mean(inside[straight[keep]])) if straight.any() else None,
-            "inside_band_turns": float(np.mean(inside[turns[keep]])) if turns.any() else None,
-        }
-        for part in ("pos", "vel"):  # 2 dof each: which half of the state the excess is in
-            e = _stack(results, f"{prefix}/nees_{part}")
-            out[name][f"nees_{part}_straight"] = float(e[:, straight].mean()) if straight.any() else None
-            out[name][f"nees_{part}_turns"] = float(e[:, turns].mean()) if turns.any() else None
+        row["inside_band"] = mean_over(inside, keep)
+        row["inside_band_straight"] = mean_over(inside, straight)
+        row["inside_band_turns"] = mean_over(inside, turns)
     return out
 
 
