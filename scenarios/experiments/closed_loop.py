@@ -123,10 +123,11 @@ class ClosedLoopScenario(ScenarioConfig):
     per run from N(0, s^2), s the configured value, which is what the consider and estimate filters
     assume of them (their NEES over runs is then chi-square). One draw per sensor: a UAV's platform
     sensor has the same offset on every platform."""
-    noise_point: Literal["measurements", "prediction"] = "measurements"
-    """Where the localisation's noise R and bias Jacobians G are evaluated: at the step's own
-    measurements (``measurements``), where they follow the step's error, or at the prediction of the
-    filter that takes the observation (``prediction``), away from it (:class:`Localisation`)."""
+    noise_point: Literal["measurements", "prediction"] = "prediction"
+    """Where the localisation's noise R and bias Jacobians G are evaluated: at the prediction of the
+    filter that takes the observation (``prediction``, the default), away from the step's own
+    errors, or at the step's own measurements (``measurements``), where they follow the step's
+    error and make every filter overconfident (:class:`Localisation`)."""
     planner: PlannerSettings
     """The receding-horizon planner; ``n_uav``, ``uav.T_s``, ``sigma_r`` and ``sigma_theta`` default to
     the number of UAVs, ``time.dt`` and the first UAV's target-sensor random errors. The UAVs fly at
@@ -320,7 +321,7 @@ class Localisation:
 
     The observation ``z`` comes from the step's measurements. Its noise ``R`` and bias Jacobians
     ``G`` (first order, one mapped call per method) are evaluated at those measurements too
-    (``noise_point = "measurements"``, the default so far) or, with ``"prediction"``, away from
+    (``noise_point = "measurements"``) or, with ``"prediction"`` (the default), away from
     the step's own errors, at the prediction of the filter that takes the observation: the target
     where that filter predicts it (on the sea surface) seen through the attitude the method uses,
     and for the corrected method the platforms' observations that attitude expects. Evaluated at

@@ -3,7 +3,7 @@ away from the step's own errors.
 
 On a static geometry (paper-6.2a's start, 2000 seeded runs of one step), R and G evaluated at the
 receiving filter's prediction hardly move with the step's range error, while evaluated at the
-step's measurements (the default so far) they do: there a long measured range gives a large R, and
+step's measurements they do: there a long measured range gives a large R, and
 the filter weights the step by its own error."""
 
 import numpy as np
@@ -27,14 +27,14 @@ def _effect(e, a, scale=None):
 @pytest.fixture(scope="module")
 def step():
     cfg = load("paper-6.2a", ['filter.bias="consider"', 'noise_point="prediction"']).config
-    default = load("paper-6.2a", ['filter.bias="consider"']).config  # noise_point = "measurements"
+    old = load("paper-6.2a", ['filter.bias="consider"', 'noise_point="measurements"']).config
     sensing = cl.Sensing(cfg, list(range(N)))
     corrector, localiser = correction_tools(cfg.correction, len(cfg.platforms))
     states = np.repeat(cl.initial_states(cfg.uavs, cfg.target)[None], N, axis=0)
     seen = sensing.step(K, states)
     attitude = cl.Correction(cfg, corrector).step(seen)
     localisation = cl.Localisation(cfg, localiser, corrector.problem)
-    at_the_measurements = cl.Localisation(default, localiser, corrector.problem)
+    at_the_measurements = cl.Localisation(old, localiser, corrector.problem)
     X = cfg.target.truth(cfg.time)[K]
     n = len(cfg.uavs)
     # the filters' predictions: the truth with errors of their own (independent of the step's)
