@@ -10,6 +10,8 @@
                                                      the same runs under every solver
     cooptrack sweep SCENARIO --grid key=v1,v2 ... [--zip] [options]
                                                      a seeded Monte Carlo at every grid point
+    cooptrack replay DIR [--set filter.key=value ...] [options]
+                                                     a closed-loop run folder's paths flown again
     cooptrack plot DIR                               redraw the figures of a finished run folder
     cooptrack codegen SCENARIO --out DIR [--set ...]  the scenario's planner as self-contained C
 
@@ -178,6 +180,17 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--zip", action="store_true", help="pair the grids' values instead of crossing them")
     _run_options(sw, "output folder (default out/sweep-NAME)")
 
+    rp = sub.add_parser(
+        "replay",
+        help="fly a finished closed-loop run folder's recorded paths again, e.g. with other filter settings",
+        description="Re-run the sensing, correction, localisation and filters of a finished closed-loop "
+        "run folder along its recorded UAV paths, with its runs' own draws, into OUT (default "
+        "FOLDER-replay). --set may change filter, noise_point, correction and metrics; --runs takes "
+        "the folder's first runs. With no --set the replay reproduces the folder's runs exactly.",
+    )
+    rp.add_argument("folder", type=Path, help="a finished run folder of a closed-loop scenario")
+    _run_options(rp, "output folder (default FOLDER-replay)")
+
     pl = sub.add_parser("plot", help="redraw the figures of a finished run folder from its saved runs")
     pl.add_argument("folder", type=Path, help="a folder written by run, demo or reproduce")
 
@@ -220,11 +233,27 @@ def _executor(args):
 
 
 def _run(name: str, args, default_out: Path | None = None) -> int:
-    from scenarios.runner import run_scenario
     from scenarios.scenario import load
 
     sc = load(name, *_overrides(args))
-    out = args.out or default_out or Path("out") / sc.name
+    return _execute(sc, args.out or default_out or Path("out") / sc.name, args)
+
+
+def _replay(args) -> int:
+    from scenarios.config import ScenarioError
+    from scenarios.scenario import replay
+
+    sc = replay(args.folder, *_overrides(args))
+    out = args.out or args.folder.with_name(args.folder.name + "-replay")
+    if out.resolve() == args.folder.resolve():
+        raise ScenarioError(f"--out {out}: the replayed folder itself; choose another folder")
+    return _execute(sc, out, args)
+
+
+def _execute(sc, out: Path, args) -> int:
+    """Run ``sc``'s Monte Carlo into ``out`` and print its table and what it wrote."""
+    from scenarios.runner import run_scenario
+
     with _executor(args) as executor:
         summary = run_scenario(sc, out, executor, progress=not args.quiet)
     print((out / "table.md").read_text())
@@ -316,6 +345,8 @@ def main(argv=None) -> int:
             if args.runs is None:
                 args.runs = DEMO_RUNS
             return _run(DEMO_SCENARIO, args, Path("out/demo"))
+        if args.command == "replay":
+            return _replay(args)
         if args.command == "compare":
             return _compare(args)
         if args.command == "sweep":

@@ -50,6 +50,8 @@ class Scenario:
         cfg["monte_carlo"].pop("runs", None)
         for key in ("name", "description", "metrics"):
             cfg.pop(key, None)
+        if cfg.get("replay", "") is None:  # added later: unset, a folder's fingerprint is as before
+            del cfg["replay"]
         return hashlib.sha256(json.dumps(cfg, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -110,3 +112,17 @@ def load(name_or_path: str, overrides=(), labels=None) -> Scenario:
         raise ScenarioError(f"scenario {name_or_path!r}: no such shipped scenario or file (shipped: {known})")
     source = f"shipped scenario {name_or_path}" if name_or_path in files else str(path)
     return from_data(read_toml(path), source, overrides, labels)
+
+
+def replay(folder, overrides=(), labels=None) -> Scenario:
+    """The replay of a finished closed-loop run folder (:mod:`scenarios.experiments.replay`): the
+    folder's configuration with ``replay`` set to the folder, then ``overrides`` (the filter, the
+    noise point, the correction, the metrics, fewer runs)."""
+    from scenarios.experiments.replay import folder_config
+
+    try:
+        config, source, _ = folder_config(folder)
+    except ValueError as e:
+        raise ScenarioError(str(e)) from None
+    here = f"replay={json.dumps(str(folder))}"
+    return from_data(config, f"replay of {folder} ({source})", (here, *overrides), labels)

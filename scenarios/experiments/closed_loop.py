@@ -52,6 +52,7 @@ from nmpc.controller import BatchController
 from nmpc.solvers import PlannerSettings
 from scenarios import plots
 from scenarios.config import Name, ScenarioConfig, unique_names
+from scenarios.experiments import replay
 from scenarios.experiments.common import (
     PLANNER_KEYS,
     ImmByDefault,
@@ -132,6 +133,13 @@ class ClosedLoopScenario(ScenarioConfig):
     """The receding-horizon planner; ``n_uav``, ``uav.T_s``, ``sigma_r`` and ``sigma_theta`` default to
     the number of UAVs, ``time.dt`` and the first UAV's target-sensor random errors. The UAVs fly at
     ``planner.uav.altitude``."""
+    replay: str | None = None
+    """A finished run folder of this scenario whose UAVs fly their recorded paths again instead of
+    planning them: run r takes the folder's run r (the same seed, hence the same draws), and the
+    sensing, correction, localisation and every filter run anew along its paths; the planner's
+    outputs are the recorded ones. Only ``filter``, ``noise_point``, ``correction``, ``metrics`` and
+    ``monte_carlo.runs`` (at most the folder's) may differ from the folder's configuration
+    (``cooptrack replay``; :mod:`~scenarios.experiments.replay`)."""
 
     @model_validator(mode="after")
     def _consistent(self):
@@ -141,6 +149,8 @@ class ClosedLoopScenario(ScenarioConfig):
             self.planner, len(self.uavs), self.time.dt, s.range_random_std, s.angle_random_std[0]
         )
         object.__setattr__(self, "planner", planner)  # the derived defaults, filled in once
+        if self.replay is not None:
+            replay.check(self)
         return self
 
 
@@ -509,23 +519,32 @@ class _Filters:
 
 
 def build(cfg: ClosedLoopScenario, seeds) -> ClosedLoop:
-    """The closed loop of ``cfg`` for the runs of ``seeds`` (one batch)."""
+    """The closed loop of ``cfg`` for the runs of ``seeds`` (one batch); with ``cfg.replay``, along the
+    recorded paths of that folder's runs of ``seeds``, without a planner."""
     runs, n_p = len(seeds), len(cfg.platforms)
     corrector, localiser = correction_tools(cfg.correction, n_p)
     localisation = Localisation(cfg, localiser, corrector.problem)
     filters = _Filters(cfg, localisation.splits)
-    controller = BatchController(planner_solver(cfg.planner), runs, warm_start=cfg.planner.warm_start)
-    plan_noise = cfg.planner.measurement_noise == "localisation"
+    if cfg.replay is not None:  # the recorded paths flown again, no planner
+        flown = replay.recorded_runs(cfg.replay, seeds)
+        planning, dynamics = replay.FlownPlans(flown), replay.FlownPaths(flown)
+        start = dynamics.start
+    else:
+        controller = BatchController(planner_solver(cfg.planner), runs, warm_start=cfg.planner.warm_start)
+        plan_noise = cfg.planner.measurement_noise == "localisation"
+        planning = Planning(controller, plan_noise, method=LOCAL.index("corrected"))
+        dynamics = UavDynamics(cfg.planner.uav)
+        start = np.repeat(initial_states(cfg.uavs, cfg.target)[None], runs, axis=0)
     return ClosedLoop(
         steps=cfg.time.steps,
-        start=np.repeat(initial_states(cfg.uavs, cfg.target)[None], runs, axis=0),
+        start=start,
         sensing=Sensing(cfg, seeds),
         correction=Correction(cfg, corrector),
         localisation=localisation,
         local_filters=FilterBank(filters.start_local, filters.local),
         fusion=FilterBank(filters.start_fused, filters.fused),
-        planning=Planning(controller, plan_noise, method=LOCAL.index("corrected")),
-        dynamics=UavDynamics(cfg.planner.uav),
+        planning=planning,
+        dynamics=dynamics,
     )
 
 
@@ -663,6 +682,7 @@ def summarise(cfg: ClosedLoopScenario, results: list[dict]) -> dict:
         "nees": {"fused_mean": float(nees_all[:, t >= tr].mean()), "segments": segs},
         "planner": {
             "solver": cfg.planner.solver,
+            "replayed_from": cfg.replay,  # the planner's numbers are that folder's (not solved again)
             **planner_summary([planner_view(cfg, r) for r in results]),
         },
         "geometry": {"min_range_m": float(ranges.min())},
@@ -812,7 +832,8 @@ def table(summary: dict) -> str:
         "",
         markdown_table(("segment", "span", "NEES", *names), seg_rows),
         "",
-        f"Planner ({p['solver']}), {p['steps']} solves: median {p['solve_ms_median']:.2f} ms, "
+        ("Recorded planner, not solved again in this replay " if p.get("replayed_from") else "Planner ")
+        + f"({p['solver']}), {p['steps']} solves: median {p['solve_ms_median']:.2f} ms, "
         f"p95 {p['solve_ms_p95']:.2f} ms, {p['iterations_median']:g} iterations (median), "
         f"{p['failures']} failures, {p['fallbacks']} fallbacks.",
     ]
