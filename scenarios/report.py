@@ -168,8 +168,9 @@ TRACKING = {
 }
 
 
-def _tracking_table(summary):
-    """Rows: each UAV's navigation and corrected tracks, then the fused one."""
+def tracking_table(summary) -> str:
+    """A section 6.2 table in the paper's layout: each UAV's navigation and corrected tracks, then the
+    fused one; position and velocity RMSE over the whole run, after the transient and at the end."""
     rows = []
     for name, v in summary["metrics"].items():
         method, _, uav = name.partition("/")
@@ -181,17 +182,22 @@ def _tracking_table(summary):
         rows.append(
             (
                 f"{label}{', ' + uav if uav else ''}",
+                f"{v['rmse_pos_whole_m']:.1f}",
                 f"{v['rmse_pos_m']:.1f}",
                 f"{v['rmse_pos_final_m']:.1f}",
+                f"{v['rmse_vel_whole_mps']:.3f}",
                 f"{v['rmse_vel_mps']:.3f}",
                 f"{v['rmse_vel_final_mps']:.3f}",
             )
         )
+    tr = f"t >= {summary['transient_s']:g} s"
     header = (
         "method",
-        "position RMSE (m)",
+        "position RMSE, whole run (m)",
+        f"{tr} (m)",
         "at the final time (m)",
-        "velocity RMSE (m/s)",
+        "velocity RMSE, whole run (m/s)",
+        f"{tr} (m/s)",
         "at the final time (m/s)",
     )
     return markdown_table(header, rows)
@@ -205,8 +211,10 @@ def reproduce_tracking(out, overrides=(), executor=None, progress=True, labels=N
         "# Reproduction of the paper's section 6.2 (the closed loop: planning, correction, fusion)",
         "",
         "Our numbers, in the layout of the paper's Tables 11-13. Position RMSE is the track's horizontal "
-        "position over all runs and the steps after the start-up transient; the final-time figures are "
-        "given beside. Navigation and attitude correction are each UAV's local IMM-CIF on its own "
+        "position over all runs; the whole-run figure (every step from t = 0) is the one in the paper's "
+        "layout, as the paper's text mentions no start-up exclusion, and beside it the figure after the "
+        "start-up transient, which the start's unknown velocity does not dominate, and the one at the "
+        "final time. Navigation and attitude correction are each UAV's local IMM-CIF on its own "
         "localisations; fusion is the central IMM-CIF on all UAVs' corrected localisations, the estimate "
         "the planner uses.",
         "",
@@ -235,7 +243,7 @@ def reproduce_tracking(out, overrides=(), executor=None, progress=True, labels=N
         lines += [
             f"## {title}",
             "",
-            _tracking_table(s),
+            tracking_table(s),
             "",
             f"- line-of-sight separation ({', '.join(g.get('pairs', []))}): {seps}",
             f"- fused NEES (4 if consistent): {s['nees']['fused_mean']:.1f} overall; {segs}",

@@ -648,8 +648,9 @@ def summarise(cfg: ClosedLoopScenario, results: list[dict]) -> dict:
     t, tr = cfg.time.times, cfg.metrics.transient_s
     metrics = {}
     for name, prefix in _tracks(cfg):
-        _, pos, pos_final = rmse(_stack(results, f"{prefix}/pos2"), t, tr)
-        _, vel, vel_final = rmse(_stack(results, f"{prefix}/vel2"), t, tr)
+        pos2, vel2 = _stack(results, f"{prefix}/pos2"), _stack(results, f"{prefix}/vel2")
+        _, pos, pos_final = rmse(pos2, t, tr)
+        _, vel, vel_final = rmse(vel2, t, tr)
         loc = f"{prefix}/loc3d2"
         pos3d = rmse(_stack(results, loc), t, tr)[1] if prefix != "fused" else pos
         metrics[name] = {
@@ -658,6 +659,8 @@ def summarise(cfg: ClosedLoopScenario, results: list[dict]) -> dict:
             "rmse_pos_final_m": pos_final,
             "rmse_vel_final_mps": vel_final,
             "rmse_pos_3d_m": pos3d,
+            "rmse_pos_whole_m": float(np.sqrt(pos2.mean())),
+            "rmse_vel_whole_mps": float(np.sqrt(vel2.mean())),
         }
     nees_all = _stack(results, "fused/nees")
     mu = _stack(results, "fused/mu").mean(axis=0)
@@ -690,6 +693,9 @@ def summarise(cfg: ClosedLoopScenario, results: list[dict]) -> dict:
             "rmse_pos_m": "horizontal position of the track, over runs and steps with t >= transient_s",
             "rmse_vel_mps": "horizontal velocity of the track, t >= transient_s",
             "rmse_pos_final_m": "horizontal position at the final time",
+            "rmse_pos_whole_m": "horizontal position over runs and every step from t = 0, the start-up "
+            "included (the paper's tables mention no start-up exclusion)",
+            "rmse_vel_whole_mps": "horizontal velocity, every step from t = 0",
             "rmse_pos_3d_m": "local tracks: the raw 3-D localisation, t >= transient_s; fused: its "
             "horizontal position, the target's height (0, the sea surface) being known",
             "nees": "fused track, (x, vx, y, vy), 4 degrees of freedom: 4 if consistent; t >= transient_s",

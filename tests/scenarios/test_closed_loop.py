@@ -6,6 +6,7 @@ import pytest
 
 from nmpc import uav
 from nmpc.solvers import SOLVERS
+from scenarios import report
 from scenarios.executors import ProcessExecutor, SerialExecutor
 from scenarios.experiments import closed_loop, common
 from scenarios.runner import run_scenario, run_seed
@@ -67,6 +68,21 @@ def test_the_summary_has_every_track_planner_and_geometry(tmp_path):
     assert set(s["metrics"]) == keys
     for v in s["metrics"].values():
         assert set(v) >= {"rmse_pos_m", "rmse_vel_mps", "rmse_pos_final_m", "rmse_pos_3d_m"}
+    run = np.load(tmp_path / "runs" / "run-00000.npz")
+    for track in ("fused", "corrected/uav3"):  # the whole run: every step from t = 0, the start included
+        m = s["metrics"][track]
+        assert m["rmse_pos_whole_m"] == pytest.approx(np.sqrt(np.mean(run[f"{track}/pos2"])), rel=1e-12)
+        assert m["rmse_vel_whole_mps"] == pytest.approx(np.sqrt(np.mean(run[f"{track}/vel2"])), rel=1e-12)
+        k = round(10 / 0.5)  # SHORT's transient, dt
+        assert m["rmse_pos_m"] == pytest.approx(np.sqrt(np.mean(run[f"{track}/pos2"][k:])), rel=1e-12)
+    table = report.tracking_table(s).splitlines()  # the reproduction's layout: the whole run first
+    assert table[0].split("|")[2:5] == [
+        " position RMSE, whole run (m) ",
+        " t >= 10 s (m) ",
+        " at the final time (m) ",
+    ]
+    fused = next(r for r in table if r.startswith("| fusion"))
+    assert fused.split("|")[2].strip() == f"{s['metrics']['fused']['rmse_pos_whole_m']:.1f}"
     assert set(s["planner"]) >= {
         "solve_ms_median",
         "solve_ms_p95",
