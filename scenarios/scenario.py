@@ -13,6 +13,9 @@ from scenarios.config import ScenarioConfig, ScenarioError, apply_override, read
 from scenarios.experiments import EXPERIMENTS
 
 FILES = Path(__file__).resolve().parent / "files"
+#: Keys added after runs were recorded, with the value that behaves as before they existed: there a
+#: key is left out of the fingerprint, so earlier run folders still resume, replot and replay.
+ADDED = {"replay": None, "correction.weights": "covariance"}
 #: Tables whose ``options`` are those of their ``solver``, and that solver's default.
 SOLVER_TABLES = {"planner": DEFAULT_SOLVER}
 
@@ -50,8 +53,13 @@ class Scenario:
         cfg["monte_carlo"].pop("runs", None)
         for key in ("name", "description", "metrics"):
             cfg.pop(key, None)
-        if cfg.get("replay", "") is None:  # added later: unset, a folder's fingerprint is as before
-            del cfg["replay"]
+        for key, before in ADDED.items():  # at their earlier behaviour, as if they did not exist
+            *tables, last = key.split(".")
+            table = cfg
+            for t in tables:
+                table = table.get(t, {})
+            if last in table and table[last] == before:
+                del table[last]
         return hashlib.sha256(json.dumps(cfg, sort_keys=True).encode()).hexdigest()[:16]
 
 

@@ -1,16 +1,20 @@
 """The attitude-correction NLP, posed once per number of platforms (paper eq. 10-12).
 
     theta_hat = argmin  f(theta; p),
-    f = sum_j I_j^T Sigma_Ij^-1 I_j + w (theta - theta*)^T Sigma_theta^-1 (theta - theta*),
+    f = sum_j I_j^T W_j I_j + w (theta - theta*)^T Sigma_theta^-1 (theta - theta*),
     I_j(theta) = X* + M(theta) s(z_cj) - X_cj
 
 over the cooperative platforms j at known positions ``X_cj``; ``X*`` the RTK-measured UAV position,
 ``theta*`` the navigation attitude, ``s(z)`` the body vector of a spherical observation
-(:func:`estimation.frames.spherical_to_cartesian`). ``Sigma_Ij = J_s diag(var_zc) J_s^T + Sigma_rtk``
+(:func:`estimation.frames.spherical_to_cartesian`). The weights ``W_j`` are, with ``weights =
+"covariance"`` (the default), ``Sigma_Ij^-1``: ``Sigma_Ij = J_s diag(var_zc) J_s^T + Sigma_rtk``
 (``J_s = M(theta*) ds/dz`` at ``z_cj``) is the residual's covariance from the platform observation's
-random error and the RTK noise, evaluated at ``theta*`` (so it is a parameter of the problem, not a
-function of ``theta``); ``Sigma_theta`` the navigation attitude's error covariance; ``w`` the prior
-weight.
+errors and the RTK noise, evaluated at ``theta*`` (so it is a parameter of the problem, not a
+function of ``theta``); with ``weights = "paper"`` they are the identity, the paper's unweighted
+``sum_j ||I_j||^2`` (eq. 15). ``Sigma_theta`` is the navigation attitude's error covariance, ``w``
+the prior weight. A rotation preserves ``|s|``, so with the identity a platform's range error
+stays along its line of sight and leaves the attitude alone; an anisotropic ``Sigma_Ij^-1`` trades
+part of it for a tilt of the attitude.
 
 Every input is one entry of the flat parameter vector ``p`` (:data:`PARAMETERS`, packed by
 :func:`pack_params`), so one symbolic problem serves every call and every solver.
@@ -39,6 +43,10 @@ PARAMETERS = (
 )
 
 
+#: the platform residuals' weights: their inverse covariances, or the paper's identity (eq. 15)
+WEIGHTS = ("covariance", "paper")
+
+
 def parameter_sizes(n_platforms: int) -> list[tuple[str, int]]:
     """``(name, size)`` of each entry of ``p`` for ``n_platforms`` platforms, in order."""
     return [(name, size * n_platforms if per_platform else size) for name, per_platform, size in PARAMETERS]
@@ -54,10 +62,13 @@ class CorrectionProblem:
     ``hessians`` (``d^2 f/d theta^2``, ``d^2 f/d theta dp``, for the implicit-function theorem).
     """
 
-    def __init__(self, n_platforms: int = 1):
+    def __init__(self, n_platforms: int = 1, weights: str = "covariance"):
         if int(n_platforms) != n_platforms or n_platforms < 1:
             raise ValueError(f"n_platforms must be an integer >= 1, got {n_platforms!r}")
+        if weights not in WEIGHTS:
+            raise ValueError(f"weights must be one of {', '.join(WEIGHTS)}, got {weights!r}")
         self.n_platforms = n_p = int(n_platforms)
+        self.weights = weights
         sizes = parameter_sizes(n_p)
         self.n_par = sum(s for _, s in sizes)
         self.theta = theta = ca.SX.sym("theta", 3)
@@ -70,6 +81,8 @@ class CorrectionProblem:
             q[name] = p[k : k + size]
             k += size
         res, weights = _residuals(theta, q, n_p)
+        if self.weights == "paper":
+            weights = [ca.SX.eye(3) for _ in res]
         r = ca.vertcat(*res)
         W = ca.diagcat(*weights)
         d = theta - q["att_nav"]

@@ -27,7 +27,7 @@ import casadi as ca
 import numpy as np
 from pydantic import Field
 
-from estimation.attitude.problem import CorrectionProblem
+from estimation.attitude.problem import WEIGHTS, CorrectionProblem
 from estimation.checks import InvalidInputError, finite
 from estimation.config import Config, PositiveFloat
 
@@ -197,6 +197,10 @@ class CorrectionConfig(Config):
     (sqpmethod + qrqp) or ``gradient`` (the paper's steepest descent, no prior)."""
     prior_weight: Annotated[float, Field(ge=0.0, le=1e6)] = 1e-6
     """Weight w of the navigation-attitude prior (0: the paper's unregularised problem)."""
+    weights: Literal[WEIGHTS] = "covariance"
+    """The platform residuals' weights: ``covariance``, each residual whitened by its covariance
+    (evaluated at the navigation attitude); ``paper``, the paper's unweighted sum of squares (eq. 15),
+    with which a platform's range error leaves the attitude alone."""
     iterations: Annotated[int, Field(ge=1, le=50)] = 6
     """Gauss-Newton steps."""
     gd_step: PositiveFloat = 1e-3
@@ -218,7 +222,7 @@ class AttitudeCorrector:
 
     def __init__(self, config: CorrectionConfig | None = None, n_platforms: int = 1):
         self.config = config = CorrectionConfig() if config is None else config
-        self.problem = CorrectionProblem(n_platforms)
+        self.problem = CorrectionProblem(n_platforms, config.weights)
         self.n_platforms = self.problem.n_platforms
         self.solver = SOLVERS[config.solver](self.problem, config)
 

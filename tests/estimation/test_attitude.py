@@ -296,3 +296,34 @@ def test_bad_input_to_the_systematic_split_is_a_one_line_error_naming_it(call, f
     with pytest.raises(InvalidInputError, match=field) as e:
         call(split)
     assert "\n" not in str(e.value)
+
+
+@pytest.mark.parametrize("solver", ["gauss-newton", "ipopt"])
+def test_with_the_papers_unweighted_objective_a_platform_range_error_leaves_the_attitude_alone(solver):
+    # one platform observed with a +5 m range error and no other error, the navigation attitude off by
+    # 0.1 deg: a rotation keeps |s|, so the best the correction can do is point s at the platform
+    platforms = PLATFORMS[:1]
+    z = sensors.true_spherical(platforms, UAV, TRUE_ATT[None]) + [5.0, 0.0, 0.0]
+    att_nav = TRUE_ATT + np.array([0.1, -0.1, 0.1]) * D2R
+    p = _params(att_nav, platforms, 1e-6, z=z)
+    los = (platforms[0] - UAV) / np.linalg.norm(platforms[0] - UAV)
+
+    def pointing_error(weights):  # angle between the corrected body vector and the true line of sight
+        th = (
+            AttitudeCorrector(CorrectionConfig(solver=solver, weights=weights, iterations=10))
+            .correct(p)
+            .attitude
+        )
+        s = rotation(th) @ spherical_to_cartesian(z[0])
+        return np.arccos(np.clip(s @ los / np.linalg.norm(s), -1, 1))
+
+    assert pointing_error("paper") < 1e-9
+    # whitened by W = Sigma^-1, evaluated at the navigation attitude (its axes off the true line of
+    # sight), part of the range error e becomes a tilt: to first order the body vector |s| (los + d)
+    # with d ⊥ los minimising (e los + |s| d)^T W (e los + |s| d), d = -e/|s| (P W P)^+ P W los
+    W = np.array(CorrectionProblem(1).residual(att_nav, p)[2])
+    P = np.eye(3) - np.outer(los, los)
+    d = -5.0 / np.linalg.norm(platforms[0] - UAV) * np.linalg.pinv(P @ W @ P) @ P @ W @ los
+    assert pointing_error("covariance") == pytest.approx(np.linalg.norm(d), rel=0.02)
+    with pytest.raises(ValueError, match="weights must be one of covariance, paper"):
+        CorrectionProblem(1, "unit")

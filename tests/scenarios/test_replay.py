@@ -116,4 +116,7 @@ def test_a_configuration_without_replay_keeps_the_fingerprint_it_had_before_the_
     # recorded with the code of commit d7def05, before `replay` existed: earlier run folders still
     # resume, replot and replay
     assert load("paper-6.2a").fingerprint() == "900ec4401dfc6ae2"
-    assert load("paper-6.2c", ['filter.bias="consider"']).fingerprint() == "c8c589d4d928cb87"
+    assert load("paper-6.2b", ['filter.bias="consider"']).fingerprint() == "9fd217cd1a699f34"
+    # the same for every key added since at the value that behaves as before it existed
+    assert load("paper-6.2a", ['correction.weights="covariance"']).fingerprint() == "900ec4401dfc6ae2"
+    assert load("paper-6.2a", ['correction.weights="paper"']).fingerprint() != "900ec4401dfc6ae2"
