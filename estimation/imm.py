@@ -47,7 +47,7 @@ from estimation.augmented import BiasedMeasurement
 from estimation.checks import InvalidInputError, covariance, finite, show
 from estimation.consider import consider_predict, consider_update
 from estimation.cubature import NOISE_FORMS, predict
-from estimation.fusion import cif_update
+from estimation.fusion import cif_update, information_update
 from estimation.linalg import inv_spd, sym
 from estimation.measurement import Observation, as_observations
 from estimation.models import MotionModel
@@ -152,6 +152,7 @@ class IMM:
         self.c_bar = self.mu.copy()
         self.loglik = np.zeros(batch + (M,))
         self.innovations: list = []
+        self.contributions = None  # the last update's per-model (i, I), white mode
         self._combined = (x0.copy(), P0.copy())
         self.bias_cov = self.C_models = None
         if bias_cov is not None:
@@ -196,18 +197,48 @@ class IMM:
         """Fuse all observations (one list per time step) model by model; update mode probabilities."""
         observations = as_observations(observations, "IMM.update")
         if len(observations) == 0:
-            self.innovations = []
+            self.innovations, self.contributions = [], None
             return
         if self.batch_shape:
             observations = tuple(_with_model_axis(o) for o in observations)
         if self.bias_cov is None:
-            self.x_models, self.P_models, loglik, self.innovations = cif_update(
-                self.x_models, self.P_models, observations, self.noise, check=False
+            self.x_models, self.P_models, loglik, self.innovations, self.contributions = cif_update(
+                self.x_models, self.P_models, observations, self.noise, check=False, contributions=True
             )
         else:
             self.x_models, self.P_models, self.C_models, loglik, self.innovations = consider_update(
                 self.x_models, self.P_models, self.C_models, self._B, observations, check=False
             )
+        self._modes(loglik)
+
+    def update_information(self, i, I):
+        """Update every model with information contributions formed elsewhere, ``i (B..., n)`` and
+        ``I (B..., n, n)`` (the same for every model; e.g. the sum over UAVs of their local filters'
+        :meth:`mode_weighted_contributions`, paper eq. 47), and the mode probabilities with each
+        model's likelihood of them (:func:`estimation.fusion.information_update`). White mode only."""
+        if self.bias_cov is not None:
+            raise InvalidInputError("IMM.update_information: not in consider mode (bias_cov given)")
+        i = finite(i, "i", "IMM.update_information", self.batch_shape + (self.x_models.shape[-1],))
+        I = covariance(I, "I", "IMM.update_information", self.x_models.shape[-1], semidefinite=True)
+        self.x_models, self.P_models, loglik = information_update(
+            self.x_models, self.P_models, i[..., None, :], I[..., None, :, :]
+        )
+        self.innovations, self.contributions = [], None
+        self._modes(loglik)
+
+    def mode_weighted_contributions(self):
+        """The last update's information contributions weighted by the updated mode probabilities,
+        ``(sum_j mu_j i_j (B..., n), sum_j mu_j I_j (B..., n, n))`` (paper eq. 46): what this filter
+        hands a central filter. White mode, after :meth:`update` with observations."""
+        if self.contributions is None:
+            raise InvalidInputError(
+                "IMM.mode_weighted_contributions: no contributions (call update with observations first)"
+            )
+        i, I = self.contributions
+        return np.einsum("...m,...ma->...a", self.mu, i), np.einsum("...m,...mab->...ab", self.mu, I)
+
+    def _modes(self, loglik):
+        """Mode probabilities from the models' log-likelihoods of this step (eq. 21)."""
         self.loglik = loglik
         if np.all(self.c_bar > 0.0):
             a = np.log(self.c_bar) + loglik

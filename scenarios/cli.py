@@ -185,7 +185,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="fly a finished closed-loop run folder's recorded paths again, e.g. with other filter settings",
         description="Re-run the sensing, correction, localisation and filters of a finished closed-loop "
         "run folder along its recorded UAV paths, with its runs' own draws, into OUT (default "
-        "FOLDER-replay). --set may change filter, noise_point, correction and metrics; --runs takes "
+        "FOLDER-replay). --set may change filter, fusion, noise_point, correction and metrics; --runs takes "
         "the folder's first runs. With no --set the replay reproduces the folder's runs exactly.",
     )
     rp.add_argument("folder", type=Path, help="a finished run folder of a closed-loop scenario")

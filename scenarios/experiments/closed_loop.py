@@ -68,6 +68,7 @@ from scenarios.experiments.common import (
 )
 from scenarios.experiments.loop import (
     ClosedLoop,
+    Estimate,
     FilterBank,
     Measured,
     Planning,
@@ -129,6 +130,13 @@ class ClosedLoopScenario(ScenarioConfig):
     filter that takes the observation (``prediction``, the default), away from the step's own
     errors, or at the step's own measurements (``measurements``), where they follow the step's
     error and make every filter overconfident (:class:`Localisation`)."""
+    fusion: Literal["central", "local-information"] = "central"
+    """How the UAVs' observations are fused: ``central``, one central IMM-CIF on every UAV's
+    corrected localisation, model by model, its mode likelihood the product over the UAVs;
+    ``local-information``, the paper's structure (eq. 46-47): each UAV's local corrected IMM-CIF
+    hands over its mode-weighted information contributions and one central IMM adds their sum to
+    every model's prediction, its mode likelihoods those of the summed contributions
+    (:class:`LocalInformation`; white filters only)."""
     planner: PlannerSettings
     """The receding-horizon planner; ``n_uav``, ``uav.T_s``, ``sigma_r`` and ``sigma_theta`` default to
     the number of UAVs, ``time.dt`` and the first UAV's target-sensor random errors. The UAVs fly at
@@ -137,8 +145,8 @@ class ClosedLoopScenario(ScenarioConfig):
     """A finished run folder of this scenario whose UAVs fly their recorded paths again instead of
     planning them: run r takes the folder's run r (the same seed, hence the same draws), and the
     sensing, correction, localisation and every filter run anew along its paths; the planner's
-    outputs are the recorded ones. Only ``filter``, ``noise_point``, ``correction``, ``metrics`` and
-    ``monte_carlo.runs`` (at most the folder's) may differ from the folder's configuration
+    outputs are the recorded ones. Only ``filter``, ``fusion``, ``noise_point``, ``correction``,
+    ``metrics`` and ``monte_carlo.runs`` (at most the folder's) may differ from the folder's configuration
     (``cooptrack replay``; :mod:`~scenarios.experiments.replay`)."""
 
     @model_validator(mode="after")
@@ -149,6 +157,11 @@ class ClosedLoopScenario(ScenarioConfig):
             self.planner, len(self.uavs), self.time.dt, s.range_random_std, s.angle_random_std[0]
         )
         object.__setattr__(self, "planner", planner)  # the derived defaults, filled in once
+        if self.fusion == "local-information" and self.filter.bias != "white":
+            raise ValueError(
+                f'fusion = "local-information": the paper\'s fusion takes white filters only, '
+                f'got filter.bias = "{self.filter.bias}" (use fusion = "central")'
+            )
         if self.replay is not None:
             replay.check(self)
         return self
@@ -518,6 +531,29 @@ class _Filters:
         return self.start(observations[0], self.B_fused)
 
 
+class LocalInformation(FilterBank):
+    """The paper's fusion structure (Step 3.4 and Step 4, eq. 46-47): each UAV's local corrected
+    IMM-CIF weights its models' information contributions by its updated mode probabilities,
+    ``i_u = sum_j mu_j i_j``, ``I_u = sum_j mu_j I_j``, and the central filter adds their sum over the
+    UAVs, ``Y+ = Y- + sum_u I_u``, ``y+ = y- + sum_u i_u``. The paper does not say how the central
+    filter predicts: here it is an IMM over the same models, mixing and predicting as every IMM does,
+    each of its models updated with the same summed contributions, its mode probabilities following
+    each model's likelihood of them (:func:`estimation.fusion.information_update`). It starts, like
+    the central filter, from the first step's corrected localisations."""
+
+    def __init__(self, start, observe, local: FilterBank, method: int):
+        super().__init__(start, observe)
+        self.local, self.method = local, method
+
+    def step(self, k: int, measured: Measured) -> Estimate:
+        if self.filter is None:
+            return super().step(k, measured)
+        i, I = self.local.filter.mode_weighted_contributions()  # (R, L, n, 6), (R, L, n, 6, 6)
+        self.filter.update_information(i[:, self.method].sum(axis=1), I[:, self.method].sum(axis=1))
+        f = self.filter
+        return Estimate(f.x, f.P, f.mu)
+
+
 def build(cfg: ClosedLoopScenario, seeds) -> ClosedLoop:
     """The closed loop of ``cfg`` for the runs of ``seeds`` (one batch); with ``cfg.replay``, along the
     recorded paths of that folder's runs of ``seeds``, without a planner."""
@@ -525,6 +561,11 @@ def build(cfg: ClosedLoopScenario, seeds) -> ClosedLoop:
     corrector, localiser = correction_tools(cfg.correction, n_p)
     localisation = Localisation(cfg, localiser, corrector.problem)
     filters = _Filters(cfg, localisation.splits)
+    local = FilterBank(filters.start_local, filters.local)
+    if cfg.fusion == "local-information":
+        fusion = LocalInformation(filters.start_fused, filters.fused, local, LOCAL.index("corrected"))
+    else:
+        fusion = FilterBank(filters.start_fused, filters.fused)
     if cfg.replay is not None:  # the recorded paths flown again, no planner
         flown = replay.recorded_runs(cfg.replay, seeds)
         planning, dynamics = replay.FlownPlans(flown), replay.FlownPaths(flown)
@@ -541,8 +582,8 @@ def build(cfg: ClosedLoopScenario, seeds) -> ClosedLoop:
         sensing=Sensing(cfg, seeds),
         correction=Correction(cfg, corrector),
         localisation=localisation,
-        local_filters=FilterBank(filters.start_local, filters.local),
-        fusion=FilterBank(filters.start_fused, filters.fused),
+        local_filters=local,
+        fusion=fusion,
         planning=planning,
         dynamics=dynamics,
     )

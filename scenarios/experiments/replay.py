@@ -26,6 +26,7 @@ MAY_DIFFER = (
     "name",
     "description",
     "filter",
+    "fusion",
     "noise_point",
     "correction",
     "metrics",

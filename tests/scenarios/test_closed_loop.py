@@ -209,3 +209,42 @@ def test_the_localisation_aware_planner_gets_each_uavs_own_noise():
     assert loc["corrected/uav1/loc3d2"][0] == fixed["corrected/uav1/loc3d2"][0]
     assert not np.allclose(loc["planner/controls"], fixed["planner/controls"])
     assert loc["planner/fallback"].sum() == 0 and np.all(np.isfinite(loc["fused/pos2"]))
+
+
+def test_the_papers_local_information_fusion_with_one_uav_and_one_model_is_that_uavs_corrected_track():
+    from scenarios.config import read_toml
+    from scenarios.scenario import from_data, shipped
+
+    data = read_toml(shipped()["paper-6.2a"])
+    data["uavs"] = data["uavs"][:1]
+    data["filter"] = {"model": "cv", "q": 1e-4}
+    data["fusion"] = "local-information"
+    cfg = from_data(
+        data, "one UAV", ["time.duration=40", "metrics.transient_s=10", 'planner.solver="sqp"']
+    ).config
+    out = closed_loop.run_once(cfg, run_seed(0, 0))
+    # the same arithmetic but for I's symmetrisation when it is handed over
+    np.testing.assert_allclose(out["fused/pos2"], out["corrected/uav1/pos2"], rtol=1e-6)
+    np.testing.assert_allclose(out["fused/nees"], out["corrected/uav1/nees"], rtol=1e-6)
+
+
+def test_the_papers_local_information_fusion_tracks_like_the_central_one():
+    runs = {}
+    for fusion in ("central", "local-information"):
+        over = ["time.duration=300", "metrics.transient_s=20", 'planner.solver="sqp"', f'fusion="{fusion}"']
+        sc = load("paper-6.2a", over)
+        runs[fusion] = closed_loop.run_once(sc.config, run_seed(0, 0))
+    c, li = runs["central"], runs["local-information"]
+    for key in ("uav/states", "corrected/uav1/pos2"):  # the same local tracks; the plans may part later
+        np.testing.assert_array_equal(li[key][:2], c[key][:2])
+    rmse = {f: np.sqrt(r["fused/pos2"][40:].mean()) for f, r in runs.items()}
+    corrected = min(np.sqrt(li[f"corrected/uav{i}/pos2"][40:].mean()) for i in (1, 2))
+    assert rmse["local-information"] < 0.6 * corrected  # fusing two lines of sight pays as much
+    assert rmse["local-information"] == pytest.approx(rmse["central"], rel=0.05)
+
+
+def test_the_papers_fusion_takes_white_filters_only():
+    from scenarios.config import ScenarioError
+
+    with pytest.raises(ScenarioError, match='fusion = "local-information": the paper\'s fusion takes white'):
+        load("paper-6.2a", ['fusion="local-information"', 'filter.bias="consider"'])
