@@ -146,8 +146,8 @@ class ClosedLoopScenario(ScenarioConfig):
     planning them: run r takes the folder's run r (the same seed, hence the same draws), and the
     sensing, correction, localisation and every filter run anew along its paths; the planner's
     outputs are the recorded ones. Only ``filter``, ``fusion``, ``noise_point``, ``correction``,
-    ``metrics`` and ``monte_carlo.runs`` (at most the folder's) may differ from the folder's configuration
-    (``cooptrack replay``; :mod:`~scenarios.experiments.replay`)."""
+    ``metrics`` and ``monte_carlo.runs`` (at most the folder's) may differ from the folder's
+    configuration (``cooptrack replay``; :mod:`~scenarios.experiments.replay`)."""
 
     @model_validator(mode="after")
     def _consistent(self):
