@@ -228,6 +228,7 @@ def test_the_papers_local_information_fusion_with_one_uav_and_one_model_is_that_
     np.testing.assert_allclose(out["fused/nees"], out["corrected/uav1/nees"], rtol=1e-6)
 
 
+@pytest.mark.slow  # 2 x 300 s of closed loop; the estimation tests check the fusion itself
 def test_the_papers_local_information_fusion_tracks_like_the_central_one():
     runs = {}
     for fusion in ("central", "local-information"):
