@@ -13,7 +13,7 @@ from scenarios.config import ScenarioError
 from scenarios.runner import load_runs, run_scenario
 from scenarios.scenario import load, replay
 
-SHORT = ["time.duration=30", "metrics.transient_s=10", "monte_carlo.runs=2", 'planner.solver="ipopt"']
+SHORT = ["time.duration=20", "metrics.transient_s=5", "monte_carlo.runs=2", 'planner.solver="sqp"']
 
 
 @pytest.fixture(scope="module")
@@ -47,15 +47,15 @@ def test_other_filter_settings_change_the_tracks_not_the_paths_or_the_data(recor
     same = ["uav/states", "truth/xy", "planner/controls", "navigation/uav1/loc3d2", "corrected/uav2/loc3d2"]
     for key in same:  # the paths flown and what was measured along them
         np.testing.assert_array_equal(again[0][key], runs[0][key], err_msg=key)
-    assert not np.allclose(again[0]["fused/pos2"][10:], runs[0]["fused/pos2"][10:])
-    assert not np.allclose(again[0]["corrected/uav1/nees"][10:], runs[0]["corrected/uav1/nees"][10:])
+    assert not np.allclose(again[0]["fused/pos2"][5:], runs[0]["fused/pos2"][5:])
+    assert not np.allclose(again[0]["corrected/uav1/nees"][5:], runs[0]["corrected/uav1/nees"][5:])
 
 
 @pytest.mark.parametrize(
     "override, words",
     [
         ("planner.horizon=5", ["planner.horizon = 5", "differs from the folder's 9", "only filter"]),
-        ("time.duration=20", ["time.duration = 20.0", "differs"]),
+        ("time.duration=15", ["time.duration = 15.0", "differs"]),
         ('systematic="drawn"', ["systematic = 'drawn'", "differs"]),
         ("monte_carlo.seed=1", ["monte_carlo.seed = 1", "differs"]),
         ("monte_carlo.runs=3", ["monte_carlo.runs = 3", "has 2 runs", "1 to 2"]),
@@ -106,7 +106,7 @@ def test_the_command_line_replays_into_its_own_folder(recorded, tmp_path, capsys
     summary = json.loads((out / "summary.json").read_text())
     assert summary["provenance"]["config"]["replay"] == str(folder)
     assert summary["planner"]["replayed_from"] == str(folder)
-    assert "Recorded planner, not solved again in this replay (ipopt)" in capsys.readouterr().out
+    assert "Recorded planner, not solved again in this replay (sqp)" in capsys.readouterr().out
     assert main(["replay", str(folder), "--out", str(folder), "--quiet"]) == 2
     assert "the replayed folder itself" in capsys.readouterr().err
     assert main(["replay", str(folder), "--set", "planner.horizon=5", "--out", str(out / "x")]) == 2

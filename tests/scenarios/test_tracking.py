@@ -60,7 +60,11 @@ def test_a_turn_window_between_two_samples_adds_no_empty_segment(tmp_path, recwa
     assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]
 
 
-@pytest.mark.parametrize("solver", ["ipopt", "sqp", "gradient-scaled", "gradient"])
+# the published gradient runs to its iteration cap every step (11 s here); the closed loop's own test
+# checks the same for it with 2 and 3 UAVs, so here it is a slow check
+@pytest.mark.parametrize(
+    "solver", ["ipopt", "sqp", "gradient-scaled", pytest.param("gradient", marks=pytest.mark.slow)]
+)
 def test_a_planned_loop_applies_bounded_controls_through_the_uav_model(solver):
     sc = load("tracking-6.2a", ["time.duration=30", "metrics.transient_s=5", f'planner.solver="{solver}"'])
     cfg = sc.config
