@@ -7,7 +7,8 @@
    starts.
 2. **Filters** (``--compare-bias``): the same for ``filter.bias`` = white, consider and estimate
    (the ``sqp`` planner, so that the planner's share does not hide the filters'), with each stage's
-   ratio to white, all measured in that one invocation.
+   ratio to white, all measured in that one invocation; ``--compare-noise-point`` the same for
+   ``noise_point`` = measurements and prediction.
 3. **Goals** (``--goals``): the Monte Carlos the toolkit is judged by, timed end to end on
    ``--workers`` processes: 200 runs of paper-6.2a with the generated planner and with IPOPT (JIT),
    ``make demo``'s runs, and the horizon sweep of docs/sweeps.md (8 runs at N_p = 5 ... 17), each
@@ -93,25 +94,38 @@ def print_stages(rows) -> None:
         print(f"  {r['solver']:<9}{r['batch']:>5}{cells}{r['ms_per_run_step']:>10.3f}")
 
 
-def compare_bias(
-    scenario="paper-6.2a", batches=(8,), duration=300.0, modes=("white", "consider", "estimate")
-):
-    """Per-stage ms per run-step for every ``filter.bias`` mode (sqp planner), with ratios to the first."""
-    rows = {m: stages(scenario, ["sqp"], batches, duration, [f'filter.bias="{m}"']) for m in modes}
+def compare(key, values, scenario="paper-6.2a", batches=(8,), duration=300.0, solver="sqp"):
+    """Per-stage ms per run-step for every value of the scenario ``key`` (the ``sqp`` planner, so
+    that the planner's share does not hide the others'), with ratios to the first value, all
+    measured in this one invocation."""
+    rows = {v: stages(scenario, [solver], batches, duration, [f'{key}="{v}"']) for v in values}
     names = [*STAGES, "the rest", "total"]
     for i, R in enumerate(batches):
-        print(f"\nfilter.bias comparison, {scenario}, R = {R}: ms per run-step (ratio to {modes[0]})")
-        print(f"  {'stage':<16}" + "".join(f"{m:>22}" for m in modes))
+        print(f"\n{key} comparison, {scenario}, R = {R}: ms per run-step (ratio to {values[0]})")
+        print(f"  {'stage':<16}" + "".join(f"{v:>22}" for v in values))
         for n in names:
             cells = []
-            for m in modes:
-                r = rows[m][i]
+            for v in values:
+                r = rows[v][i]
                 ms = r["ms_per_run_step"] if n == "total" else r["stages_ms_per_run_step"][n]
-                base = rows[modes[0]][i]
+                base = rows[values[0]][i]
                 b = base["ms_per_run_step"] if n == "total" else base["stages_ms_per_run_step"][n]
                 cells.append(f"{ms:>13.3f} {f'({ms / b:.2f}x)' if b > 0 else '':>8}")
             print(f"  {n:<16}" + "".join(cells))
-    return [r for m in modes for r in rows[m]]
+    return [r for v in values for r in rows[v]]
+
+
+def compare_bias(
+    scenario="paper-6.2a", batches=(8,), duration=300.0, modes=("white", "consider", "estimate")
+):
+    """:func:`compare` over ``filter.bias``."""
+    return compare("filter.bias", modes, scenario, batches, duration)
+
+
+def compare_noise_point(scenario="paper-6.2a", batches=(8,), duration=300.0):
+    """:func:`compare` over ``noise_point``: the localisation's noise at the measurements or at the
+    receiving filters' predictions (one more evaluation per receiving filter)."""
+    return compare("noise_point", ("measurements", "prediction"), scenario, batches, duration)
 
 
 def _timed_run(name, overrides, runs, workers, batch=None) -> dict:
@@ -202,12 +216,18 @@ if __name__ == "__main__":
     ap.add_argument("--solvers", default=",".join(SOLVERS))
     ap.add_argument("--goals", action="store_true", help="also time the Monte Carlos of the goals (~1 h)")
     ap.add_argument("--compare-bias", action="store_true", help="white vs consider vs estimate filters")
+    ap.add_argument(
+        "--compare-noise-point",
+        action="store_true",
+        help="the localisation's noise at the measurements vs the prediction",
+    )
     ap.add_argument("--no-stages", action="store_true", help="only the goals")
     ap.add_argument("--skip-ipopt-200", action="store_true", help="goals without the 200 IPOPT runs")
     ap.add_argument("--json", dest="json_path", metavar="FILE")
     a = ap.parse_args()
-    if a.compare_bias:
-        rows = compare_bias(a.scenario, [int(b) for b in a.batches.split(",")], a.duration)
+    if a.compare_bias or a.compare_noise_point:
+        run = compare_bias if a.compare_bias else compare_noise_point
+        rows = run(a.scenario, [int(b) for b in a.batches.split(",")], a.duration)
         if a.json_path:
             Path(a.json_path).write_text(json.dumps(rows, indent=1) + "\n")
     elif a.no_stages:
