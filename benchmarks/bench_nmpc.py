@@ -19,7 +19,7 @@
    (``SingleShooting.cost_function``), IPOPT's from its own replay of the same states.
 
 Rows: ipopt (and ipopt with JIT), sqp, gradient-scaled, distributed ipopt, and the ``gradient``
-solver in its published setting, with each switch of SPEC section 4.1 flipped alone, and as the
+solver in its published setting, with each switch of docs/solvers.md flipped alone, and as the
 monotone log-det method (``MONOTONE_LOGDET``). The gradient rows use the compiled cost-and-gradient
 function when a C compiler is present (``--no-jit`` to switch off). Timings are printed, never
 asserted. ``python benchmarks/bench_nmpc.py [--window 20] [--json FILE]``; with ``--horizons 9,30``

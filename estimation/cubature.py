@@ -1,4 +1,4 @@
-"""Cubature Kalman filter (CKF) and cubature information filter (CIF) (SPEC section 3).
+"""Cubature Kalman filter (CKF) and cubature information filter (CIF) (paper section 3.3; docs/estimation.md).
 
 Third-degree spherical-radial cubature rule (Arasaratnam & Haykin 2009): for ``x ~ N(x_hat, P)``
 with ``P = S S^T`` (lower Cholesky), the 2n equally weighted points are

@@ -1,4 +1,4 @@
-"""Tracking-filter settings (SPEC section 3): the CV cubature information filter or the IMM-CIF over
+"""Tracking-filter settings (paper sections 3.3, 4.1): the CV cubature information filter or the IMM-CIF over
 {CV, CA, CT(|Omega|)} or {CV, CT(+Omega), CT(-Omega)}, and how a filter is started from a first
 range/bearing measurement.
 

@@ -1,4 +1,4 @@
-"""Fisher information of the fused target estimate over a planning horizon (SPEC section 4).
+"""Fisher information of the fused target estimate over a planning horizon (paper section 4).
 
 The single source of the planner's information model: ``nmpc`` builds its cost from these functions
 and never re-derives them. Every function is written once and evaluates with numpy arrays or builds

@@ -1,4 +1,4 @@
-"""Frames and rotations (SPEC section 0).
+"""Frames and rotations (the conventions of docs/estimation.md).
 
 * Geographic frame *g*: local ENU (x east, y north, z up); the UAV *stable* frame is parallel to it.
 * Body frame *u*: x forward, y left, z up.

@@ -1,4 +1,4 @@
-"""Multi-sensor information fusion (SPEC section 3; the corrected form of paper eq. 47).
+"""Multi-sensor information fusion (the corrected form of paper eq. 47; docs/estimation.md).
 
 In information form the fused update is additive: with every sensor's contribution ``(i_s, I_s)``
 computed against the same prediction,

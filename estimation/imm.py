@@ -1,4 +1,4 @@
-"""Interacting multiple model estimator over cubature information filters (SPEC section 3).
+"""Interacting multiple model estimator over cubature information filters (paper eq. 18-22).
 
 Models (e.g. CV, CA, CT(|W|)) share one state; ``transition[i, j]`` is the probability of switching
 from model i to model j in one step (rows sum to 1). One cycle (Bar-Shalom, Li & Kirubarajan 2001,

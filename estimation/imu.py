@@ -1,4 +1,4 @@
-"""The navigation attitude error of an IMU: the Madgwick filter on simulated MARG samples (SPEC section 2.4).
+"""The navigation attitude error of an IMU: the Madgwick filter on simulated MARG samples (paper 6.1(c)).
 
     e(t) = wrap(theta_est(t) - theta_true(t))      (yaw, pitch, roll; rad)
 

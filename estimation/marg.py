@@ -1,4 +1,4 @@
-"""A simulated MARG sensor (gyroscope, accelerometer, magnetometer) along a flight path (SPEC section 2.4).
+"""A simulated MARG sensor (gyroscope, accelerometer, magnetometer) along a flight path (paper 6.1(c)).
 
 With ``M = rotation(theta)`` (body forward-left-up -> ENU), ``K`` samples, ``dt = 1 / rate_hz``:
 

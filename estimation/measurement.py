@@ -1,4 +1,4 @@
-"""Measurement models (SPEC section 1.3; paper eq. 9).
+"""Measurement models (paper eq. 9).
 
 * ``RangeBearing``: the 2-D range/bearing of the target from a sensor at (x_s, y_s),
   ``h = [sqrt(dx^2 + dy^2), atan2(dy, dx)]`` with ``d = target - sensor``, noise

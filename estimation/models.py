@@ -1,4 +1,4 @@
-"""Target motion models CV, CA, CT(|W|) and the signed CT(+W), CT(-W) (SPEC section 1.2; paper eq. 5-8).
+"""Target motion models CV, CA, CT(|W|) and the signed CT(+W), CT(-W) (paper eq. 5-8; docs/estimation.md).
 
 State ``x_t = [x, vx, ax, y, vy, ay]`` (per-axis blocks, block-diagonal over the two axes). Each
 model is the discrete pair ``x_{k+1} = F x_k + w_k``, ``w_k ~ N(0, Q)`` with ``Q = G diag(q_x, q_y) G^T``:

@@ -1,4 +1,4 @@
-"""Sensor and error models of a UAV (SPEC section 1.3).
+"""Sensor and error models of a UAV (paper section 3.1; docs/attitude.md).
 
 * **Body-frame spherical observation** of a point P by a UAV at X with true attitude theta:
   the true body vector ``b = M(theta)^T (P - X)`` and its spherical coordinates ``(r, beta, eps)``

@@ -1,4 +1,4 @@
-"""Ground truth for a manoeuvring surface target: a coordinated-turn trajectory (SPEC section 1.2).
+"""Ground truth for a manoeuvring surface target: a coordinated-turn trajectory (paper eq. 5-8).
 
 The truth is *not* produced with the filters' models. The target keeps its speed and turns at a
 heading rate that is piecewise constant in time (a schedule of windows, positive = counter-clockwise

@@ -1,4 +1,4 @@
-"""Receding-horizon observation planning (NMPC) for the UAVs (SPEC sections 1.1 and 4).
+"""Receding-horizon observation planning (NMPC) for the UAVs (paper eq. 1-4 and section 4; docs/nmpc.md).
 
 * :mod:`nmpc.uav` — the UAV model (CasADi and numpy from one definition, Euler or RK4);
 * :mod:`nmpc.problem` — :class:`~nmpc.problem.PlannerConfig`, :class:`~nmpc.problem.Snapshot` and the

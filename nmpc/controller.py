@@ -1,4 +1,4 @@
-"""Receding-horizon control: solve, apply the first control, shift, repeat (SPEC section 4).
+"""Receding-horizon control: solve, apply the first control, shift, repeat (paper section 4; docs/nmpc.md).
 
 Every call of :meth:`Controller.step` builds a :class:`nmpc.problem.Snapshot` from the UAV states
 and the fused target estimate, warm-starts the solver from the previous plan shifted by one step

@@ -23,7 +23,7 @@ recursion what:
   ``Y_m|m-1`` fixed. The recursion is then the gradient of the *frozen-prior* cost
   ``sum_m L_m(A_m(U), P_m|m-1(U_bar))`` at ``U = U_bar``, not of ``J``.
 
-The stage costs of the paper's criterion (SPEC section 4.1) on the information
+The stage costs of the paper's criterion (Algorithm 1, eq. 26-46) on the information
 ``Y_m|m = Y_m|m-1 + E A_m E^T`` (``A_m`` the 2x2 position information all UAVs add at m, ``E`` the
 position selector) use the matrix determinant lemma ``|Y_m|m| = |I + A_m P_pos| / |P_m|m-1|``
 (``P_pos`` the position block of the prior covariance):

@@ -1,4 +1,4 @@
-"""The layout of the planning problem's flat parameter vector ``p`` (SPEC section 4).
+"""The layout of the planning problem's flat parameter vector ``p`` (docs/nmpc.md).
 
 The NLPs are built once on the symbol ``p``; a step only packs a snapshot into it. ``p`` is the
 concatenation, in this order, of the blocks

@@ -1,4 +1,4 @@
-"""The receding-horizon observation-planning problem (SPEC section 4; paper section 4).
+"""The receding-horizon observation-planning problem (paper section 4; docs/nmpc.md).
 
 At step k, given every UAV's state, the fused target estimate ``x_hat`` and its covariance ``P``
 (``= Y^-1``), choose the controls ``u_{i,0..N_p-1}`` of the *free* UAVs to minimise

@@ -1,4 +1,4 @@
-"""UAV kinematics at autopilot level (SPEC section 1.1; paper eq. 1-4).
+"""UAV kinematics at autopilot level (paper eq. 1-4).
 
 State ``x = [x, y, psi, v, omega]`` (m, m, rad, m/s, rad/s), control ``u = [u_v, u_omega]`` (m/s, rad/s):
 
@@ -85,7 +85,7 @@ def _get(a, i):
 
 
 def rhs(x, u, tau_v, tau_omega):
-    """Continuous-time right-hand side ``f(x, u)`` of SPEC 1.1 (numpy (..., 5) or CasADi 5x1)."""
+    """Continuous-time right-hand side ``f(x, u)`` of paper eq. 1-4 (numpy (..., 5) or CasADi 5x1)."""
     o = ops(x, u)
     psi, v, w = _get(x, 2), _get(x, 3), _get(x, 4)
     return o.vector(

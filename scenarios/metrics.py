@@ -1,4 +1,4 @@
-"""Tracking metrics (SPEC section 6): RMSE over Monte-Carlo runs and NEES.
+"""Tracking metrics (docs/closed-loop.md): RMSE over Monte-Carlo runs and NEES.
 
 RMSE over runs per time step (a curve) and over all runs and the steps after a start-up transient
 (one number; the excluded span is reported alongside), the RMSE over the last part of the run

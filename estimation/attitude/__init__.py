@@ -1,4 +1,4 @@
-"""Attitude correction from cooperative platforms and target localisation (SPEC section 2; paper section 3).
+"""Attitude correction from cooperative platforms and target localisation (paper section 3; docs/attitude.md).
 
 Per UAV and time step the target is localised as ``X_t = X* + M(theta) s(z_t)`` with the
 navigation attitude ``theta*``, the true attitude (static, a simulation-only reference) or the

@@ -1,4 +1,4 @@
-"""First-order covariance of a localised target, per method (SPEC section 2).
+"""First-order covariance of a localised target, per method (paper section 3; docs/attitude.md).
 
 The target is localised as ``X_t = X* + M(theta) s(z_t)`` with the attitude each method uses
 (:mod:`estimation.attitude.localisation`). Its covariance propagates the remaining errors to first

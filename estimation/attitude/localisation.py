@@ -1,4 +1,4 @@
-"""Target localisation from a UAV's observation, by each method's attitude (SPEC section 2).
+"""Target localisation from a UAV's observation, by each method's attitude (paper section 3).
 
 ``X_t = X* + M(theta) s(z_t)`` with ``X*`` the RTK-measured UAV position, ``z_t`` the body-frame
 spherical observation of the target and ``theta`` the attitude the method uses: ``theta*`` the

@@ -13,7 +13,7 @@
 always condense, and refuse the other choice with a one-line error (:func:`check_transcription`, also
 run when a scenario is loaded; ``auto`` resolves to their one choice).
 
-:func:`make_solver` builds one for a configuration: joint, or distributed per SPEC section 4
+:func:`make_solver` builds one for a configuration: joint, or distributed per the paper's J_i (section 4)
 (:class:`~nmpc.solvers.distributed.DistributedSolver` runs one of them per UAV in turn).
 :data:`PlannerSettings` is a whole planner — the problem (:class:`nmpc.problem.PlannerConfig`), the
 solver by name, its options and the warm-start switch — as one typed object, a discriminated union

@@ -1,4 +1,4 @@
-"""Distributed planning: each UAV optimises its own controls in turn (the paper's J_i, SPEC section 4).
+"""Distributed planning: each UAV optimises its own controls in turn (the paper's J_i, section 4).
 
 One sub-problem per UAV (:class:`nmpc.problem.Problem` with ``free = (i,)``) and one solver for each,
 all built once. At every step the UAVs are visited in order (one Gauss-Seidel pass): UAV i

@@ -1,4 +1,4 @@
-"""``gradient``: the paper's Algorithm 1 as published (SPEC section 4.1), penalty gradient descent.
+"""``gradient``: the paper's Algorithm 1 as published (Algorithm 1, eq. 26-46), penalty gradient descent.
 
 The defaults are the published method; every choice the project could make otherwise is an option,
 so that a user can flip one and see what it does (docs/solvers.md has the measurements):
@@ -62,7 +62,7 @@ SWITCHES = {  # option: (published, alternative)
     "descent": ("per-uav", "joint"),
     "output": ("last", "best"),
 }
-# The monotone log-det method on the problem's own model and exact gradient (SPEC section 4.1's
+# The monotone log-det method on the problem's own model and exact gradient (docs/solvers.md's
 # alternatives together, except the start and the output, which it shares with the published one).
 MONOTONE_LOGDET = {"criterion": "logdet", "model": "cv6", "costate": "exact", "rule": "monotone",
                    "penalty": "quadratic", "descent": "joint"}  # fmt: skip

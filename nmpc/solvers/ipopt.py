@@ -1,4 +1,4 @@
-"""``ipopt``: interior point on the multiple-shooting transcription (SPEC section 4).
+"""``ipopt``: interior point on the multiple-shooting transcription (docs/nmpc.md).
 
 IPOPT (``casadi.nlpsol``, SX, ``expand=True``) solves the scaled NLP of :mod:`nmpc.shooting`,
 

@@ -1,4 +1,4 @@
-"""The localisation experiments of the paper's section 6.1 (SPEC section 5): one or more UAVs localise a
+"""The localisation experiments of the paper's section 6.1 (docs/attitude.md): one or more UAVs localise a
 distant target from body-frame observations, with the navigation attitude, the true attitude (static)
 or the attitude corrected from cooperative platforms; a tracking filter runs on each method's
 localised positions.
@@ -256,7 +256,7 @@ HEADLINE = {
 
 
 def summarise(cfg: AttitudeScenario, results: list[dict]) -> dict:
-    """RMSE numbers per UAV and method (SPEC section 6); ``metrics`` is the first UAV's."""
+    """RMSE numbers per UAV and method (docs/attitude.md); ``metrics`` is the first UAV's."""
     t = cfg.time.times
     transient = cfg.metrics.transient_s
     per_uav = {}

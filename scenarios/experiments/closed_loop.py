@@ -685,7 +685,7 @@ def curves(cfg: ClosedLoopScenario, results: list[dict]) -> dict[str, np.ndarray
 
 
 def summarise(cfg: ClosedLoopScenario, results: list[dict]) -> dict:
-    """SPEC section 6's numbers for every track, the fused NEES per segment, planner and geometry."""
+    """The paper's Tables 11-13 numbers for every track, the fused NEES per segment, planner, geometry."""
     t, tr = cfg.time.times, cfg.metrics.transient_s
     metrics = {}
     for name, prefix in _tracks(cfg):

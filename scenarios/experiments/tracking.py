@@ -1,4 +1,4 @@
-"""Tracking a manoeuvring target from UAVs with ideal localisation (the demo; SPEC sections 3-4).
+"""Tracking a manoeuvring target from UAVs with ideal localisation (docs/estimation.md).
 
 The target follows a coordinated-turn path (:func:`estimation.truth.coordinated_turn_truth`). Each
 UAV measures its range and bearing with white noise (no attitude or sensor bias: the localisation

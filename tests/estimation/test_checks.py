@@ -75,7 +75,6 @@ def test_imm_update_refuses_what_is_not_an_observation():
 
 
 def test_inv_spd_refuses_an_indefinite_matrix_as_its_docstring_says():
-    assert np.linalg.inv(np.diag([1.0, -1.0])) is not None  # numpy inverts it
     _raises(NotPositiveDefiniteError, "smallest eigenvalue -1.000e\\+00", inv_spd, np.diag([1.0, -1.0]), "Y")
     np.testing.assert_allclose(inv_spd(np.diag([2.0, 4.0])), np.diag([0.5, 0.25]))
 
