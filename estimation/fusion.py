@@ -48,6 +48,14 @@ def fuse(Y, y, sum_I, sum_i):
     return Y + sum_I, y + sum_i
 
 
+def _information(P):
+    """``Y = P^-1`` of a prediction; an exactly singular ``P`` is a one-line error."""
+    try:
+        return sym(np.linalg.inv(P))
+    except np.linalg.LinAlgError:
+        raise NotPositiveDefiniteError("predicted covariance P is singular") from None
+
+
 def cif_update(x, P, observations, noise="effective", check=True, contributions=False):
     """One fused cubature-information update of stacked predictions ``x (..., n)``, ``P (..., n, n)``.
 
@@ -60,10 +68,7 @@ def cif_update(x, P, observations, noise="effective", check=True, contributions=
         observations = as_observations(observations, "cif_update")
     # P is SPD-checked by the Cholesky factor of the cubature points just after, so the inversion
     # here only needs to catch an exactly singular matrix
-    try:
-        Y = sym(np.linalg.inv(P))
-    except np.linalg.LinAlgError:
-        raise NotPositiveDefiniteError("predicted covariance P is singular") from None
+    Y = _information(P)
     sum_i, sum_I, loglik, innovations = local_contributions(x, P, Y, observations, noise, check=False)
     Y, y = fuse(Y, (Y @ x[..., None])[..., 0], sum_I, sum_i)
     x, P = information_to_moments(Y, y, check=False)
@@ -86,10 +91,7 @@ def information_update(x, P, i, I):
     largest; the constant of the projection is the same for every prediction of a stack that shares
     ``I``, so mode probabilities do not depend on it).
     """
-    try:
-        Y = sym(np.linalg.inv(P))
-    except np.linalg.LinAlgError:
-        raise NotPositiveDefiniteError("predicted covariance P is singular") from None
+    Y = _information(P)
     x_new, P_new = information_to_moments(*fuse(Y, (Y @ x[..., None])[..., 0], I, i), check=False)
     lam, V = np.linalg.eigh(sym(I))
     keep = lam > RANK_TOL * lam[..., -1:]

@@ -37,6 +37,7 @@ from tqdm import tqdm
 from scenarios import provenance
 from scenarios.config import ScenarioError
 from scenarios.executors import SerialExecutor
+from scenarios.experiments.replay import folder_config
 from scenarios.output import atomic_write, make_folder, prepare_output
 from scenarios.scenario import Scenario, from_data
 
@@ -523,12 +524,10 @@ def replot(out) -> list[Path]:
     out = Path(out)
     path = out / "summary.json"
     try:
-        summary = json.loads(path.read_text())
-        p = summary["provenance"]
-        config, source, fingerprint = p["config"], str(p["source"]), p["fingerprint"]
-    except (OSError, ValueError, KeyError, TypeError) as e:
-        why = e.strerror if isinstance(e, OSError) else f"{type(e).__name__}: {e}"
-        raise ScenarioError(f"{path}: not the summary of a finished run folder ({why})") from None
+        config, source, fingerprint = folder_config(out)
+    except ValueError as e:
+        raise ScenarioError(str(e)) from None
+    summary = json.loads(path.read_text())
     try:
         scenario = from_data(config, source)
     except ScenarioError as e:
