@@ -30,9 +30,27 @@ def augmented_models(models, n_bias: int, q_bias: float = 0.0) -> list[MotionMod
     if not q_bias >= 0.0:
         raise ValueError(f"q_bias must be >= 0, got {q_bias!r}")
     return [
-        replace(m, F=block_diag(m.F, np.eye(n_bias)), Q=block_diag(m.Q, q_bias * np.eye(n_bias)))
+        replace(
+            m,
+            F=block_diag(m.F, np.eye(n_bias)),
+            Q=block_diag(m.Q, q_bias * np.eye(n_bias)),
+            noise=None if m.noise is None else _with_bias_noise(m.noise, m.n, q_bias),
+        )
         for m in models
     ]
+
+
+def _with_bias_noise(noise, n, q_bias):
+    """A state-dependent noise of the target part (its transition passes the biases through) with the
+    biases' random walk on the rest."""
+
+    def augmented(x):
+        out = noise(x)  # (..., n + n_b, n + n_b), zero outside the target block
+        k = np.arange(n, x.shape[-1])
+        out[..., k, k] += q_bias
+        return out
+
+    return augmented
 
 
 def augmented_prior(x0, P0, C0, B):

@@ -21,9 +21,10 @@ innovation covariance that the linearisation does not explain is added to the no
 then equals the CKF exactly (Woodbury) for one sensor, nonlinear ``h`` included. With
 ``noise="nominal"`` ``R~ = R``, the textbook CIF, which equals the CKF only for linear ``h``.
 
-*Prediction*: the target models are linear, for which the cubature rule is exact; ``predict``
-therefore computes ``x- = F x``, ``P- = F P F^T + Q`` directly (``predict_cubature`` is the general
-rule, kept for nonlinear transitions and to test that the two agree).
+*Prediction*: for a linear target model the cubature rule is exact; ``predict`` therefore computes
+``x- = F x``, ``P- = F P F^T + Q`` directly (``predict_cubature`` is the general rule, kept to test
+that the two agree). The nonlinear coordinated turn whose rate is a state
+(:func:`estimation.models.ct_rate`) is predicted to first order (:func:`predict_linearised`).
 
 All functions work on stacks: ``x (..., n)``, ``P (..., n, n)`` (e.g. the models of an IMM at once).
 They check their arguments (:mod:`estimation.checks`); ``check=False`` is for a caller that has
@@ -99,6 +100,29 @@ def predict_cubature(x, P, f, Q, check=True):
     d = fp - xm[..., None, :]
     P = sym(np.swapaxes(d, -1, -2) @ d / d.shape[-2] + Q)
     return xm, P
+
+
+def jacobian(f, x, rel_step=1e-6):
+    """Central-difference Jacobian ``(..., n, n)`` of a vectorised ``f((..., n)) -> (..., n)`` at
+    ``x (..., n)``; the step of entry i is ``rel_step * max(1, |x_i|)``."""
+    n = x.shape[-1]
+    h = rel_step * np.maximum(1.0, np.abs(x))  # (..., n)
+    E = np.eye(n) * h[..., None, :]  # (..., n, n): row i steps entry i
+    pts = np.concatenate((x[..., None, :] + E, x[..., None, :] - E), axis=-2)
+    fp = f(pts)
+    return ((fp[..., :n, :] - fp[..., n:, :]) / (2 * h[..., :, None])).swapaxes(-1, -2)
+
+
+def predict_linearised(x, P, f, Q):
+    """First-order prediction through ``f``: ``x- = f(x)``, ``P- = F P F^T + Q`` with ``F`` the
+    Jacobian at the estimate (``Q (n, n)`` or one per estimate); returns ``(x-, P-, F)``.
+
+    The IMM predicts the coordinated turn whose rate is a state this way, not by the cubature
+    rule: the cubature mean of a velocity turned by an uncertain angle is shorter than the
+    velocity, so every step shortens the speed, and the speed's small noise lets the
+    measurements repair it only slowly (docs/estimation.md measures both)."""
+    F = jacobian(f, x)
+    return f(x), sym(F @ P @ F.swapaxes(-1, -2) + Q), F
 
 
 def measurement_moments(x, P, model, sensor, what="predicted covariance P", check=True):

@@ -28,16 +28,20 @@ from estimation.imm import IMM
 from estimation.measurement import RangeBearing
 
 Probability = Annotated[float, Field(ge=0.0, le=1.0)]
-Probabilities3 = Annotated[tuple[Probability, Probability, Probability], BeforeValidator(as_tuple)]
+Probabilities = Annotated[tuple[Probability, ...], BeforeValidator(as_tuple)]
 Stay = Annotated[float, Field(gt=0.0, le=1.0)]
+StayProbabilities = Annotated[tuple[Stay, ...], BeforeValidator(as_tuple)]
+#: the modes beside CV of each ``turn``
+TURN_MODES = {"axis": ("CA", "CT"), "signed": ("CT+", "CT-"), "rate": ("CTR",)}
 
 
-def _per_mode(v):
-    """One number for every mode, or one per mode."""
-    return (v, v, v) if isinstance(v, int | float) and not isinstance(v, bool) else as_tuple(v)
-
-
-StayProbabilities = Annotated[tuple[Stay, Stay, Stay], BeforeValidator(_per_mode)]
+def _equal(v) -> bool:
+    """A list of numbers, all the same."""
+    return (
+        isinstance(v, list | tuple)
+        and len(v) > 0
+        and all(isinstance(x, int | float) and x == v[0] for x in v)
+    )
 
 
 class _Start(Config):
@@ -97,9 +101,10 @@ class CvFilter(_Start):
 
 
 class ImmFilter(_Start):
-    """The IMM-CIF over CV, CA and CT(|Omega|), or with ``turn = "signed"`` over CV and the coordinated
-    turns CT(+Omega), CT(-Omega). The defaults of ``acc_floor``, ``q_ca``, ``q_ct`` and ``p_stay`` are
-    those of the consistency study in docs/estimation.md."""
+    """The IMM-CIF over CV, CA and CT(|Omega|); with ``turn = "signed"`` over CV and the coordinated
+    turns CT(+Omega), CT(-Omega); with ``turn = "rate"`` over CV and the coordinated turn CTR whose
+    rate is a state. The defaults of ``acc_floor``, ``q_ca``, ``q_ct``, ``q_rate`` and ``p_stay`` are
+    those of the consistency studies in docs/estimation.md."""
 
     model: Literal["imm"] = "imm"
     """The interacting multiple model filter (the other choice is ``"cv"``)."""
@@ -114,29 +119,69 @@ class ImmFilter(_Start):
     q_ct: PositiveFloat = 1e-6
     """CT white jerk variance (m^2/s^6)."""
     ct_rate: Annotated[float, Field(gt=0.0, le=math.pi / 2), ANGLE] = math.radians(0.2)
-    """|turn rate| Omega of the CT model(s) (rad/s)."""
-    turn: Literal["axis", "signed"] = "axis"
+    """|turn rate| Omega of the CT model(s) (rad/s; ``turn = "axis"`` or ``"signed"``)."""
+    turn: Literal["axis", "signed", "rate"] = "axis"
     """The manoeuvre models beside CV: ``axis``, CA and CT(|Omega|), which per axis obeys
     d^3x/dt^3 = -Omega^2 dx/dt and follows a turn of either sign through its acceleration states
     (``q_ca``, ``q_ct``); ``signed``, the coordinated turns CT(+Omega) and CT(-Omega), whose velocity
     turns at the known rate, to the left and to the right, with white acceleration noise ``q_turn``
-    and no acceleration state (docs/estimation.md)."""
+    and no acceleration state; ``rate``, the one coordinated turn CTR whose rate is a state (a random
+    walk, ``q_rate``), which on a straight is CV and needs no rate given (docs/estimation.md)."""
     q_turn: PositiveFloat = 1e-5
     """White acceleration variance of the signed turns CT(+Omega), CT(-Omega) (m^2/s^4; ``turn =
     "signed"``): it covers the difference between the target's turn rate and Omega, about (|v|
     dOmega)^2."""
+    q_ctr: PositiveFloat = 1e-5
+    """White acceleration variance of CTR (m^2/s^4; ``turn = "rate"``): the speed's only noise, and
+    the room for the speed errors a rate learnt from the data leaves (docs/estimation.md)."""
+    q_rate: PositiveFloat = 3e-6
+    """Random-walk variance of CTR's turn rate (rad^2/s^3; ``turn = "rate"``): in t seconds the rate
+    may drift by ``sqrt(t q_rate)`` (3e-6: 0.1 deg/s in 1 s; docs/estimation.md has the study)."""
     p_stay: StayProbabilities = (0.998, 0.97, 0.97)
-    """Probability of keeping the mode over one step (the rest is shared equally by the other two
-    modes): one value for all modes, or one per mode (CV, CA, CT; or CV, CT+, CT-)."""
-    mu0: Probabilities3 = (1 / 3, 1 / 3, 1 / 3)
-    """Initial mode probabilities of (CV, CA, CT), or (CV, CT+, CT-); they sum to 1."""
+    """Probability of keeping the mode over one step (the rest is shared equally by the other
+    modes): one value for all modes (or a list of equal values, whatever its length), or one per
+    mode (CV, CA, CT; CV, CT+, CT-; or CV, CTR). Default (0.998, 0.97, 0.97), or (0.998, 0.97)
+    with ``turn = "rate"``."""
+    mu0: Probabilities = (1 / 3, 1 / 3, 1 / 3)
+    """Initial mode probabilities, one per mode, summing to 1. Default: equal, (0.5, 0.5) with
+    ``turn = "rate"`` (and equal ones of another length are taken as equal for its modes)."""
+
+    @model_validator(mode="before")
+    @classmethod
+    def _per_mode_defaults(cls, data):
+        """``p_stay`` and ``mu0`` as one entry per mode of ``turn`` (a single ``p_stay`` for all)."""
+        if not isinstance(data, dict):
+            return data
+        turn = data.get("turn", "axis")
+        if turn not in TURN_MODES:
+            return data  # the field's own check names it
+        M = 1 + len(TURN_MODES[turn])
+        out = dict(data)
+        p, mu0 = out.get("p_stay"), out.get("mu0")
+        if p is None:  # the field's default is that of the three modes of "axis" and "signed"
+            out["p_stay"] = (0.998,) + (0.97,) * (M - 1)
+        elif isinstance(p, int | float) and not isinstance(p, bool):
+            out["p_stay"] = (p,) * M
+        elif _equal(p):  # one value for all modes, e.g. a resolved file whose turn is changed
+            out["p_stay"] = (p[0],) * M
+        if mu0 is None or (_equal(mu0) and len(mu0) != M):  # equal: equal for any number of modes
+            out["mu0"] = (1 / M,) * M
+        return out
 
     @property
     def names(self) -> tuple[str, ...]:
-        return ("CV", "CA", "CT") if self.turn == "axis" else ("CV", "CT+", "CT-")
+        return ("CV", *TURN_MODES[self.turn])
 
     @model_validator(mode="after")
-    def _mu0_sums_to_one(self):
+    def _one_per_mode(self):
+        M = len(self.names)
+        for key in ("p_stay", "mu0"):
+            v = getattr(self, key)
+            if len(v) != M:
+                raise ValueError(
+                    f"{key} = {list(v)}: needs one value per mode {', '.join(self.names)} "
+                    f"(turn = {self.turn!r}), got {len(v)}"
+                )
         if not math.isclose(sum(self.mu0), 1.0, abs_tol=1e-9):
             raise ValueError(f"mu0 = {list(self.mu0)}: must sum to 1 (sums to {sum(self.mu0):.6g})")
         return self
@@ -146,12 +191,15 @@ class ImmFilter(_Start):
         if self.turn == "signed":
             w, q = self.ct_rate, self.q_turn
             return [cv, models.ct_signed(T, w, q, self.acc_floor), models.ct_signed(T, -w, q, self.acc_floor)]
+        if self.turn == "rate":
+            return [cv, models.ct_rate(T, self.q_ctr, self.q_rate, self.acc_floor)]
         return [cv, models.ca(T, self.q_ca), models.ct(T, self.ct_rate, self.q_ct)]
 
     def transition(self) -> np.ndarray:
+        M = len(self.names)
         stay = np.asarray(self.p_stay, dtype=float)
-        off = (1.0 - stay) / 2
-        return off[:, None] * (1.0 - np.eye(3)) + np.diag(stay)
+        off = (1.0 - stay) / (M - 1)
+        return off[:, None] * (1.0 - np.eye(M)) + np.diag(stay)
 
 
 def filter_config(default: str = "cv"):

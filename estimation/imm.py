@@ -6,7 +6,10 @@ section 11.6.6; paper eq. 18-22):
 
 1. mixing (eq. 18-19): ``c_j = sum_i pi_ij mu_i``, ``mu_{i|j} = pi_ij mu_i / c_j``,
    ``x0_j = sum_i mu_{i|j} x_i``, ``P0_j = sum_i mu_{i|j} (P_i + (x_i - x0_j)(x_i - x0_j)^T)``;
-2. model-matched prediction ``x_j = F_j x0_j``, ``P_j = F_j P0_j F_j^T + Q_j``;
+2. model-matched prediction ``x_j = F_j x0_j``, ``P_j = F_j P0_j F_j^T + Q_j``; a nonlinear model
+   (:func:`estimation.models.ct_rate`) to first order, ``x_j = f_j(x0_j)`` with ``F_j`` its
+   Jacobian at ``x0_j`` (:func:`estimation.cubature.predict_linearised`, which says why not the
+   cubature rule), also for the cross-covariance with the biases in consider mode;
 3. model-matched CIF update with the fused contributions of all sensors (``estimation.fusion``);
 4. likelihood of model j from its innovations and their covariances, ``L_j = prod_s N(nu_s; 0, S_s)``
    (eq. 20: from the innovation, not from the information matrix), and mode probabilities
@@ -46,7 +49,7 @@ import numpy as np
 from estimation.augmented import BiasedMeasurement
 from estimation.checks import InvalidInputError, covariance, finite, show
 from estimation.consider import consider_predict, consider_update
-from estimation.cubature import NOISE_FORMS, predict
+from estimation.cubature import NOISE_FORMS, predict, predict_linearised
 from estimation.fusion import cif_update, information_update
 from estimation.linalg import inv_spd, sym
 from estimation.measurement import Observation, as_observations
@@ -146,6 +149,7 @@ class IMM:
         self.batch_shape = batch
         self._F = np.stack([m.F for m in models])
         self._Q = np.stack([m.Q for m in models])
+        self._nonlinear = tuple(j for j, m in enumerate(models) if not m.linear)
         self.mu = np.broadcast_to(mu0, batch + (M,)).copy()
         self.x_models = np.repeat(x0[..., None, :], M, axis=-2)
         self.P_models = np.repeat(P0[..., None, :, :], M, axis=-3)
@@ -182,13 +186,19 @@ class IMM:
             weights = np.where(alive[..., :, None], mixed, self.mu[..., None, :])
         x0, P0 = _mix(self.x_models, self.P_models, weights)
         if self.bias_cov is None:
-            self.x_models, self.P_models = predict(x0, P0, self._F, self._Q, check=False)
+            x, P = predict(x0, P0, self._F, self._Q, check=False)
         else:
             *lead, M, n, n_b = self.C_models.shape
             C0 = (weights @ self.C_models.reshape(*lead, M, n * n_b)).reshape(*lead, -1, n, n_b)
-            self.x_models, self.P_models, self.C_models = consider_predict(
-                x0, P0, C0, self._F, self._Q, check=False
-            )
+            x, P, C = consider_predict(x0, P0, C0, self._F, self._Q, check=False)
+        for j in self._nonlinear:  # their linear stand-in above is replaced by the first-order step
+            m, xj, Pj = self.models[j], x0[..., j, :], P0[..., j, :, :]
+            x[..., j, :], P[..., j, :, :], Fj = predict_linearised(xj, Pj, m.transition, m.noise(xj))
+            if self.bias_cov is not None:
+                C[..., j, :, :] = Fj @ C0[..., j, :, :]
+        self.x_models, self.P_models = x, P
+        if self.bias_cov is not None:
+            self.C_models = C
         self.c_bar = c_bar
         self.mu = c_bar
         self._combine()

@@ -16,6 +16,15 @@ model is the discrete pair ``x_{k+1} = F x_k + w_k``, ``w_k ~ N(0, Q)`` with ``Q
   the acceleration is zeroed as in CV, and the noise is CV's white acceleration. At W = 0 it is CV.
   Unlike CT(|W|) it needs no acceleration state to follow a turn: one of its two models *is* the
   turn, so the turn's acceleration ``W x v`` is there from the mode switch on.
+* CTR (:func:`ct_rate`): the coordinated turn whose rate is a state (Bar-Shalom, Li & Kirubarajan
+  2001, section 11.7.2), carried in the state's own layout: the acceleration is the turn's, normal to
+  the velocity, ``a = w J v``, so the rate is ``w = (vx ay - vy ax) / |v|^2``. One step turns the
+  velocity by ``w T`` and moves the position along the arc, as CT(+W) does with its known rate, and
+  sets ``a' = w J v'``. The rate is a random walk (``q_rate``, rad^2/s^3), which enters as
+  acceleration noise ``q_rate T`` times ``(J v)(J v)^T`` normal to the velocity, beside CV's white
+  acceleration ``q`` and the floor on the acceleration. At ``w = 0`` its mean is CV's: on a straight
+  it *is* CV, in a turn it learns the rate. The transition is nonlinear; the IMM predicts it to
+  first order at the estimate (:func:`estimation.cubature.predict_linearised`).
 
 The CV block zeroes the acceleration, so its predicted covariance would be singular and its
 information matrix would not exist; the CV model therefore carries a small acceleration variance
@@ -27,6 +36,7 @@ acceleration, offered to the planner (same decisions, smaller problem).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,6 +53,9 @@ class MotionModel:
     """A linear Gaussian motion model ``x' = F x + w``, ``w ~ N(0, Q)``.
 
     ``F``, ``Q``: (n, n) arrays. ``pos_index``/``vel_index``: where x, y and their rates sit.
+    A nonlinear model also has ``transition``, ``f((..., n)) -> (..., n)`` on stacks of states, and
+    ``noise``, ``Q((..., n)) -> (..., n, n)`` evaluated at the mean being predicted; ``F`` and ``Q``
+    are then a linear stand-in (for CTR, CV's: its mean at a straight).
     """
 
     name: str
@@ -51,6 +64,12 @@ class MotionModel:
     T: float
     pos_index: tuple[int, int] = POS_INDEX_6
     vel_index: tuple[int, int] = VEL_INDEX_6
+    transition: Callable[[np.ndarray], np.ndarray] | None = None
+    noise: Callable[[np.ndarray], np.ndarray] | None = None
+
+    @property
+    def linear(self) -> bool:
+        return self.transition is None
 
     @property
     def n(self) -> int:
@@ -154,6 +173,64 @@ def ct(T, omega, q) -> MotionModel:
 def ct_signed(T, omega, q, acc_floor=DEFAULT_ACC_FLOOR) -> MotionModel:
     F, _, Q = ct_signed_matrices(T, omega, q, acc_floor)
     return MotionModel("CT+" if omega > 0 else "CT-" if omega < 0 else "CT0", F, Q, float(T))
+
+
+#: below this speed (m/s) the rate ``w = (v x a) / |v|^2`` is taken with ``|v|`` at least this, so a
+#: filter's early cubature points, whose velocity may be near zero, cannot give a huge rate
+RATE_MIN_SPEED = 1.0
+
+
+def turn_rate(x):
+    """The turn rate ``w = (vx ay - vy ax) / max(|v|^2, RATE_MIN_SPEED^2)`` (rad/s, + to the left)
+    carried by 6-state vectors ``x (..., n >= 6)`` whose acceleration is the turn's (:func:`ct_rate`)."""
+    vx, ax, vy, ay = x[..., 1], x[..., 2], x[..., 4], x[..., 5]
+    return (vx * ay - vy * ax) / np.maximum(vx * vx + vy * vy, RATE_MIN_SPEED**2)
+
+
+def ct_rate_step(x, T):
+    """One step of the coordinated turn at the rate the state carries: ``(..., n >= 6) -> (..., n)``;
+    entries after the sixth (appended biases) are passed through."""
+    w = turn_rate(x)
+    wt = w * T
+    s_w = T * np.sinc(wt / np.pi)  # sin(wT)/w
+    c_w = w * 0.5 * T**2 * np.sinc(wt / (2 * np.pi)) ** 2  # (1 - cos wT)/w
+    c, s = np.cos(wt), np.sin(wt)
+    px, vx, py, vy = x[..., 0], x[..., 1], x[..., 3], x[..., 4]
+    out = x.copy()
+    out[..., 0] = px + s_w * vx - c_w * vy
+    out[..., 3] = py + c_w * vx + s_w * vy
+    out[..., 1] = vx2 = c * vx - s * vy
+    out[..., 4] = vy2 = s * vx + c * vy
+    out[..., 2] = -w * vy2
+    out[..., 5] = w * vx2
+    return out
+
+
+def ct_rate(T, q, q_rate, acc_floor=DEFAULT_ACC_FLOOR) -> MotionModel:
+    """The coordinated turn with the rate as a state (module docstring): CV's white acceleration ``q``
+    (m^2/s^4), the rate's random walk ``q_rate`` (rad^2/s^3) and the acceleration floor (m^2/s^4)."""
+    T = _check("T", T, strict=True)
+    q_rate = _check("q_rate", q_rate)
+    F, _, Q = cv_matrices(T, q, acc_floor)  # the linear stand-in: its mean at a straight is CV's
+    Q0 = Q.copy()
+    Q0[[2, 5], [2, 5]] -= acc_floor  # the floor is added along the velocity only (noise below)
+
+    def noise(x):
+        jv = np.stack([-x[..., 4], x[..., 1]], axis=-1)  # J v, normal to the velocity
+        s2 = np.sum(jv * jv, axis=-1)[..., None, None]
+        normal = jv[..., :, None] * jv[..., None, :]  # (J v)(J v)^T = |v|^2 n n^T
+        n = x.shape[-1]
+        out = np.zeros(x.shape[:-1] + (n, n))  # an augmented state's biases get theirs elsewhere
+        out[..., :6, :6] = Q0
+        acc = np.ix_((2, 5), (2, 5))
+        # the floor only along the velocity (isotropic near |v| = 0): the step sets a' = w J v', so
+        # the tangential acceleration carries nothing forward, and a floor normal to v would be a
+        # random walk of the rate
+        tangential = np.eye(2) - normal / np.maximum(s2, RATE_MIN_SPEED**2)
+        out[(..., *acc)] += acc_floor * tangential + q_rate * T * normal
+        return out
+
+    return MotionModel("CTR", F, Q, float(T), transition=lambda x: ct_rate_step(x, T), noise=noise)
 
 
 def cv4(T, q) -> MotionModel:

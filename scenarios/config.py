@@ -267,7 +267,8 @@ def discriminator_key(tp) -> str:
 
 def _tuple_length(tp):
     tp, _ = _unwrap(tp)
-    return len(get_args(tp)) if get_origin(tp) is tuple else None
+    args = get_args(tp)
+    return len(args) if get_origin(tp) is tuple and Ellipsis not in args else None
 
 
 def _allowed_keys(tp) -> list[str]:

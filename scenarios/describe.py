@@ -104,7 +104,8 @@ def _type_text(tp, angle=False) -> str:
         items = get_args(tp)
         item_meta = [m for x in getattr(items[0], "__metadata__", ()) for m in getattr(x, "metadata", [x])]
         each = _constraints(item_meta, angle)
-        return f"list of {len(items)} numbers" + (f", each {each}" if each else "")
+        count = "" if Ellipsis in items else f"{len(items)} "  # tuple[X, ...]: any length
+        return f"list of {count}numbers" + (f", each {each}" if each else "")
     if any(getattr(getattr(m, "func", None), "__name__", "") == "_check_name" for m in meta):
         return "name (letters, digits, `.`, `_`, `-`)"
     names = {float: "number", int: "integer", str: "string", bool: "true or false"}

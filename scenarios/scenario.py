@@ -15,7 +15,13 @@ from scenarios.experiments import EXPERIMENTS
 FILES = Path(__file__).resolve().parent / "files"
 #: Keys added after runs were recorded, with the value that behaves as before they existed: there a
 #: key is left out of the fingerprint, so earlier run folders still resume, replot and replay.
-ADDED = {"replay": None, "correction.weights": "covariance", "fusion": "central"}
+ADDED = {
+    "replay": None,
+    "correction.weights": "covariance",
+    "fusion": "central",
+    "filter.q_rate": 3e-6,
+    "filter.q_ctr": 1e-5,
+}
 #: Tables whose ``options`` are those of their ``solver``, and that solver's default.
 SOLVER_TABLES = {"planner": DEFAULT_SOLVER}
 

@@ -9,8 +9,8 @@ from a paired bootstrap over the runs). Everything is computed from the saved ru
 segment and in the turns, the share of straight steps whose run-averaged NEES lies inside the 95 %
 band of the run count, the position-only and velocity-only NEES (2 dof each), the local tracks'
 RMSE and NEES, and the planner's fallbacks. A folder named ``paper-6.2X-NOISEPOINT-OFFSETS-FILTER``
-(``-signed`` for the signed turns) is shown in those columns, any other by its name. ``--rows``
-prints the rows alone, to append to another table's.
+(``-signed`` for the signed turns, ``-rate`` for CTR) is shown in those columns, any other by its
+name. ``--rows`` prints the rows alone, to append to another table's.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ import numpy as np
 from scipy.stats import chi2
 
 NAME = re.compile(
-    r"paper-(6\.2[a-c])-(measurements|prediction)-(fixed|drawn)-(white|consider|estimate)(-signed)?$"
+    r"paper-(6\.2[a-c])-(measurements|prediction)-(fixed|drawn)-(white|consider|estimate)(-signed|-rate)?$"
 )
 
 
@@ -89,17 +89,17 @@ def _label(name):
     m = NAME.match(name)
     if not m:
         return [name, "", "", "", ""]
-    sc, point, offsets, bias, signed = m.groups()
-    return [f"6.2({sc[-1]})", offsets, f"`{bias}`", point, "signed" if signed else "axis"]
+    sc, point, offsets, bias, turn = m.groups()
+    return [f"6.2({sc[-1]})", offsets, f"`{bias}`", point, turn[1:] if turn else "axis"]
 
 
 def main(folders, rows_only=False):
     """Print the table (``rows_only``: its rows alone, to append to another table's); the turn-model
-    column only where a row has the signed turns."""
+    column only where a row has other turns than CA/CT(|Omega|)."""
     ref, ref_ms = row(Path(folders[0]), None)
     rows = [ref] + [row(Path(f), ref_ms)[0] for f in folders[1:]]
     lo, hi = ref["band"]
-    turn_column = any(_label(r["name"])[4] == "signed" for r in rows)
+    turn_column = any(_label(r["name"])[4] != "axis" for r in rows)
     header = [
         "scenario", "offsets", "filter", "noise at", "turns", "fused RMSE (m)", "vs reference",
         "fused NEES, each straight", "in the turns", "straight steps in band", "pos / vel NEES, straight",

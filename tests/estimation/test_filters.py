@@ -23,7 +23,7 @@ def test_per_mode_stay_probabilities_share_the_rest_equally_and_rows_sum_to_one(
     np.testing.assert_allclose(Pi.sum(axis=1), 1.0)
 
 
-@pytest.mark.parametrize("bad", [[0.9, 0.9], [0.9, 0.9, 1.2], 0.0, "x"])
+@pytest.mark.parametrize("bad", [[0.9, 0.8], [0.9, 0.9, 1.2], 0.0, "x"])
 def test_bad_stay_probabilities_are_refused(bad):
     with pytest.raises(ValidationError, match="p_stay"):
         ImmFilter(p_stay=bad)
@@ -113,3 +113,37 @@ def test_the_signed_turns_follow_a_turn_at_100_km_that_the_axis_models_lag():
         assert own > 2 * other, (name, mu)
         assert lo < signed[0][sel].mean() < hi and axis[0][sel].mean() > 1.3 * signed[0][sel].mean(), name
         assert signed[2][sel].mean() < 0.8 * axis[2][sel].mean(), name
+
+
+def test_the_rate_turn_is_cv_and_ctr_with_a_two_mode_chain():
+    f = ImmFilter(turn="rate")
+    assert f.names == ("CV", "CTR") and f.p_stay == (0.998, 0.97) and f.mu0 == (0.5, 0.5)
+    np.testing.assert_allclose(f.transition(), [[0.998, 0.002], [0.03, 0.97]])
+    cv, ctr = f.motion_models(T)
+    np.testing.assert_array_equal(cv.Q, models.cv(T, f.q, f.acc_floor).Q)
+    assert cv.linear and not ctr.linear and ctr.name == "CTR"
+    pv = np.ix_([0, 1, 3, 4], [0, 1, 3, 4])
+    np.testing.assert_array_equal(ctr.Q[pv], models.cv(T, f.q_ctr).Q[pv])  # CTR's own white acceleration
+    x = np.array([0.0, 10.0, 0.0, 0.0, 10.0, 0.0])
+    n = np.array([-1.0, 1.0]) / np.sqrt(2)  # normal to the velocity
+    Qa = ctr.noise(x)[np.ix_([2, 5], [2, 5])]
+    np.testing.assert_allclose(n @ Qa @ n, f.q_rate * T * 200.0)  # the rate's walk times |v|^2
+
+
+def test_stay_probabilities_and_priors_follow_the_number_of_modes():
+    # one value, or equal values of any length (a resolved file whose turn is changed), for every mode
+    assert ImmFilter(turn="rate", p_stay=0.95).p_stay == (0.95, 0.95)
+    assert ImmFilter(turn="rate", p_stay=[0.95, 0.95, 0.95]).p_stay == (0.95, 0.95)
+    assert ImmFilter(turn="rate", mu0=[1 / 3, 1 / 3, 1 / 3]).mu0 == (0.5, 0.5)
+    assert ImmFilter(turn="rate", p_stay=[0.998, 0.99]).transition()[1, 0] == pytest.approx(0.01)
+    with pytest.raises(
+        ValidationError, match=r"p_stay = \[0.998, 0.97, 0.97\]: needs one value per mode CV, CTR"
+    ):
+        ImmFilter(turn="rate", p_stay=[0.998, 0.97, 0.97])
+    with pytest.raises(
+        ValidationError, match=r"mu0 = \[0.3, 0.3, 0.4, 0.0\]: needs one value per mode CV, CA, CT"
+    ):
+        ImmFilter(turn="axis", mu0=[0.3, 0.3, 0.4, 0.0])
+    for key in ("q_rate", "q_ctr"):
+        with pytest.raises(ValidationError, match=key):
+            ImmFilter(turn="rate", **{key: -1e-7})

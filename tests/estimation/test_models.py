@@ -137,3 +137,53 @@ def test_cv4_is_the_marginal_of_cv():
 def test_bad_model_parameters_name_the_field(call, field):
     with pytest.raises(ValueError, match=field):
         call()
+
+
+def _turning(omega, v=(10.0, 7.0), p=(100.0, -50.0)):
+    """A 6-state whose acceleration is the coordinated turn's, ``a = omega J v``."""
+    return np.array([p[0], v[0], -omega * v[1], p[1], v[1], omega * v[0]])
+
+
+@pytest.mark.parametrize("omega", [0.0035, -0.0035, 0.3])
+def test_ctr_carries_its_rate_and_flies_the_exact_arc(omega):
+    """k steps of CTR from a state turning at W land where CT(W) with the rate known puts it, and
+    the state keeps carrying W."""
+    T, k = 0.5, 700
+    x = _turning(omega)
+    assert models.turn_rate(x) == pytest.approx(omega, rel=1e-12)
+    F, _, _ = models.ct_signed_matrices(T, omega, 0.0)
+    ref = x.copy()
+    ref[[2, 5]] = 0.0
+    m = models.ct_rate(T, 1e-5, 1e-7)
+    for _ in range(k):
+        x, ref = m.transition(x), F @ ref
+    np.testing.assert_allclose(x[[0, 1, 3, 4]], ref[[0, 1, 3, 4]], rtol=1e-9, atol=1e-7)
+    assert models.turn_rate(x) == pytest.approx(omega, rel=1e-9)
+
+
+def test_ctr_is_cv_on_a_straight_and_its_noise_splits_along_and_normal_to_the_velocity():
+    T, q, q_rate, floor = 0.5, 1e-5, 1e-7, 1e-3
+    m = models.ct_rate(T, q, q_rate, floor)
+    Fcv, _, Qcv = models.cv_matrices(T, q, floor)
+    x = np.array([100.0, 10.0, 0.0, -50.0, 7.0, 0.0])  # a = 0: no turn
+    np.testing.assert_allclose(m.transition(x), Fcv @ x, rtol=1e-15)
+    Q = m.noise(x)
+    idx = [0, 1, 3, 4]
+    np.testing.assert_array_equal(Q[np.ix_(idx, idx)], Qcv[np.ix_(idx, idx)])  # CV's white acceleration
+    v = x[[1, 4]]
+    t, n = v / np.linalg.norm(v), np.array([-v[1], v[0]]) / np.linalg.norm(v)
+    Qa = Q[np.ix_([2, 5], [2, 5])]
+    assert t @ Qa @ t == pytest.approx(floor)  # the floor along the velocity
+    assert n @ Qa @ n == pytest.approx(q_rate * T * (v @ v))  # the rate's walk normal to it
+    assert t @ Qa @ n == pytest.approx(0.0, abs=1e-18)
+    # a batch of states, and a state with biases appended (passed through, their noise left to the caller)
+    X = np.stack([x, _turning(0.01)])
+    np.testing.assert_array_equal(m.transition(X)[0], m.transition(x))
+    xa = np.concatenate([_turning(0.01), [3.0, -2.0]])
+    np.testing.assert_array_equal(m.transition(xa)[:6], m.transition(xa[:6]))
+    np.testing.assert_array_equal(m.transition(xa)[6:], [3.0, -2.0])
+    assert m.noise(xa).shape == (8, 8) and not m.noise(xa)[6:].any()
+    # near zero speed the rate is bounded and the floor isotropic
+    slow = np.array([0.0, 1e-9, 0.01, 0.0, 0.0, 0.0])
+    assert np.isfinite(m.transition(slow)).all()
+    assert np.linalg.eigvalsh(m.noise(slow)[np.ix_([2, 5], [2, 5])]).min() == pytest.approx(floor)

@@ -249,3 +249,29 @@ def test_the_papers_fusion_takes_white_filters_only():
 
     with pytest.raises(ScenarioError, match='fusion = "local-information": the paper\'s fusion takes white'):
         load("paper-6.2a", ['fusion="local-information"', 'filter.bias="consider"'])
+
+
+def test_the_rate_turn_runs_the_closed_loop_in_every_bias_mode_through_a_turn():
+    """``filter.turn = "rate"`` (CV and CTR, a nonlinear model) in the loop's local and fused filters,
+    white, consider and estimate, through a turn that starts at 10 s: finite tracks, two modes, and
+    the fused track within 1.5 times the RMSE of CA/CT(|Omega|) on the same draws."""
+    base = [
+        "time.duration=30",
+        "metrics.transient_s=10",
+        'planner.solver="sqp"',
+        "target.turns=[{start=10.0, end=30.0, rate_deg=-0.2}]",
+    ]
+    for bias in ("white", "consider", "estimate"):
+        axis = closed_loop.run_once(
+            load("paper-6.2a", [*base, f'filter.bias="{bias}"']).config, run_seed(0, 0)
+        )
+        cfg = load(
+            "paper-6.2a", [*base, f'filter.bias="{bias}"', 'filter.turn="rate"', "filter.mu0=[0.5, 0.5]"]
+        ).config
+        assert cfg.filter.names == ("CV", "CTR") and cfg.filter.p_stay == (0.95, 0.95)
+        rate = closed_loop.run_once(cfg, run_seed(0, 0))
+        assert rate["fused/mu"].shape[1] == 2 and np.allclose(rate["fused/mu"].sum(axis=1), 1.0)
+        for key in ("fused/pos2", "corrected/uav1/pos2", "navigation/uav2/nees"):
+            assert np.all(np.isfinite(rate[key])), (bias, key)
+        a, r = (np.sqrt(run["fused/pos2"][20:].mean()) for run in (axis, rate))
+        assert r < 1.5 * a, (bias, r, a)
