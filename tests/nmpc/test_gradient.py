@@ -1,4 +1,5 @@
-"""The ``gradient`` solver (SPEC section 4.1): pinned behaviour, its switches, its pieces."""
+"""The ``gradient`` solver (the paper's penalty gradient descent, section 4; docs/nmpc.md): pinned
+behaviour, its switches, its pieces."""
 
 import shutil
 

@@ -133,7 +133,8 @@ def test_los_separation_is_the_angle_between_the_bearings():
 @pytest.mark.slow
 @pytest.mark.parametrize("scenario, expected", [("paper-6.2a", [90.0]), ("paper-6.2c", [60.0, 120.0, 60.0])])
 def test_the_lines_of_sight_spread_towards_the_optimal_angles(scenario, expected):
-    """Two UAVs' lines of sight settle near 90 deg apart, three UAVs' near 60/120 deg (SPEC section 5)."""
+    """Two UAVs' lines of sight settle near 90 deg apart, three UAVs' near 60/120 deg
+    (docs/closed-loop.md)."""
     cfg = load(scenario).config
     out = closed_loop.run_once(cfg, run_seed(cfg.monte_carlo.seed, 0))
     sep = common.los_separation(out["uav/states"][..., :2], out["truth/xy"])
