@@ -21,10 +21,11 @@ model is the discrete pair ``x_{k+1} = F x_k + w_k``, ``w_k ~ N(0, Q)`` with ``Q
   the velocity, ``a = w J v``, so the rate is ``w = (vx ay - vy ax) / |v|^2``. One step turns the
   velocity by ``w T`` and moves the position along the arc, as CT(+W) does with its known rate, and
   sets ``a' = w J v'``. The rate is a random walk (``q_rate``, rad^2/s^3), which enters as
-  acceleration noise ``q_rate T`` times ``(J v)(J v)^T`` normal to the velocity, beside CV's white
-  acceleration ``q`` and the floor on the acceleration. At ``w = 0`` its mean is CV's: on a straight
-  it *is* CV, in a turn it learns the rate. The transition is nonlinear; the IMM predicts it to
-  first order at the estimate (:func:`estimation.cubature.predict_linearised`).
+  acceleration noise ``q_rate T`` times ``(J v)(J v)^T`` normal to the velocity, beside a white
+  acceleration ``q`` of its own and the floor, which lies along the velocity only. At ``w = 0``
+  its mean is CV's: on a straight it *is* CV, in a turn it learns the rate. The transition is
+  nonlinear; the IMM predicts it to first order at the estimate
+  (:func:`estimation.cubature.predict_linearised`).
 
 The CV block zeroes the acceleration, so its predicted covariance would be singular and its
 information matrix would not exist; the CV model therefore carries a small acceleration variance
@@ -175,8 +176,8 @@ def ct_signed(T, omega, q, acc_floor=DEFAULT_ACC_FLOOR) -> MotionModel:
     return MotionModel("CT+" if omega > 0 else "CT-" if omega < 0 else "CT0", F, Q, float(T))
 
 
-#: below this speed (m/s) the rate ``w = (v x a) / |v|^2`` is taken with ``|v|`` at least this, so a
-#: filter's early cubature points, whose velocity may be near zero, cannot give a huge rate
+#: below this speed (m/s) the rate ``w = (v x a) / |v|^2`` is taken with ``|v|`` at least this, so an
+#: estimate whose velocity is near zero (a filter's start: 0 +- init_vel_std) cannot give a huge rate
 RATE_MIN_SPEED = 1.0
 
 
