@@ -207,6 +207,13 @@ def reproduce_tracking(out, overrides=(), executor=None, progress=True, labels=N
     """Run the section 6.2 closed-loop scenarios into ``out/NAME``; write ``out/report.md``."""
     names = [n for n in TRACKING if n in shipped()]
     scenarios, summaries, timing = _run_family(names, out, overrides, executor, progress, labels)
+    structures = {sc.config.fusion for sc in scenarios.values()}
+    fusion = (
+        "the central IMM-CIF on the sum of the UAVs' local corrected filters' mode-weighted information "
+        "contributions (the paper's eq. 46-47)"
+        if structures == {"local-information"}
+        else "the central IMM-CIF on all UAVs' corrected localisations"
+    )
     lines = [
         "# Reproduction of the paper's section 6.2 (the closed loop: planning, correction, fusion)",
         "",
@@ -215,8 +222,7 @@ def reproduce_tracking(out, overrides=(), executor=None, progress=True, labels=N
         "layout, as the paper's text mentions no start-up exclusion, and beside it the figure after the "
         "start-up transient, which the start's unknown velocity does not dominate, and the one at the "
         "final time. Navigation and attitude correction are each UAV's local IMM-CIF on its own "
-        "localisations; fusion is the central IMM-CIF on all UAVs' corrected localisations, the estimate "
-        "the planner uses.",
+        f"localisations; fusion is {fusion}, the estimate the planner uses.",
         "",
         *_overrides_line(overrides),
     ]
