@@ -136,6 +136,16 @@ def ct_matrices(T, omega, q):
     return _block(F1, G1, _q_pair(q))
 
 
+def _arc(w, T):
+    """``(sin(wT)/w, (1 - cos wT)/w, cos wT, sin wT)`` of a turn at rate ``w`` (a number or an array)
+    over ``T``, exact at w = 0: the coefficients of the velocity and of J v in a coordinated turn's
+    step."""
+    wt = w * T
+    s_w = T * np.sinc(wt / np.pi)
+    c_w = w * 0.5 * T**2 * np.sinc(wt / (2 * np.pi)) ** 2  # 2 sin^2(wT/2)/w
+    return s_w, c_w, np.cos(wt), np.sin(wt)
+
+
 def ct_signed_matrices(T, omega, q, acc_floor=DEFAULT_ACC_FLOOR):
     """Coordinated turn of known signed rate omega (rad/s, + to the left) with CV's white acceleration
     noise q and acceleration floor: (F, G, Q). At omega = 0 it is :func:`cv_matrices` exactly."""
@@ -143,10 +153,7 @@ def ct_signed_matrices(T, omega, q, acc_floor=DEFAULT_ACC_FLOOR):
     w = float(omega)
     if not np.isfinite(w):
         raise ValueError(f"omega must be finite, got {omega!r}")
-    wt = w * T
-    s_w = T * np.sinc(wt / np.pi)  # sin(wT)/w
-    c_w = w * 0.5 * T**2 * np.sinc(wt / (2 * np.pi)) ** 2  # (1 - cos wT)/w
-    c, s = np.cos(wt), np.sin(wt)
+    s_w, c_w, c, s = _arc(w, T)
     F = F0.copy()
     x, vx, y, vy = 0, 1, 3, 4
     F[x, [vx, vy]] = s_w, -c_w
@@ -192,10 +199,7 @@ def ct_rate_step(x, T):
     """One step of the coordinated turn at the rate the state carries: ``(..., n >= 6) -> (..., n)``;
     entries after the sixth (appended biases) are passed through."""
     w = turn_rate(x)
-    wt = w * T
-    s_w = T * np.sinc(wt / np.pi)  # sin(wT)/w
-    c_w = w * 0.5 * T**2 * np.sinc(wt / (2 * np.pi)) ** 2  # (1 - cos wT)/w
-    c, s = np.cos(wt), np.sin(wt)
+    s_w, c_w, c, s = _arc(w, T)
     px, vx, py, vy = x[..., 0], x[..., 1], x[..., 3], x[..., 4]
     out = x.copy()
     out[..., 0] = px + s_w * vx - c_w * vy
