@@ -106,6 +106,23 @@ def _run_family(names, out, overrides, executor, progress, labels):
     return scenarios, summaries, timing
 
 
+def _timing(summary: dict, wall: float) -> str:
+    """The time a scenario took: its wall time, and when runs were resumed from an earlier
+    invocation, the compute time of all its runs (each counted with the time it was computed in)."""
+    p = summary["provenance"]
+    text = f"{_duration(wall)} wall time"
+    if p.get("runs_resumed"):
+        text += (
+            f" ({p['runs_resumed']} of {p['runs']} runs resumed; compute over all runs "
+            f"{_duration(p.get('compute_time_s', 0.0))}, summed over the cores)"
+        )
+    return text
+
+
+def _duration(seconds: float) -> str:
+    return f"{seconds:.0f} s" if seconds < 120 else f"{seconds / 60:.1f} min"
+
+
 def _write_report(out, lines) -> Path:
     path = Path(out) / "report.md"
     text = "\n".join(lines)
@@ -155,7 +172,7 @@ def reproduce_attitude(out, overrides=(), executor=None, progress=True, labels=N
             sm = summaries[n]
             lines.append(
                 f"- `{n}`: {sm['runs']} runs, seed {sm['seed']}, transient {sm['transient_s']:g} s "
-                f"of {sm['duration_s']:g} s, {timing[n]:.0f} s wall time; figures in `{n}/figures/`"
+                f"of {sm['duration_s']:g} s, {_timing(sm, timing[n])}; figures in `{n}/figures/`"
             )
         lines.append("")
     return _write_report(out, lines)
@@ -258,7 +275,7 @@ def reproduce_tracking(out, overrides=(), executor=None, progress=True, labels=N
             f"{p['fallbacks']} fallbacks in {p['steps']} steps; closest approach "
             f"{g['min_range_m'] / 1e3:.1f} km",
             f"- `{name}`: {s['runs']} runs, seed {s['seed']}, transient {s['transient_s']:g} s of "
-            f"{s['duration_s']:g} s, {timing[name] / 60:.1f} min wall time; figures in `{name}/figures/`",
+            f"{s['duration_s']:g} s, {_timing(s, timing[name])}; figures in `{name}/figures/`",
             "",
         ]
     return _write_report(out, lines)

@@ -240,7 +240,8 @@ def _meta(scenario: Scenario, r: int) -> dict:
 
 
 def saved(tasks: list[Task], then="computing it again"):
-    """Yield ``(index, arrays)`` for each task whose saved file is valid, one file at a time; each
+    """Yield ``(index, arrays, header)`` for each task whose saved file is valid, one file at a time
+    (``header``: what the file was saved with, e.g. its ``compute_s``); each
     unusable file is named in a warning ending with ``then``, and files saved by other code than this
     are pointed out once per folder (at the end)."""
     others = {}
@@ -255,7 +256,7 @@ def saved(tasks: list[Task], then="computing it again"):
         if code and code != _code():
             label = f"cooptrack {code.get('cooptrack')} (git {str(code.get('commit'))[:10]})"
             others.setdefault(task.path.parent, set()).add(label)
-        yield i, data
+        yield i, data, header
     now = _code()
     for folder, labels in others.items():
         _warn(
@@ -266,7 +267,7 @@ def saved(tasks: list[Task], then="computing it again"):
 
 def load_runs(scenario: Scenario, out: Path, runs: int, then="computing it again") -> dict:
     """The valid saved runs among ``0..runs-1`` of the run folder ``out`` (see :func:`saved`)."""
-    return dict(saved([run_task(scenario, out, r) for r in range(runs)], then))
+    return {i: data for i, data, _ in saved([run_task(scenario, out, r) for r in range(runs)], then)}
 
 
 #: With ``--batch auto``, the units of work each worker gets when there are runs enough: several, so
@@ -290,16 +291,17 @@ def compute(
     ``executor`` (default serial) and saved the moment each arrives, so that an interruption loses no
     finished task and a rerun computes only what is missing. Tasks that may be computed together are,
     at most ``batch`` at a time (default: the executor's ``batch``; :func:`batch_size`).
-    ``on_done(index, arrays, seconds)`` is called for each task as its file is read (``seconds``
-    ``None``) or after it is computed and saved; with ``keep=False`` the arrays are left to
-    ``on_done`` and the dictionary maps to ``None``.
+    ``on_done(index, arrays, seconds, resumed)`` is called for each task as its file is read
+    (``resumed`` true, ``seconds`` the compute time saved with it, ``None`` if the file has none) or
+    after it is computed and saved; with ``keep=False`` the arrays are left to ``on_done`` and the
+    dictionary maps to ``None``.
     """
     executor = executor or SerialExecutor()
     done = {}
-    for i, arrays in saved(tasks):
+    for i, arrays, header in saved(tasks):
         done[i] = arrays if keep else None
         if on_done:
-            on_done(i, arrays, None)
+            on_done(i, arrays, header.get("compute_s"), True)
     if done and progress:
         folders = sorted({str(tasks[i].path.parent) for i in done})
         where = folders[0] if len(folders) == 1 else f"{len(folders)} folders"
@@ -329,7 +331,7 @@ def compute(
                 done[i] = arrays if keep else None
                 bar.update()
                 if on_done:
-                    on_done(i, arrays, share)
+                    on_done(i, arrays, share, False)
             if error:
                 raise RunFailed(error)
     finally:
@@ -390,15 +392,14 @@ def run_points(
         if on_point_done:
             on_point_done(j, summary, runs)
 
-    def arrived(i, arrays, seconds):
+    def arrived(i, arrays, seconds, was_saved):
         j, r = owner[i]
         results[j][r] = arrays
-        if seconds is None:
+        compute_s[j] += seconds or 0.0  # a resumed run counts with the time it was computed in
+        if was_saved:
             resumed[j] += 1
-        else:
-            compute_s[j] += seconds
-            if on_run_done:
-                on_run_done(j, r)
+        elif on_run_done:
+            on_run_done(j, r)
         if len(results[j]) == points[j].scenario.config.monte_carlo.runs:
             finish(j)
 
@@ -480,7 +481,8 @@ def table_markdown(summary: dict, experiment) -> str:
         f"- {cfg['time']['duration']:g} s at dt = {cfg['time']['dt']:g} s per run; "
         f"{p['runs'] - p['runs_resumed']} runs computed, {p['runs_resumed']} resumed",
         f"- cooptrack {v['cooptrack']}{rev}, casadi {v['casadi']}, numpy {v['numpy']}, scipy {v['scipy']}; "
-        f"{p['date']}, wall time {p['wall_time_s']:.1f} s",
+        f"{p['date']}, wall time {p['wall_time_s']:.1f} s, compute {p.get('compute_time_s', 0.0):.1f} s "
+        "(all runs, each counted with the time it was computed in)",
         "",
         experiment.table(summary),
     ]

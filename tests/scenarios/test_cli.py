@@ -99,6 +99,11 @@ def test_reproduce_attitude_writes_a_report_with_every_table(tmp_path, capsys):
         assert table in report
     assert "Overrides applied to every scenario: `time.duration=20`" in report
     assert json.loads((out / "paper-6.1d-4" / "summary.json").read_text())["runs"] == 1
+    assert "resumed" not in report
+    assert main(argv) == 0  # a rerun resumes every run and says how long they took when computed
+    again = (out / "report.md").read_text()
+    compute_s = json.loads((out / "paper-6.1a" / "summary.json").read_text())["provenance"]["compute_time_s"]
+    assert compute_s > 0 and f"(1 of 1 runs resumed; compute over all runs {compute_s:.0f} s" in again
 
 
 @pytest.mark.parametrize(

@@ -43,6 +43,15 @@ def test_an_interrupted_run_resumes_to_the_same_summary(tmp_path, capsys):
     assert _numbers(again) == _numbers(ref) and again["provenance"]["runs_resumed"] == 2
     stored = json.loads((tmp_path / "cut" / "summary.json").read_text())
     assert _numbers(stored) == _numbers(json.loads((tmp_path / "ref" / "summary.json").read_text()))
+    # the compute time counts every run, the resumed ones with the time saved in their files
+    saved_s = [
+        json.loads(str(np.load(f)["__meta__"]))["compute_s"]
+        for f in sorted((tmp_path / "cut" / "runs").glob("*.npz"))
+    ]
+    assert again["provenance"]["compute_time_s"] == pytest.approx(sum(saved_s), rel=1e-12)
+    resumed_all = run_scenario(sc, tmp_path / "cut", progress=False)
+    assert resumed_all["provenance"]["runs_resumed"] == 4
+    assert resumed_all["provenance"]["compute_time_s"] == pytest.approx(sum(saved_s), rel=1e-12)
 
 
 def test_results_do_not_depend_on_the_executor(tmp_path):
