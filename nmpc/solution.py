@@ -18,9 +18,12 @@ from typing import Literal, Protocol, get_args, runtime_checkable
 
 import numpy as np
 
-#: ``converged``: the solver's own stopping test was met; ``max_iter``: its iteration cap was hit;
-#: ``failed``: an error, non-finite values, or a solver-reported failure.
-Status = Literal["converged", "max_iter", "failed"]
+#: ``converged``: the solver's own stopping test was met; ``max_iter``: its iteration budget was
+#: spent; ``max_time``: its wall-time budget was spent; ``safety_limit``: a solver asked to run to its
+#: own stopping rule hit the iteration limit kept against a rule that never fires (ours, reported);
+#: ``failed``: an error, non-finite values, or a solver-reported failure. All but ``failed`` return
+#: a usable plan (the last iterate).
+Status = Literal["converged", "max_iter", "max_time", "safety_limit", "failed"]
 #: The statuses, best first.
 STATUSES: tuple[Status, ...] = get_args(Status)
 
@@ -53,10 +56,25 @@ class Solution:
     message: str = ""
     violation: float = 0.0
     duals: Duals | tuple[Duals | None, ...] | None = None
+    trace: Trace | None = None
 
     def __post_init__(self):
         if self.status not in STATUSES:
             raise ValueError(f"status must be one of {STATUSES}, got {self.status!r}")
+
+
+@dataclass(frozen=True, eq=False)
+class Trace:
+    """The iterates of one solve, for anytime curves: ``iterations (k,)`` (0 is the start),
+    ``seconds (k,)`` since the solve call began when each was reached, and ``plans (k, n_free, N, 2)``,
+    each iterate's controls as the solver held them (before projection onto the input box). A
+    solver stopped at any of these points would return that plan, projected; a solver with many
+    iterations keeps a geometric subset of them (every one up to 10, then about 20 per decade),
+    always with the last."""
+
+    iterations: np.ndarray
+    seconds: np.ndarray
+    plans: np.ndarray
 
 
 @dataclass(frozen=True, eq=False)

@@ -21,6 +21,8 @@ ADDED = {
     "fusion": "central",
     "filter.q_rate": 3e-6,
     "filter.q_ctr": 1e-5,
+    "planner.options.max_time": None,
+    "planner.options.trace": False,
 }
 #: Tables whose ``options`` are those of their ``solver``, and that solver's default.
 SOLVER_TABLES = {"planner": DEFAULT_SOLVER}
@@ -63,8 +65,8 @@ class Scenario:
             *tables, last = key.split(".")
             table = cfg
             for t in tables:
-                table = table.get(t, {})
-            if last in table and table[last] == before:
+                table = table.get(t) if isinstance(table, dict) else None
+            if isinstance(table, dict) and last in table and table[last] == before:
                 del table[last]
         return hashlib.sha256(json.dumps(cfg, sort_keys=True).encode()).hexdigest()[:16]
 

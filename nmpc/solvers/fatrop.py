@@ -31,7 +31,7 @@ class FatropOptions(Config):
     """FATROP's settings on the scaled lifted NLP."""
 
     max_iter: Annotated[int, Field(ge=0)] = 100
-    """FATROP iterations."""
+    """FATROP iterations per solve (a budget: status ``max_iter`` when spent)."""
     tol: PositiveFloat = 1e-6
     """FATROP's tolerance on the scaled problem."""
     acceptable_tol: PositiveFloat = 1e-4

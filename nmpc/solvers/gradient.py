@@ -30,27 +30,37 @@ bound half-width ``b`` around its centre ``c`` (``[v0, 0]``, ``[dv_max, omega_ma
 (quadratic), ``l = 1`` where ``S > 0``. The step acts on the physical controls (m/s, rad/s).
 ``per-uav`` descends on each free UAV's controls in turn with the others' plans as last computed
 (the warm start's plan, shifted, for the UAVs still to come), each with its own ``Delta`` from
-``Delta0``. The returned plan is clipped to the bounds (the autopilot saturates). The iteration cap
-is not in the paper: a descent it stops reports ``status = "max_iter"`` (still a usable plan).
+``Delta0``. The returned plan is clipped to the bounds (the autopilot saturates). The iteration
+budget (``max_iter``, 2000 per descent by default) is not in the paper, whose only stopping rule is
+``Delta <= eps``: a descent it stops reports ``status = "max_iter"`` (still a usable plan);
+``max_iter = "unlimited"`` runs the paper's rule alone, up to our safety limit (``status = "safety_limit"``
+if hit), and ``max_time`` bounds the solve's wall time (``status = "max_time"``).
 ``Solution.cost`` is the problem's cost (:mod:`nmpc.single_shooting`), the one every solver is
 compared on, not the descent's own ``J``.
 """
 
 from __future__ import annotations
 
-import time
 from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import Field, model_validator
+from pydantic import Field, field_validator, model_validator
 
 from estimation.config import Config, PositiveFloat
 from nmpc.costate import COSTATES, STAGE_COSTS, costate_gradient_function, position_cost
 from nmpc.jit import BufferedFunction, compile_function
 from nmpc.problem import PLANNING_MODELS, Problem, Snapshot
 from nmpc.single_shooting import SingleShooting
-from nmpc.solution import Solution, WarmStart
-from nmpc.solvers._common import bound_violation, check_transcription, finish, start_plan
+from nmpc.solution import STATUSES, Solution, WarmStart
+from nmpc.solvers._common import (
+    SAFETY_ITER,
+    MaxTime,
+    Recorder,
+    bound_violation,
+    check_transcription,
+    finish,
+    start_plan,
+)
 
 SWITCHES = {  # option: (published, alternative)
     "criterion": ("det", "logdet"),
@@ -98,8 +108,17 @@ class GradientOptions(Config):
     """Penalty weight on speed-bound violations."""
     mu_omega: PositiveFloat = 1e5
     """Penalty weight on turn-rate-bound violations."""
-    max_iter: Annotated[int, Field(ge=0)] = 2000
-    """Cap on the iterations of one descent (not in the paper)."""
+    max_iter: int | Literal["unlimited"] = 2000
+    """Iteration budget of one descent (not in the paper, which stops by its rule Delta <= eps
+    alone); status ``max_iter`` when spent. ``"unlimited"``: the paper's rule alone, with our safety
+    limit of 1 000 000 iterations per descent (``SAFETY_ITER``), reported as status
+    ``safety_limit`` when hit."""
+    max_time: MaxTime = None
+    """Wall-time budget per solve call (s; unset: none), checked before every iteration; status
+    ``max_time`` when spent. The per-UAV descents share it equally, each ending by its part (as if
+    each UAV planned on its own computer in its share of the time)."""
+    trace: bool = False
+    """Record the iterates of the whole plan and when each was reached (``Solution.trace``)."""
     jit: bool = False
     """Compile the cost-and-gradient function to C once (needs a C compiler; same numbers to
     round-off, about 10x faster)."""
@@ -107,6 +126,13 @@ class GradientOptions(Config):
     """Folder of the compiled functions."""
     jit_flags: str = "-O1"
     """Compiler flags of the JIT."""
+
+    @field_validator("max_iter", mode="before")
+    @classmethod
+    def _budget(cls, v):
+        if v != "unlimited" and (isinstance(v, bool) or not isinstance(v, int) or v < 0):
+            raise ValueError('must be an integer >= 0 or "unlimited"')
+        return v
 
     @model_validator(mode="after")
     def _step_above_eps(self):
@@ -169,14 +195,21 @@ class GradientSolver:
         groups = [(i,) for i in problem.free] if o.descent == "per-uav" else [problem.free]
         self.descents = [_Descent(Problem(config, free=g), o) for g in groups]
 
-    def descend(self, f, U, p):
+    def descend(self, f, U, p, rec: Recorder | None = None, note=None):
         """One descent of ``f`` (one of :attr:`descents`) from the flat controls ``U`` with its parameters
-        ``p``; returns the raw (unclipped) ``(U, iterations, Delta, status)``."""
+        ``p``; returns the raw (unclipped) ``(U, iterations, Delta, status)``. ``rec``: the solve's
+        :class:`~nmpc.solvers._common.Recorder` (its time budget is checked before every iteration);
+        ``note(iterations, U)`` is called after every iteration when it traces."""
         o = self.options
-        delta, it = o.step0, 0
+        cap = SAFETY_ITER if o.max_iter == "unlimited" else o.max_iter
+        tracing = rec is not None and rec.trace and note is not None
+        delta, it, timed_out = o.step0, 0, False
         if o.rule == "monotone":
             J, g = f(U, p)
-            while delta > o.eps and it < o.max_iter:
+            while delta > o.eps and it < cap:
+                if rec is not None and rec.spent():
+                    timed_out = True
+                    break
                 it += 1
                 U_try = U - delta * g
                 J_try, g_try = f(U_try, p)
@@ -184,10 +217,15 @@ class GradientSolver:
                     U, J, g = U_try, J_try, g_try
                 else:
                     delta *= o.alpha
+                if tracing:
+                    note(it, U)
             ok = np.isfinite(J)
         else:
             J_min, best, ok = np.inf, U, True
-            while delta > o.eps and it < o.max_iter:
+            while delta > o.eps and it < cap:
+                if rec is not None and rec.spent():
+                    timed_out = True
+                    break
                 J, g = f(U, p)
                 if not (np.isfinite(J) and np.all(np.isfinite(g))):  # left the model's domain
                     ok, U = bool(np.isfinite(J_min)), best
@@ -198,30 +236,57 @@ class GradientSolver:
                 else:
                     delta *= o.alpha
                 U = U - delta * g
+                if tracing:
+                    note(it, best if o.output == "best" else U)
             if o.output == "best" and np.isfinite(J_min):
                 U = best
-        status = ("converged" if delta <= o.eps else "max_iter") if ok else "failed"
+        if not ok:
+            status = "failed"
+        elif delta <= o.eps:
+            status = "converged"
+        elif timed_out:
+            status = "max_time"
+        else:
+            status = "safety_limit" if o.max_iter == "unlimited" else "max_iter"
         return U, it, delta, status
 
     def solve(self, snapshot, warm_start: WarmStart | None = None) -> Solution:
-        t0 = time.perf_counter()
         pb, o = self.problem, self.options
+        rec = Recorder(o.max_time, o.trace)
+        t0 = rec.t0
         snap = pb.check_snapshot(snapshot)
         p = pb.pack(snap, checked=True)
         plan = start_plan(pb, snap, warm_start).copy()  # the others' plans as last computed
         full = pb.full_plan(snap).copy()
         iterations, steps, statuses = 0, [], []
-        for f in self.descents:
+        rec.keep(0, plan)
+        for k, f in enumerate(self.descents):
+            rec.share(k, len(self.descents))  # each UAV's descent its share of the time budget
             rows = [pb.free.index(i) for i in f.problem.free]
             U = (plan[rows] if o.start == "warm" else f.problem.straight_plan()).ravel()
             full[list(pb.free)] = plan
             sub = Snapshot(snap.uav_states, snap.target_mean, snap.target_cov, full, snap.measurement_cov)
-            U, it, delta, status = self.descend(f, U, f.problem.pack(sub))
+
+            def note(it, U, rows=rows, before=iterations):
+                if not rec.wants(before + it):
+                    return
+                now = plan.copy()
+                now[rows] = U.reshape(len(rows), pb.N, 2)
+                rec.keep(before + it, now)
+
+            U, it, delta, status = self.descend(f, U, f.problem.pack(sub), rec, note)
             plan[rows] = U.reshape(len(rows), pb.N, 2)
             iterations += it
             steps.append(f"{delta:.3g}")
             statuses.append(status)
-        status = "failed" if "failed" in statuses else ("max_iter" if "max_iter" in statuses else "converged")
+        rec.keep(iterations, plan, last=True)
+        status = max(statuses, key=STATUSES.index)  # the worst descent's
+        if status == "max_time":
+            message = f"time budget of {o.max_time * 1e3:g} ms spent after {iterations} iterations; "
+        elif status == "safety_limit":
+            message = f"safety limit of {SAFETY_ITER} iterations per descent hit (ours, not the paper's); "
+        else:
+            message = ""
         return finish(
             self.ss,
             plan,
@@ -231,6 +296,7 @@ class GradientSolver:
             status=status,
             success=status != "failed",
             solver=self.name,
-            message="step " + ", ".join(steps),
+            message=message + "step " + ", ".join(steps),
             violation=bound_violation(pb, plan),
+            trace=rec.result((pb.n_free, pb.N, 2)),
         )

@@ -10,12 +10,12 @@ The same single-shooting cost and costate gradient as ``gradient`` (:mod:`nmpc.c
   until the Armijo condition ``f(z+) <= f(z) + c grad f'(z+ - z)`` holds (spectral projected gradient,
   Birgin, Martinez & Raydan 2000, monotone variant);
 * stop when the projected-gradient step ``|Pi(z - grad f) - z|_inf < tol`` (first-order optimality on
-  the box), or at the iteration cap. Starts from the warm start (default) or straight flight.
+  the box), or when the iteration or time budget is spent. Starts from the warm start (default) or
+  straight flight.
 """
 
 from __future__ import annotations
 
-import time
 from typing import Annotated
 
 import numpy as np
@@ -26,14 +26,19 @@ from nmpc.costate import costate_gradient_function
 from nmpc.problem import Problem
 from nmpc.single_shooting import SingleShooting
 from nmpc.solution import Solution, WarmStart
-from nmpc.solvers._common import check_transcription, finish, start_plan
+from nmpc.solvers._common import MaxTime, Recorder, check_transcription, finish, start_plan
 
 
 class ScaledGradientOptions(Config):
     """Stopping rule, line search and start of the projected spectral gradient."""
 
     max_iter: Annotated[int, Field(ge=0)] = 100
-    """Gradient iterations."""
+    """Gradient iterations per solve (a budget: status ``max_iter`` when spent)."""
+    max_time: MaxTime = None
+    """Wall-time budget per solve call (s; unset: none), checked before every iteration; status
+    ``max_time`` when spent."""
+    trace: bool = False
+    """Record the iterates and when each was reached (``Solution.trace``, for anytime curves)."""
     tol: PositiveFloat = 1e-6
     """Stop when the projected-gradient step is below tol (scaled units)."""
     armijo: PositiveFloat = 1e-4
@@ -66,8 +71,9 @@ class ScaledGradientSolver:
         self._h = np.broadcast_to(problem.uav.u_halfwidth, shape).ravel()
 
     def solve(self, snapshot, warm_start: WarmStart | None = None) -> Solution:
-        t0 = time.perf_counter()
         pb, o = self.problem, self.options
+        rec = Recorder(o.max_time, o.trace)
+        t0 = rec.t0
         snap = pb.check_snapshot(snapshot)
         p = pb.pack(snap, checked=True)
         plan0 = start_plan(pb, snap, warm_start) if o.warm else pb.straight_plan()
@@ -79,6 +85,7 @@ class ScaledGradientSolver:
             return scale * (float(J) - J0), scale * h * np.asarray(g).ravel()
 
         z = np.clip((plan0.ravel() - c) / h, -1.0, 1.0)
+        rec.keep(0, c + h * z)
         fz, gz = f(z)
         t, it, status, message = 1.0, 0, "max_iter", ""
         if not np.isfinite(fz):
@@ -86,6 +93,12 @@ class ScaledGradientSolver:
         while status == "max_iter" and it < o.max_iter:
             if np.max(np.abs(np.clip(z - gz, -1.0, 1.0) - z)) < o.tol:
                 status = "converged"
+                break
+            if rec.spent():
+                status, message = (
+                    "max_time",
+                    f"time budget of {o.max_time * 1e3:g} ms spent after {it} iterations",
+                )
                 break
             it += 1
             for _ in range(o.max_backtracks + 1):
@@ -102,9 +115,11 @@ class ScaledGradientSolver:
             sy = s @ y
             t = float(np.clip(s @ s / sy, o.step_min, o.step_max)) if sy > 0 else o.step_max
             z, fz, gz = z_new, f_new, g_new
+            rec.keep(it, c + h * z)
         else:
             if status == "max_iter" and np.max(np.abs(np.clip(z - gz, -1.0, 1.0) - z)) < o.tol:
                 status = "converged"
+        rec.keep(it, c + h * z, last=True)
         return finish(
             self.ss,
             (c + h * z).reshape(pb.n_free, pb.N, 2),
@@ -115,4 +130,5 @@ class ScaledGradientSolver:
             success=status != "failed",
             solver=self.name,
             message=message,
+            trace=rec.result((pb.n_free, pb.N, 2)),
         )

@@ -28,7 +28,7 @@ from nmpc.problem import Problem
 from nmpc.shooting import transcription
 from nmpc.single_shooting import SingleShooting
 from nmpc.solution import Solution, Status, WarmStart
-from nmpc.solvers._common import solve_multiple_shooting
+from nmpc.solvers._common import MaxTime, make_watch, solve_multiple_shooting, with_watch
 
 HESSIANS = ("exact", "limited-memory")
 
@@ -37,7 +37,12 @@ class IpoptOptions(Config):
     """IPOPT's settings on the scaled multiple-shooting NLP."""
 
     max_iter: Annotated[int, Field(ge=0)] = 100
-    """IPOPT iterations."""
+    """IPOPT iterations per solve (a budget: status ``max_iter`` when spent)."""
+    max_time: MaxTime = None
+    """Wall-time budget per solve call (s; unset: none). Checked after every iteration, so a solve
+    may overrun it by one iteration; status ``max_time`` when spent."""
+    trace: bool = False
+    """Record every iterate and when it was reached (``Solution.trace``, for anytime curves)."""
     tol: PositiveFloat = 1e-6
     """IPOPT's tolerance on the scaled problem."""
     acceptable_tol: PositiveFloat = 1e-4
@@ -103,13 +108,15 @@ class IpoptSolver:
             warm_start_mult_bound_push=o.warm_bound_push,
         )
         common = {"expand": True, "print_time": False, "error_on_fail": False}
+        self._watch = make_watch("ipopt", self.ms.nlp, o.max_time, o.trace)
+        cold, warm = (with_watch(dict(common, ipopt=opts), self._watch) for opts in (base, warm))
         if o.jit:
             lib = compile_nlp("ipopt", self.ms.nlp, dict(common, ipopt=base), o.jit_dir, o.jit_flags)
-            self._cold = compiled_nlpsol("ipopt_cold", "ipopt", lib, dict(common, ipopt=base))
-            self._warm = compiled_nlpsol("ipopt_warm", "ipopt", lib, dict(common, ipopt=warm))
+            self._cold = compiled_nlpsol("ipopt_cold", "ipopt", lib, cold)
+            self._warm = compiled_nlpsol("ipopt_warm", "ipopt", lib, warm)
         else:
-            self._cold = ca.nlpsol("ipopt_cold", "ipopt", self.ms.nlp, dict(common, ipopt=base))
-            self._warm = ca.nlpsol("ipopt_warm", "ipopt", self.ms.nlp, dict(common, ipopt=warm))
+            self._cold = ca.nlpsol("ipopt_cold", "ipopt", self.ms.nlp, cold)
+            self._warm = ca.nlpsol("ipopt_warm", "ipopt", self.ms.nlp, warm)
 
     def solve(self, snapshot, warm_start: WarmStart | None = None) -> Solution:
         o = self.options
@@ -124,4 +131,5 @@ class IpoptSolver:
             classify=_classify,
             scale_cost=o.scale_cost,
             shift_duals=o.shift_duals,
+            watch=self._watch,
         )

@@ -32,7 +32,7 @@ from nmpc.problem import Problem
 from nmpc.shooting import MultipleShooting
 from nmpc.single_shooting import SingleShooting
 from nmpc.solution import Solution, Status, WarmStart
-from nmpc.solvers._common import check_transcription, solve_multiple_shooting
+from nmpc.solvers._common import MaxTime, check_transcription, make_watch, solve_multiple_shooting, with_watch
 
 HESSIANS = ("gauss-newton", "limited-memory", "exact")
 
@@ -41,7 +41,12 @@ class SqpOptions(Config):
     """sqpmethod's settings on the scaled multiple-shooting NLP."""
 
     max_iter: Annotated[int, Field(ge=0)] = 50
-    """SQP iterations."""
+    """SQP iterations per solve (a budget: status ``max_iter`` when spent)."""
+    max_time: MaxTime = None
+    """Wall-time budget per solve call (s; unset: none), checked after every iteration; status
+    ``max_time`` when spent."""
+    trace: bool = False
+    """Record every iterate and when it was reached (``Solution.trace``, for anytime curves)."""
     tol_pr: PositiveFloat = 1e-8
     """Primal stopping tolerance (scaled problem)."""
     tol_du: PositiveFloat = 1e-6
@@ -135,7 +140,9 @@ class SqpSolver:
         o = self.options
         self.ss = SingleShooting(problem)
         self.ms = MultipleShooting(problem)
-        self._solver = ca.nlpsol("sqp", "sqpmethod", self.ms.nlp, sqpmethod_options(problem, self.ms, o))
+        self._watch = make_watch("sqp", self.ms.nlp, o.max_time, o.trace)
+        opts = with_watch(sqpmethod_options(problem, self.ms, o), self._watch)
+        self._solver = ca.nlpsol("sqp", "sqpmethod", self.ms.nlp, opts)
 
     def _classify(self, ret: str, res, p) -> tuple[Status, str]:
         """sqpmethod's return status as a status and a message."""
@@ -165,4 +172,5 @@ class SqpSolver:
             cold=self._solver,
             warm=self._solver,
             classify=self._classify,
+            watch=self._watch,
         )

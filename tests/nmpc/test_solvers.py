@@ -102,7 +102,7 @@ def test_paper_gradient_runs_to_its_cap_when_every_small_step_still_decreases_j(
 
 def test_a_solution_rejects_an_unknown_status():
     plan = np.zeros((1, 2, 2))
-    allowed = r"\('converged', 'max_iter', 'failed'\)"
+    allowed = r"\('converged', 'max_iter', 'max_time', 'safety_limit', 'failed'\)"
     with pytest.raises(ValueError, match=rf"status must be one of {allowed}, got 'done'"):
         Solution(plan[:, 0], plan, np.zeros((1, 3, 5)), 0.0, 0, 0.0, "done", False, "test")
 
