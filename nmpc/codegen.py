@@ -238,7 +238,7 @@ def _write_data(path: Path, name: str, pb: Problem, ms: MultipleShooting, o: Sqp
     path.write_text("".join(text))
 
 
-STATUSES = ("converged", "max_iter", "failed", "bad_input")  # the C enum's values, in order
+STATUSES = ("converged", "max_iter", "failed", "bad_input", "max_time")  # the C enum's values, in order
 
 
 def write_instances(path, config: PlannerConfig, snapshots, warm_plans=None) -> None:
@@ -283,6 +283,25 @@ def parse_results(text: str) -> list[dict]:
     return out
 
 
+def _budget_function(lib, name: str):
+    import ctypes
+
+    fn = getattr(lib, f"{name}_set_budget")
+    fn.restype, fn.argtypes = ctypes.c_int, [ctypes.c_void_p, ctypes.c_int, ctypes.c_double]
+    return fn
+
+
+def _set_budget(fn, work, max_iter: int, max_seconds: float, offset: int = 0) -> None:
+    import ctypes
+
+    if int(max_iter) != max_iter or max_iter < 0 or not (0.0 <= max_seconds < float("inf")):
+        raise ValueError(
+            f"a budget needs max_iter >= 0 and 0 <= max_seconds < inf, got {max_iter}, {max_seconds}"
+        )
+    if fn(ctypes.c_void_p(ctypes.addressof(work) + offset), int(max_iter), float(max_seconds)) != 0:
+        raise ValueError(f"the generated planner refused the budget {max_iter}, {max_seconds}")
+
+
 class GeneratedPlanner:
     """The generated planner's library loaded with ctypes: ``solve`` calls ``{name}_solve`` on one
     workspace (its previous converged multipliers are reused with a warm plan, as in C)."""
@@ -317,6 +336,21 @@ class GeneratedPlanner:
                 f"{name}_init: no solver memory left (one workspace per CASADI_MAX_NUM_THREADS)"
             )
         self._ctypes = ctypes
+        self._budget = _budget_function(lib, name)
+
+    def set_budget(self, max_iter: int, max_seconds: float = 0.0) -> None:
+        """The budget of the following solves (``{name}_set_budget``): at most ``max_iter`` SQP
+        iterations and, for ``max_seconds > 0``, no new iteration after ``max_seconds``."""
+        _set_budget(self._budget, self._work, max_iter, max_seconds)
+
+    def state(self) -> bytes:
+        """The workspace's bytes (its warm start: the last solve's multipliers), for :meth:`restore`."""
+        return bytes(self._work)
+
+    def restore(self, state: bytes) -> None:
+        """Put back a workspace saved by :meth:`state` (in the same workspace): the next solve starts as
+        the one after the save would have."""
+        self._ctypes.memmove(self._work, state, len(state))
 
     def close(self):
         if self._work is not None:
@@ -391,7 +425,13 @@ class GeneratedBatch:
         work = (ctypes.c_double * (self.count * size() // 8 + 1))()
         if getattr(lib, f"{name}_init_batch")(work, self.count) != 0:
             raise RuntimeError(f"{name}_init_batch: no solver memory left (one per CASADI_MAX_NUM_THREADS)")
-        self._work = work
+        self._work, self._size = work, size()
+        self._budget = _budget_function(lib, name)
+
+    def set_budget(self, max_iter: int, max_seconds: float = 0.0) -> None:
+        """The budget of every problem's following solves (see :meth:`GeneratedPlanner.set_budget`)."""
+        for r in range(self.count):
+            _set_budget(self._budget, self._work, max_iter, max_seconds, r * self._size)
 
     def close(self):
         if self._work is not None:

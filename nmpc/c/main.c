@@ -24,6 +24,7 @@ static const char *status_name(int s) {
   switch (s) {
     case PFX_CONVERGED: return "converged";
     case PFX_MAX_ITER: return "max_iter";
+    case PFX_MAX_TIME: return "max_time";
     case PFX_FAILED: return "failed";
     default: return "bad_input";
   }

@@ -34,7 +34,8 @@ struct pfx_work {
   double g[PFX_NG], soft[PFX_NS * NH + 1];
   double U[NPLAN], grad[NPLAN], X[NXROLL];
   double lam_x_prev[PFX_NW], lam_g_prev[PFX_NG], scale_prev;
-  int have_duals, mem;
+  double max_seconds; /* the time budget of a solve (pfx_set_budget), 0: none */
+  int have_duals, mem, max_iter;
   const casadi_real *arg[SZ_ARG];
   casadi_real *res[SZ_RES];
   casadi_int iw[SZ_IW];
@@ -46,9 +47,20 @@ size_t pfx_work_size(void) { return sizeof(struct pfx_work); }
 int pfx_init(void *work) {
   struct pfx_work *m = (struct pfx_work *)work;
   memset(m, 0, sizeof *m);
+  m->max_iter = PFX_SQP_MAX_ITER;
   m->mem = pfx_step_checkout();
   return m->mem < 0 ? -1 : 0;
 }
+
+int pfx_set_budget(void *work, int max_iter, double max_seconds) {
+  struct pfx_work *m = (struct pfx_work *)work;
+  if (!m || max_iter < 0 || !(max_seconds >= 0.0) || isinf(max_seconds)) return PFX_BAD_INPUT;
+  m->max_iter = max_iter;
+  m->max_seconds = max_seconds;
+  return 0;
+}
+
+static double now(void);
 
 void pfx_release(void *work) {
   struct pfx_work *m = (struct pfx_work *)work;
@@ -202,7 +214,7 @@ int pfx_solve(void *work, const double *uav_states, const double *target_mean, c
               const double *warm_plan, const double *meas_cov, double *u0, double *plan, double *cost,
               int *iterations) {
   struct pfx_work *m = (struct pfx_work *)work;
-  double J0, J, du, pr, scale = 1.0;
+  double J0, J, du, pr, scale = 1.0, t_start = now();
   int status = PFX_FAILED, it = 0, warm = 0;
 
   if (m->mem < 0 || !uav_states || !target_mean || !target_cov ||
@@ -272,8 +284,12 @@ int pfx_solve(void *work, const double *uav_states, const double *target_mean, c
       status = PFX_CONVERGED;
       break;
     }
-    if (it >= PFX_SQP_MAX_ITER) { /* as sqpmethod: the limit is max_iter, whatever the residuals */
+    if (it >= m->max_iter) { /* as sqpmethod: the limit is max_iter, whatever the residuals */
       status = PFX_MAX_ITER;
+      break;
+    }
+    if (m->max_seconds > 0.0 && now() - t_start >= m->max_seconds) { /* checked before each iteration */
+      status = PFX_MAX_TIME;
       break;
     }
     m->arg[0] = m->w;
@@ -322,8 +338,9 @@ int pfx_solve(void *work, const double *uav_states, const double *target_mean, c
     J = 0.0;
   }
   /* a converged solve's multipliers; with PFX_WARM_AFTER_MAX_ITER also the last iterate's at the
-   * iteration limit (real-time iterations, one or two SQP iterations per step, carry them over) */
-  m->have_duals = status == PFX_CONVERGED || (PFX_WARM_AFTER_MAX_ITER && status == PFX_MAX_ITER);
+   * iteration or time budget (real-time iterations, one or two SQP iterations per step, carry them over) */
+  m->have_duals =
+      status == PFX_CONVERGED || (PFX_WARM_AFTER_MAX_ITER && (status == PFX_MAX_ITER || status == PFX_MAX_TIME));
   if (m->have_duals) {
     memcpy(m->lam_x_prev, m->lam_x, sizeof m->lam_x);
     memcpy(m->lam_g_prev, m->lam_g, sizeof m->lam_g);
@@ -350,6 +367,7 @@ int pfx_init_batch(void *works, int count) {
   if (count < 1 || pfx_init(works)) return -1;
   for (int r = 1; r < count; ++r) {
     memset(nth(works, r), 0, sizeof(struct pfx_work));
+    nth(works, r)->max_iter = PFX_SQP_MAX_ITER;
     nth(works, r)->mem = nth(works, 0)->mem; /* one solver memory for the batch's one thread */
   }
   return 0;

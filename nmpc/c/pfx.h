@@ -19,7 +19,8 @@ enum pfx_status {
   PFX_CONVERGED = 0, /* a KKT point within the tolerances: the plan is the optimum */
   PFX_MAX_ITER = 1,  /* the iteration limit: the plan is the last iterate (feasible, not optimal) */
   PFX_FAILED = 2,    /* the solve broke down: the plan is the start (warm plan, else straight flight) */
-  PFX_BAD_INPUT = 3  /* a non-finite or invalid input, or a released workspace: straight flight, cost 0 */
+  PFX_BAD_INPUT = 3, /* a non-finite or invalid input, or a released workspace: straight flight, cost 0 */
+  PFX_MAX_TIME = 4   /* the time budget (pfx_set_budget): the plan is the last iterate (feasible, not optimal) */
 };
 
 /* Bytes of the workspace pfx_solve needs (no allocation happens inside a solve). */
@@ -29,6 +30,13 @@ size_t pfx_work_size(void);
  * Returns 0, or -1 when no solver memory is left: CASADI_MAX_NUM_THREADS workspaces (default 1;
  * compile with -DCASADI_MAX_NUM_THREADS=k for k) can hold one at a time. */
 int pfx_init(void *work);
+
+/* The budget of the workspace's solves: at most max_iter SQP iterations (pfx_init sets
+ * PFX_SQP_MAX_ITER) and, for max_seconds > 0, no new iteration once max_seconds have passed since the
+ * solve began (0: no time budget; a solve may overrun it by one iteration). Returns 0, or
+ * PFX_BAD_INPUT (nothing changed) for a negative max_iter or a negative or non-finite max_seconds.
+ * For a batch, set each workspace: works + r * pfx_work_size() bytes. */
+int pfx_set_budget(void *work, int max_iter, double max_seconds);
 
 /* Give a workspace's solver memory back. */
 void pfx_release(void *work);

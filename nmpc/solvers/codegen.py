@@ -32,7 +32,7 @@ from nmpc import codegen
 from nmpc.problem import Problem
 from nmpc.single_shooting import SingleShooting
 from nmpc.solution import Solution, WarmStart
-from nmpc.solvers._common import check_transcription, finish
+from nmpc.solvers._common import MaxTime, check_transcription, finish
 from nmpc.solvers.sqp import SqpOptions
 
 try:
@@ -40,6 +40,8 @@ try:
 except ImportError:  # no POSIX file locks (Windows)
     fcntl = None
 
+#: the C statuses that are solver statuses of the same name (the others are failures)
+_STATUS = {"converged": "converged", "max_iter": "max_iter", "max_time": "max_time"}
 #: generated solver memories per loaded library: several solvers of one configuration in a process
 MAX_WORKSPACES = 16
 
@@ -48,7 +50,10 @@ class CodegenOptions(Config):
     """The generated SQP's iterations and tolerances (those of ``sqp``) and its build."""
 
     max_iter: Annotated[int, Field(ge=0)] = 50
-    """SQP iterations."""
+    """SQP iterations per solve (a budget: status ``max_iter`` when spent)."""
+    max_time: MaxTime = None
+    """Wall-time budget per solve (s; unset: none), checked in C before every SQP iteration
+    (``pfx_set_budget``; not part of the build); status ``max_time`` when spent."""
     tol_pr: PositiveFloat = 1e-8
     """Primal stopping tolerance (scaled problem)."""
     tol_du: PositiveFloat = 1e-6
@@ -82,16 +87,17 @@ _SOURCES = [Path(__file__).resolve().parents[2] / pkg for pkg in ("nmpc", "estim
 def recipe_digest(config, options: CodegenOptions, name: str, flags: str) -> str:
     """SHA-256 of everything the built planner follows from: the configuration (its planner fields
     as :func:`nmpc.codegen.check_config` gives them to the generator, so planner settings and a
-    bare configuration of the same planner share a build), the options but the build folder, the
-    compiler flags, the CasADi version and the sources of ``nmpc`` and ``estimation`` (Python and C
-    templates). Computed without generating, so that a cached build costs no generation."""
+    bare configuration of the same planner share a build), the options but the build folder and
+    the time budget (set at run time), the compiler flags, the CasADi version and the sources of
+    ``nmpc`` and ``estimation`` (Python and C templates). Computed without generating, so that a
+    cached build costs no generation."""
     digest = hashlib.sha256()
     recipe = (
         ca.__version__,
         flags,
         name,
         codegen.check_config(config).model_dump_json(),  # the planner's own fields, as generated
-        options.model_dump_json(exclude={"build_dir"}),
+        options.model_dump_json(exclude={"build_dir", "max_time"}),  # the budget is set at run time
     )
     for part in recipe:
         digest.update(part.encode() + b"\0")
@@ -159,6 +165,7 @@ class CodegenSolver:
         :meth:`batch` takes none."""
         if self._planner is None:
             self._planner = codegen.GeneratedPlanner(self.library, self.problem.config)
+            self._planner.set_budget(self.options.max_iter, self.options.max_time or 0.0)
         return self._planner
 
     def batch(self, runs: int) -> CodegenBatch:
@@ -182,7 +189,7 @@ class CodegenSolver:
                     f"warm_start.plan must have shape ({pb.n_free}, {pb.N}, 2), got {warm.shape}"
                 )
         r = self.planner.solve(snap.uav_states, mean, cov, warm, snap.measurement_cov)
-        status = {"converged": "converged", "max_iter": "max_iter"}.get(r["status"], "failed")
+        status = _STATUS.get(r["status"], "failed")
         return finish(
             self.ss,
             r["plan"],
@@ -220,15 +227,14 @@ class CodegenBatch:
     def __init__(self, solver: CodegenSolver, runs: int):
         self.problem, self.runs = solver.problem, int(runs)
         self.generated = codegen.GeneratedBatch(solver.library, solver.problem.config, self.runs)
+        self.generated.set_budget(solver.options.max_iter, solver.options.max_time or 0.0)
 
     def solve(
         self, uav_states, target_mean, target_cov, warm_plans=None, measurement_cov=None
     ) -> BatchSolution:
         t0 = time.perf_counter()
         r = self.generated.solve(uav_states, target_mean, target_cov, warm_plans, measurement_cov)
-        status = tuple(
-            {"converged": "converged", "max_iter": "max_iter"}.get(s, "failed") for s in r["status"]
-        )
+        status = tuple(_STATUS.get(s, "failed") for s in r["status"])
         wall = r["seconds"] + (time.perf_counter() - t0 - r["seconds"].sum()) / self.runs
         success = np.array([s == "converged" for s in status])
         return BatchSolution(r["plan"], status, success, r["cost"], r["iterations"], wall)

@@ -327,3 +327,57 @@ def test_the_closed_loop_flies_the_same_controls_with_the_generated_planner_as_w
     np.testing.assert_allclose(b["controls"], a["controls"], rtol=0, atol=1e-9)
     np.testing.assert_array_equal(b["iterations"], a["iterations"])
     np.testing.assert_allclose(b["est_xy"], a["est_xy"], rtol=0, atol=1e-6)
+
+
+def test_a_budget_set_at_run_time_stops_the_generated_solve_as_the_python_sqp_stops(built, recorded):
+    """``ctp_set_budget``: an iteration budget gives the Python sqp solver's iterate at that budget; a
+    spent time budget stops before the next iteration with status max_time; a saved workspace
+    restored gives the next solve exactly as if nothing had run in between; bad budgets are refused."""
+    cfg, out = built
+    gen = codegen.GeneratedPlanner(out / "libctp.so", cfg)
+    snap = recorded[0]  # cold: the start turns apart at the bounds, several iterations
+    full = gen.solve(snap.uav_states, snap.target_mean, snap.target_cov)
+    assert full["iterations"] >= 3
+    for k in (0, 1, 2):
+        gen.set_budget(k)
+        got = gen.solve(snap.uav_states, snap.target_mean, snap.target_cov)
+        want = make_solver(cfg, "sqp", {"max_iter": k}).solve(snap)
+        assert got["status"] == want.status == "max_iter" and got["iterations"] == want.iterations == k
+        np.testing.assert_allclose(got["plan"], want.plan, rtol=0, atol=1e-9)
+    gen.set_budget(50, 1e-9)
+    timed = gen.solve(snap.uav_states, snap.target_mean, snap.target_cov)
+    assert timed["status"] == "max_time" and timed["iterations"] == 0
+    gen.set_budget(50)
+    # the warm state: solve a chain, save, solve something else, restore, and the chain goes on alike
+    first = gen.solve(snap.uav_states, snap.target_mean, snap.target_cov)
+    saved = gen.state()
+    nxt = recorded[1]
+    warm = shift_plan(first["plan"])
+    a = gen.solve(nxt.uav_states, nxt.target_mean, nxt.target_cov, warm)
+    gen.set_budget(1)
+    gen.solve(recorded[5].uav_states, recorded[5].target_mean, recorded[5].target_cov)  # a detour
+    gen.restore(saved)
+    b = gen.solve(nxt.uav_states, nxt.target_mean, nxt.target_cov, warm)
+    assert a["status"] == b["status"] and a["iterations"] == b["iterations"]
+    np.testing.assert_array_equal(a["plan"], b["plan"])
+    for bad in [(-1, 0.0), (5, -1.0), (5, float("inf"))]:
+        with pytest.raises(ValueError, match="budget"):
+            gen.set_budget(*bad)
+    gen.close()
+
+
+def test_the_codegen_solvers_time_budget_reaches_the_c_solve_and_not_the_build(built, recorded):
+    cfg, out = built
+    cache = out.parent
+    quick = make_solver(cfg, "codegen", {"cflags": "-O1", "build_dir": str(cache), "max_time": 1e-9})
+    assert quick.folder == out  # the same build: the budget is set at run time
+    sol = quick.solve(recorded[0])
+    assert sol.status == "max_time" and sol.iterations == 0 and not sol.success
+    batch = quick.batch(2)
+    snaps = recorded[:2]
+    r = batch.solve(
+        np.stack([s.uav_states for s in snaps]),
+        np.stack([s.target_mean for s in snaps]),
+        np.stack([s.target_cov for s in snaps]),
+    )
+    assert r.status == ("max_time", "max_time") and np.all(r.iterations == 0)
