@@ -31,6 +31,7 @@ bench: $(VENV)/.dev
 
 docs: $(VENV)/.base
 	$(PY) -m scenarios.describe docs/scenarios.md
+	$(PY) -m scenarios.doctables docs
 
 lint: $(VENV)/.dev
 	$(PY) -m ruff check estimation nmpc scenarios tests benchmarks

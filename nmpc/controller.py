@@ -65,13 +65,14 @@ class Controller:
         self.warm_start = bool(warm_start)
         self.history: list[StepRecord] = []
         self.plan: np.ndarray | None = None  # (n_uav, N, 2), the plan applied at the last step
+        self.last: Solution | None = None  # the last step's solution (None if the solver raised)
         self._duals = None
         self._k = 0
 
     def reset(self):
         """Forget the previous plan and the history."""
         self.history.clear()
-        self.plan, self._duals, self._k = None, None, 0
+        self.plan, self._duals, self._k, self.last = None, None, 0, None
 
     def _check_shapes(self, uav_states, target_mean, target_cov):
         n = self.problem.config.n_uav
@@ -114,6 +115,7 @@ class Controller:
             sol = self.solver.solve(snap, warm)
         except Exception as e:  # a failed solve must never stop the simulation
             message = f"{type(e).__name__}: {e}".splitlines()[0]
+        self.last = sol
         ok = sol is not None and sol.success and np.all(np.isfinite(sol.plan)) and np.all(np.isfinite(sol.u0))
         if ok:
             plan, self._duals = sol.plan, sol.duals

@@ -6,7 +6,7 @@
     cooptrack run SCENARIO [options]                 a scenario's Monte Carlo (resumes)
     cooptrack reproduce attitude|tracking [options]  every section 6.1 / 6.2 scenario and a report
     cooptrack demo [options]                         paper-6.2a, a few runs: the main job
-    cooptrack compare SCENARIO --solvers A,B,... [--snapshots] [options]
+    cooptrack compare SCENARIO --solvers A,B,... [--snapshots] [--budget iterations=N,time=T] [options]
                                                      the same runs under every solver
     cooptrack sweep SCENARIO --grid key=v1,v2 ... [--zip] [options]
                                                      a seeded Monte Carlo at every grid point
@@ -158,7 +158,17 @@ def build_parser() -> argparse.ArgumentParser:
         "--snapshots",
         action="store_true",
         help="record the closed loop under the scenario's own solver and plan from the same recorded "
-        "states with every solver (cost reached vs time spent, no closed-loop effects)",
+        "states with every solver, each solve traced (cost reached vs time spent, anytime curves, "
+        "budget shares and performance profiles; no closed-loop effects)",
+    )
+    cmp.add_argument(
+        "--budget",
+        action="append",
+        default=[],
+        metavar="KIND=VALUE",
+        help="the same budget for every solver, repeatable or comma-separated: iterations=N per solve "
+        "(unlimited: each solver to its own stopping rule) and time=T per solve (e.g. 10ms, 0.01); "
+        "default: each solver's own max_iter and no time budget",
     )
     _run_options(cmp, "output folder (default out/compare-NAME)")
 
@@ -263,14 +273,15 @@ def _execute(sc, out: Path, args) -> int:
 
 
 def _compare(args) -> int:
-    from scenarios.compare import parse_solvers, run_compare
+    from scenarios.compare import parse_budget, parse_solvers, run_compare
 
     solvers = parse_solvers(args.solvers)
+    budget = parse_budget(args.budget)
     out = args.out or Path("out") / f"compare-{Path(args.scenario).stem}"
     overrides, labels = _overrides(args)
     with _executor(args) as executor:
         result = run_compare(
-            args.scenario, solvers, out, executor, not args.quiet, overrides, labels, args.snapshots
+            args.scenario, solvers, out, executor, not args.quiet, overrides, labels, args.snapshots, budget
         )
     print(result["table"])
     print(f"written: {out / 'compare.md'}, {out / 'compare.csv'}, {out / 'compare.json'}")

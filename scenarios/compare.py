@@ -28,15 +28,19 @@ from pathlib import Path
 
 import numpy as np
 
+from nmpc import uav
+from nmpc.problem import Snapshot, shift_plan
+from nmpc.single_shooting import SingleShooting
+from nmpc.solution import STATUSES
 from nmpc.solvers import SOLVERS
-from scenarios import plots, provenance
+from scenarios import anytime, plots, provenance
 from scenarios.config import ScenarioError
 from scenarios.experiments.common import PLANNER_KEYS, make_controller, planner_records, planner_summary
 from scenarios.metrics import rmse
 from scenarios.output import atomic_write, make_folder, prepare_output
 from scenarios.runner import Point, Task, compute, json_ready, provenance_record, run_points, run_seed
 from scenarios.scenario import Scenario, load
-from scenarios.sweep import csv_text, interval, sweep_points
+from scenarios.sweep import csv_text, interval
 from scenarios.tables import markdown_table
 
 #: A cost within this of the best (log det units: the product of the horizon's covariance volumes
@@ -55,6 +59,102 @@ def parse_solvers(text: str) -> list[str]:
     if not names:
         raise ScenarioError("--solvers: give at least one solver")
     return names
+
+
+def parse_budget(texts) -> dict:
+    """``["iterations=200", "time=10ms"]`` (or one comma-separated text) -> ``{"iterations": 200,
+    "time": 0.01}``; ``iterations=unlimited`` runs every solver to its own stopping rule. A
+    ScenarioError names a bad entry."""
+    out = {}
+    for text in [t for part in texts for t in part.split(",") if t.strip()]:
+        key, _, value = text.strip().partition("=")
+        key, value = key.strip(), value.strip().lower().replace(" ", "")
+        if key not in ("iterations", "time"):
+            raise ScenarioError(f"--budget {text.strip()}: not a budget (iterations=N or unlimited, time=T)")
+        try:
+            if key == "iterations":
+                out[key] = "unlimited" if value == "unlimited" else int(value)
+                if out[key] != "unlimited" and out[key] < 0:
+                    raise ValueError
+            else:
+                out[key] = _seconds(value)
+                if not (0.0 < out[key] < float("inf")):
+                    raise ValueError
+        except ValueError:
+            allowed = (
+                "an integer >= 0 or unlimited"
+                if key == "iterations"
+                else "a positive time, e.g. 10ms or 0.01 (s)"
+            )
+            raise ScenarioError(f"--budget {text.strip()}: {key} must be {allowed}") from None
+    return out
+
+
+def _seconds(value: str) -> float:
+    """``"10ms"``, ``"500us"``, ``"0.5s"`` or ``"0.5"`` (s) in seconds (ValueError otherwise)."""
+    for unit, factor in (("ms", 1e-3), ("us", 1e-6), ("s", 1.0)):
+        if value.endswith(unit):
+            return float(value[: -len(unit)]) * factor
+    return float(value)
+
+
+def budget_overrides(solver: str, budget: dict, n_uav: int, settings=None) -> list[str]:
+    """The ``--set`` overrides that give ``solver`` the ``budget`` (:func:`parse_budget`): its
+    ``max_iter`` (the published gradient's per-UAV descents share it: ``iterations // n_uav`` each;
+    ``unlimited``: every solver's own stopping rule, with the safety limit of
+    :data:`nmpc.solvers._common.SAFETY_ITER` as the others' ``max_iter``) and ``max_time``."""
+    from nmpc.solvers._common import SAFETY_ITER
+
+    fields = SOLVERS[solver][1].model_fields
+    out = []
+    if "iterations" in budget:
+        n = budget["iterations"]
+        if solver == "gradient":
+            per_uav = settings is None or getattr(settings, "descent", "per-uav") == "per-uav"
+            value = '"unlimited"' if n == "unlimited" else str(n // n_uav if per_uav else n)
+        else:
+            value = str(SAFETY_ITER if n == "unlimited" else n)
+        out.append(f"planner.options.max_iter={value}")
+    if "time" in budget:
+        if "max_time" not in fields:
+            raise ScenarioError(
+                f"--budget time: {solver} cannot be stopped by time (CasADi's interface to it calls no "
+                "callback per iteration); compare it by iterations, or leave it out"
+            )
+        out.append(f"planner.options.max_time={budget['time']!r}")
+    return out
+
+
+def budget_text(budget: dict, n_uav: int) -> str:
+    """The budget of every solver in one line, for the tables."""
+    parts = []
+    if "iterations" in budget:
+        n = budget["iterations"]
+        parts.append(
+            "iterations: each solver to its own stopping rule (safety limit 10^6, ours)"
+            if n == "unlimited"
+            else f"iterations: {n} per solve (the published gradient's per-UAV descents {n // n_uav} each)"
+        )
+    if "time" in budget:
+        parts.append(f"wall time: {budget['time'] * 1e3:g} ms per solve")
+    return "; ".join(parts) or "each solver's own max_iter (no time budget)"
+
+
+def solver_scenarios(name, solvers, overrides=(), labels=None, budget=None, trace=False) -> list[Scenario]:
+    """The scenario under each solver (the file's options belong to its own solver): with the
+    ``budget``'s overrides and, with ``trace``, ``planner.options.trace = true`` where the solver
+    records traces. A ScenarioError names a bad key, value or budget."""
+    ref = load(name, overrides, labels)
+    n_uav = len(ref.config.uavs)
+    out = []
+    for solver in solvers:
+        base = [*overrides, f"planner.solver={json.dumps(solver)}"]
+        settings = load(name, base, labels).config.planner.options
+        extra = budget_overrides(solver, budget or {}, n_uav, settings)
+        if trace and traced(solver):
+            extra.append("planner.options.trace=true")
+        out.append(load(name, [*base, *extra], labels))
+    return out
 
 
 def _planned(scenario: Scenario) -> None:
@@ -96,28 +196,33 @@ def run_compare(
     overrides=(),
     labels=None,
     snapshots=False,
+    budget=None,
 ) -> dict:
-    """Run (or resume) the comparison into ``out``; returns ``{"rows", "figures", "table"}``."""
+    """Run (or resume) the comparison into ``out``; returns ``{"rows", "figures", "table"}``.
+    ``budget``: ``{"iterations": N | "unlimited", "time": seconds}`` for every solver
+    (:func:`parse_budget`)."""
+    budget = budget or {}
     if snapshots:
-        return run_snapshots(name, solvers, out, executor, progress, overrides, labels)
+        return run_snapshots(name, solvers, out, executor, progress, overrides, labels, budget)
     t0 = time.perf_counter()
     _planned(load(name, overrides, labels))  # before the solver's override creates a [planner] table
-    points = sweep_points(name, {"planner.solver": solvers}, False, overrides, labels)
+    scenarios = solver_scenarios(name, solvers, overrides, labels, budget)
     out = prepare_output(out, runs=False)
     views: dict[str, list[dict]] = {}
     rows: dict[str, dict] = {}
 
     def done(j, summary, results):
-        sc = points[j].scenario
+        sc = scenarios[j]
         v = [sc.experiment.planner_view(sc.config, r) for r in results]
         views[solvers[j]] = v
         rows[solvers[j]] = loop_row(solvers[j], sc, v, summary["provenance"]["compute_time_s"])
 
-    batch = [Point(p.scenario, out / "solvers" / s) for p, s in zip(points, solvers, strict=True)]
+    batch = [Point(sc, out / "solvers" / s) for sc, s in zip(scenarios, solvers, strict=True)]
     run_points(batch, executor, progress, on_point_done=done, figures=False, desc=f"{name}: compare")
     ordered = [rows[s] for s in solvers]
-    sc = points[0].scenario
-    text = _report(sc, ordered, "closed loop", _loop_table(ordered, sc), time.perf_counter() - t0)
+    sc = scenarios[0]
+    table = _loop_table(ordered, sc)
+    text = _report(sc, ordered, "closed loop", table, time.perf_counter() - t0, budget)
     folder = make_folder(out / "figures")
     cfg = sc.config
     figures = [
@@ -144,7 +249,7 @@ def run_compare(
             f"{sc.name}: run 0 under each solver",
         ),
     ]
-    _write(out, sc, ordered, text, "closed loop", solvers, time.perf_counter() - t0)
+    _write(out, sc, ordered, text, "closed loop", solvers, time.perf_counter() - t0, budget)
     return {"rows": ordered, "figures": figures, "table": text}
 
 
@@ -231,28 +336,80 @@ def record(scenario: Scenario, seed: int) -> dict:
     }
 
 
+def traced(solver: str) -> bool:
+    """Whether ``solver`` can record its iterates (``trace`` option); the others' anytime curves
+    have two points, their start and their final plan."""
+    return "trace" in SOLVERS[solver][1].model_fields
+
+
+def replay_shapes(steps: int) -> dict:
+    """The arrays of one replayed run: the planner's per-step records, each step's status (index in
+    :data:`nmpc.solution.STATUSES`), the cost of straight flight, and the solve's trace (padded)."""
+    P = anytime.TRACE_POINTS
+    shapes = {k: (steps,) for k in PLANNER_KEYS}
+    shapes.update(status=(steps,), cost_straight=(steps,))
+    shapes.update({f"trace_{k}": (steps, P) for k in ("iterations", "seconds", "cost")})
+    return shapes
+
+
 def replay(settings, recorded: dict) -> dict:
     """Plan from every recorded state in order with a new controller of ``settings`` (warm-started
-    from its own previous plan, as in a loop); its per-step records (:data:`PLANNER_KEYS`)."""
+    from its own previous plan, as in a loop); its per-step records (:func:`replay_shapes`): each
+    trace point's cost is the problem cost of its plan projected onto the box, as a solve stopped
+    there would return it."""
     controller = make_controller(settings)
+    problem = controller.problem
+    single = SingleShooting(problem)
     localisation = settings.measurement_noise == "localisation"
-    for k in range(len(recorded["uav_states"])):
+    K, P = len(recorded["uav_states"]), anytime.TRACE_POINTS
+    out = {k: np.full((K, P), np.nan) for k in ("trace_iterations", "trace_seconds", "trace_cost")}
+    status, straight = np.zeros(K), np.zeros(K)
+    for k in range(K):
         R = recorded["measurement_cov"][k] if localisation else None
+        start = problem.straight_plan()
+        if controller.plan is not None and controller.warm_start:
+            start = uav.clip_controls(shift_plan(controller.plan), problem.uav)
         controller.step(
             recorded["uav_states"][k],
             recorded["target_mean"][k],
             recorded["target_cov"][k],
             measurement_cov=R,
         )
-    return planner_records(controller.history)
+        p = problem.pack(
+            Snapshot(
+                recorded["uav_states"][k], recorded["target_mean"][k], recorded["target_cov"][k], None, R
+            )
+        )
+        straight[k] = single.cost(problem.straight_plan(), p)
+        sol = controller.last
+        status[k] = STATUSES.index(sol.status) if sol is not None else STATUSES.index("failed")
+        if sol is not None and sol.trace is not None:
+            its, secs, plans = sol.trace.iterations, sol.trace.seconds, sol.trace.plans
+        elif sol is not None:  # no trace: the start, and the plan returned when the solve ended
+            its, secs, plans = (
+                np.array([0, sol.iterations]),
+                np.array([0.0, sol.wall_time]),
+                [start, sol.plan],
+            )
+        else:
+            its, secs, plans = np.array([0]), np.array([0.0]), [start]
+        costs = [single.cost(uav.clip_controls(q, problem.uav), p) for q in plans]
+        out["trace_iterations"][k] = anytime.padded(its)
+        out["trace_seconds"][k] = anytime.padded(secs)
+        out["trace_cost"][k] = anytime.padded(costs)
+    return {**planner_records(controller.history), "status": status, "cost_straight": straight, **out}
 
 
-def run_snapshots(name, solvers, out, executor=None, progress=True, overrides=(), labels=None) -> dict:
-    """The snapshot comparison (see the module docstring)."""
+def run_snapshots(
+    name, solvers, out, executor=None, progress=True, overrides=(), labels=None, budget=None
+) -> dict:
+    """The snapshot comparison (see the module docstring), every solver traced where it can be
+    (:mod:`scenarios.anytime`)."""
     t0 = time.perf_counter()
+    budget = budget or {}
     ref = load(name, overrides, labels)
     _planned(ref)
-    points = sweep_points(name, {"planner.solver": solvers}, False, overrides, labels)
+    scenarios = solver_scenarios(name, solvers, overrides, labels, budget, trace=True)
     out = prepare_output(out, runs=False)
     runs, base = ref.config.monte_carlo.runs, ref.config.monte_carlo.seed
     shapes = record_shapes(ref)
@@ -267,20 +424,20 @@ def run_snapshots(name, solvers, out, executor=None, progress=True, overrides=()
     recorded = compute(record_tasks, executor, progress, f"{name}: recording")
     K = ref.config.time.steps
     replay_tasks, owner = [], []
-    for p, s in zip(points, solvers, strict=True):
+    for sc, s in zip(scenarios, solvers, strict=True):
         folder = make_folder(out / "snapshots" / s)
         for r in range(runs):
             meta = {
-                "fingerprint": f"{p.scenario.fingerprint()}:{ref.fingerprint()}",
+                "fingerprint": f"{sc.fingerprint()}:{ref.fingerprint()}",
                 "run": r,
                 "seed": run_seed(base, r),
             }
             task = Task(
                 folder / f"run-{r:05d}.npz",
                 meta,
-                {k: (K,) for k in PLANNER_KEYS},
+                replay_shapes(K),
                 replay,
-                (p.scenario.config.planner, recorded[r]),
+                (sc.config.planner, recorded[r]),
                 f"replay of run {r} through {s}",
             )
             replay_tasks.append(task)
@@ -302,23 +459,72 @@ def run_snapshots(name, solvers, out, executor=None, progress=True, overrides=()
         row["cost_above_best_median"] = float(np.median(gap)) if gap.size else math.nan
         row["cost_above_best_p90"] = float(np.percentile(gap, 90)) if gap.size else math.nan
         row["share_at_best"] = float(np.mean(np.isfinite(above[i]) & (above[i] <= AT_BEST)))
+        codes = np.concatenate([v["status"] for v in views[s]]).astype(int)
+        for stop in ("max_iter", "max_time", "safety_limit"):
+            row[f"stopped_{stop}"] = int(np.sum(codes == STATUSES.index(stop)))
         rows.append(row)
-    text = _report(ref, rows, "snapshots", _snapshot_table(rows, ref), time.perf_counter() - t0)
+    times = ref.config.time.times[:K]
+    labels_ = np.concatenate(
+        [anytime.windows(times, ref.config.metrics.transient_s, ref.config.target.turns)] * runs
+    )
+    traces = {
+        s: {
+            "seconds": np.concatenate([v["trace_seconds"] for v in views[s]]),
+            "iterations": np.concatenate([v["trace_iterations"] for v in views[s]]),
+            "cost": np.concatenate([v["trace_cost"] for v in views[s]]),
+            "straight": np.concatenate([v["cost_straight"] for v in views[s]]),
+        }
+        for s in solvers
+    }
+    reference = "ipopt" if "ipopt" in solvers else None
+    any_ = anytime.summarise(traces, labels_, reference)
+    table = _snapshot_table(rows, ref) + "\n\n" + _shares_table(any_, solvers)
+    text = _report(ref, rows, "snapshots", table, time.perf_counter() - t0, budget)
     folder = make_folder(out / "figures")
-    times = {s: np.concatenate([v["solve_ms"] for v in views[s]]) for s in solvers}
+    solve_ms = {s: np.concatenate([v["solve_ms"] for v in views[s]]) for s in solvers}
+    title = f"{ref.name}: the same {above.shape[1]} recorded states through each solver"
     figures = [
         plots.snapshot_cost_figure(
-            folder / "snapshots-cost-time.png",
-            times,
-            {s: above[i] for i, s in enumerate(solvers)},
-            f"{ref.name}: the same {above.shape[1]} recorded states through each solver",
+            folder / "snapshots-cost-time.png", solve_ms, {s: above[i] for i, s in enumerate(solvers)}, title
         ),
         plots.solve_time_ecdf_figure(
-            folder / "compare-solve-time.png", times, f"{ref.name}: solve times on the recorded states"
+            folder / "compare-solve-time.png", solve_ms, f"{ref.name}: solve times on the recorded states"
         ),
+        plots.anytime_figure(folder / "anytime-time.png", any_["curves"], "time_s", title),
+        plots.anytime_figure(folder / "anytime-iterations.png", any_["curves"], "iterations", title),
+        plots.profile_figure(folder / "performance-profiles.png", any_["profiles"], title),
     ]
-    _write(out, ref, rows, text, "snapshots", solvers, time.perf_counter() - t0)
-    return {"rows": rows, "figures": figures, "table": text}
+    for key in ("curves", "shares", "profiles"):
+        text_ = csv_text(any_[key])
+        atomic_write(out / f"anytime-{key}.csv", lambda f, t=text_: f.write(t.encode()))
+    _write(out, ref, rows, text, "snapshots", solvers, time.perf_counter() - t0, budget, any_["shares"])
+    return {"rows": rows, "figures": figures, "table": text, "anytime": any_}
+
+
+def _shares_table(any_: dict, solvers) -> str:
+    """The share of the reference's gain over straight flight at each budget, per window."""
+    head = ("solver", "window", "states", *[f"at {b * 1e3:g} ms" for b in anytime.BUDGETS_S])
+    body = [
+        (
+            r["solver"],
+            r["window"],
+            str(r["states"]),
+            *[_pct(r[f"share_at_{b:g}s"]) for b in anytime.BUDGETS_S],
+        )
+        for r in any_["shares"]
+    ]
+    return (
+        markdown_table(head, body)
+        + f"\n\nShare of {any_['reference']}'s gain over straight flight, (J_straight - J) / (J_straight - "
+        "J_ref), reached within each wall-time budget (median over the window's states): a solve stopped "
+        "at the budget returns its last iterate, or its start (its warm start) if it reached none. Windows: "
+        "start (before the transient's end), spreading (before the first turn), turns, steady (after the "
+        "first turn)."
+    )
+
+
+def _pct(v) -> str:
+    return "n/a" if v is None or not math.isfinite(v) else f"{100 * v:.1f} %"
 
 
 def _loops(n: int) -> str:
@@ -338,6 +544,7 @@ def _snapshot_table(rows: list[dict], ref: Scenario) -> str:
         "share at the best",
         "mean cost J",
         "max violation",
+        "budget stops: iterations / time / safety",
     )
     body = [
         (
@@ -352,6 +559,7 @@ def _snapshot_table(rows: list[dict], ref: Scenario) -> str:
             f"{100 * r['share_at_best']:.0f} %",
             _num(r["cost_mean"], ".4f"),
             _num(r["violation_max"], ".2g"),
+            f"{r['stopped_max_iter']} / {r['stopped_max_time']} / {r['stopped_safety_limit']}",
         )
         for r in rows
     ]
@@ -366,7 +574,7 @@ def _snapshot_table(rows: list[dict], ref: Scenario) -> str:
 
 
 # ---- outputs -------------------------------------------------------------------------------------
-def _report(sc: Scenario, rows, mode: str, table: str, wall: float) -> str:
+def _report(sc: Scenario, rows, mode: str, table: str, wall: float, budget: dict) -> str:
     cfg = sc.config
     others = ", ".join(f"`{o}`" for o in sc.overrides if not o.startswith("planner.solver=")) or "none"
     return "\n".join(
@@ -378,6 +586,7 @@ def _report(sc: Scenario, rows, mode: str, table: str, wall: float) -> str:
             "",
             f"- solvers: {', '.join(r['solver'] for r in rows)}; overrides: {others}",
             f"- {cfg.time.duration:g} s at dt = {cfg.time.dt:g} s per run; N_p = {cfg.planner.horizon}",
+            f"- budget: {budget_text(budget, len(cfg.uavs))}",
             f"- {provenance.code_line()}; {provenance.now()}, wall time {wall:.1f} s",
             "",
             table,
@@ -386,12 +595,23 @@ def _report(sc: Scenario, rows, mode: str, table: str, wall: float) -> str:
     )
 
 
-def _write(out: Path, sc: Scenario, rows: list[dict], text: str, mode: str, solvers, wall: float) -> None:
+def _write(
+    out: Path,
+    sc: Scenario,
+    rows: list[dict],
+    text: str,
+    mode: str,
+    solvers,
+    wall: float,
+    budget: dict,
+    shares=None,
+) -> None:
     atomic_write(out / "compare.md", lambda f: f.write(text.encode()))
     table = csv_text(rows)
     atomic_write(out / "compare.csv", lambda f: f.write(table.encode()))
     record = provenance_record(sc, resumed=0, wall=wall)
     record.pop("runs_resumed")
-    record.update({"mode": mode, "solvers": list(solvers)})
-    doc = json.dumps(json_ready({"compare": record, "rows": rows}), indent=2, allow_nan=False) + "\n"
+    record.update({"mode": mode, "solvers": list(solvers), "budget": budget})
+    body = {"compare": record, "rows": rows, **({"budget_shares": shares} if shares is not None else {})}
+    doc = json.dumps(json_ready(body), indent=2, allow_nan=False) + "\n"
     atomic_write(out / "compare.json", lambda f: f.write(doc.encode()))

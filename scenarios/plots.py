@@ -490,3 +490,72 @@ def snapshot_cost_figure(path: Path, solve_ms: dict, above: dict, title: str) ->
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
     return save_figure(fig, path)
+
+
+def anytime_figure(path: Path, curves: list[dict], axis: str, title: str) -> Path:
+    """Anytime curves (:func:`scenarios.anytime.summarise`): per window of the loop, the cost above
+    the best known cost against the wall-time or iteration budget, each solver's median with its
+    10th-90th percentile band; a gap below the floor is drawn on it."""
+    rows = [r for r in curves if r["axis"] == axis]
+    windows = list(dict.fromkeys(r["window"] for r in rows))
+    solvers = list(dict.fromkeys(r["solver"] for r in rows))
+    gaps = np.array([r[k] for r in rows for k in ("gap_median", "gap_p10", "gap_p90")], dtype=float)
+    positive = gaps[np.isfinite(gaps) & (gaps > 0)]
+    floor = max(float(positive.min()) / 3, 1e-12) if positive.size else 1e-9
+    fig, axes = plt.subplots(
+        1, len(windows), figsize=(3.6 * len(windows) + 1, 4), sharey=True, constrained_layout=True
+    )
+    axes = np.atleast_1d(axes)
+    for ax, w in zip(axes, windows, strict=True):
+        for i, s in enumerate(solvers):
+            sel = [r for r in rows if r["window"] == w and r["solver"] == s]
+            x = np.array([r["x"] for r in sel], dtype=float) * (1e3 if axis == "time_s" else 1.0)
+            med, lo, hi = (
+                np.maximum(np.array([r[k] for r in sel], dtype=float), floor)
+                for k in ("gap_median", "gap_p10", "gap_p90")
+            )
+            if axis == "iterations":
+                x = np.maximum(x, 0.5)  # iteration 0 (the start) drawn at 0.5 on the log axis
+            c = SOLVER_COLOURS[i % len(SOLVER_COLOURS)]
+            ax.plot(x, med, color=c, lw=1.5, label=s)
+            ax.fill_between(x, lo, hi, color=c, alpha=0.15, lw=0)
+        ax.axhline(floor, color="0.5", lw=0.8, ls=":")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_title(f"{w} ({sel[0]['states'] if sel else 0} states)", fontsize=10)
+        ax.set_xlabel(
+            "wall-time budget per solve (ms)" if axis == "time_s" else "iteration budget (0 drawn at 0.5)"
+        )
+        ax.grid(alpha=0.3, which="both")
+    axes[0].set_ylabel("cost J above the best known (log det units)")
+    axes[-1].legend(fontsize=8)
+    fig.suptitle(
+        f"{title}\n(median and 10-90 % band over the states; dotted line: at most {floor:.0e} above)",
+        fontsize=10,
+    )
+    return save_figure(fig, path)
+
+
+def profile_figure(path: Path, profiles: list[dict], title: str) -> Path:
+    """Dolan-More performance profiles: per tolerance, the share of states each solver reaches within
+    it in at most alpha times the fastest solver's time, against alpha."""
+    tols = list(dict.fromkeys(r["tolerance"] for r in profiles))
+    solvers = list(dict.fromkeys(r["solver"] for r in profiles))
+    fig, axes = plt.subplots(1, len(tols), figsize=(5.5 * len(tols), 4), sharey=True, constrained_layout=True)
+    axes = np.atleast_1d(axes)
+    for ax, tol in zip(axes, tols, strict=True):
+        for i, s in enumerate(solvers):
+            sel = [r for r in profiles if r["tolerance"] == tol and r["solver"] == s]
+            ax.step([r["alpha"] for r in sel], [100 * r["share"] for r in sel], where="post",
+                    color=SOLVER_COLOURS[i % len(SOLVER_COLOURS)], lw=1.5, label=s)  # fmt: skip
+        ax.set_xscale("log")
+        ax.set_ylim(-2, 102)
+        ax.set(
+            xlabel="time ratio to the fastest solver on the state (alpha)",
+            title=f"within {tol:g} of the best known cost",
+        )
+        ax.grid(alpha=0.3, which="both")
+    axes[0].set_ylabel("states solved within alpha (%)")
+    axes[-1].legend(fontsize=8)
+    fig.suptitle(f"{title}\nperformance profiles (Dolan and More)", fontsize=10)
+    return save_figure(fig, path)

@@ -31,7 +31,7 @@ from estimation.config import Config, PositiveFloat
 from nmpc import codegen
 from nmpc.problem import Problem
 from nmpc.single_shooting import SingleShooting
-from nmpc.solution import Solution, WarmStart
+from nmpc.solution import Solution, Trace, WarmStart
 from nmpc.solvers._common import MaxTime, check_transcription, finish
 from nmpc.solvers.sqp import SqpOptions
 
@@ -54,6 +54,10 @@ class CodegenOptions(Config):
     max_time: MaxTime = None
     """Wall-time budget per solve (s; unset: none), checked in C before every SQP iteration
     (``pfx_set_budget``; not part of the build); status ``max_time`` when spent."""
+    trace: bool = False
+    """Record the iterates (``Solution.trace``) by solving each state again from the same warm
+    start at every smaller iteration budget (the C solve has no callback): iterate k's time is
+    that of a solve stopped at k, and the solve returned is the one with the full budget."""
     tol_pr: PositiveFloat = 1e-8
     """Primal stopping tolerance (scaled problem)."""
     tol_du: PositiveFloat = 1e-6
@@ -87,8 +91,8 @@ _SOURCES = [Path(__file__).resolve().parents[2] / pkg for pkg in ("nmpc", "estim
 def recipe_digest(config, options: CodegenOptions, name: str, flags: str) -> str:
     """SHA-256 of everything the built planner follows from: the configuration (its planner fields
     as :func:`nmpc.codegen.check_config` gives them to the generator, so planner settings and a
-    bare configuration of the same planner share a build), the options but the build folder and
-    the time budget (set at run time), the compiler flags, the CasADi version and the sources of
+    bare configuration of the same planner share a build), the options but the build folder, the
+    time budget and the trace (set at run time), the compiler flags, the CasADi version and the sources of
     ``nmpc`` and ``estimation`` (Python and C templates). Computed without generating, so that a
     cached build costs no generation."""
     digest = hashlib.sha256()
@@ -97,7 +101,7 @@ def recipe_digest(config, options: CodegenOptions, name: str, flags: str) -> str
         flags,
         name,
         codegen.check_config(config).model_dump_json(),  # the planner's own fields, as generated
-        options.model_dump_json(exclude={"build_dir", "max_time"}),  # the budget is set at run time
+        options.model_dump_json(exclude={"build_dir", "max_time", "trace"}),  # set at run time
     )
     for part in recipe:
         digest.update(part.encode() + b"\0")
@@ -188,7 +192,15 @@ class CodegenSolver:
                 raise ValueError(
                     f"warm_start.plan must have shape ({pb.n_free}, {pb.N}, 2), got {warm.shape}"
                 )
-        r = self.planner.solve(snap.uav_states, mean, cov, warm, snap.measurement_cov)
+        args = (snap.uav_states, mean, cov, warm, snap.measurement_cov)
+        trace = None
+        if self.options.trace:
+            before = self.planner.state()
+        t_call = time.perf_counter()
+        r = self.planner.solve(*args)
+        seconds = time.perf_counter() - t_call
+        if self.options.trace:
+            trace = self._trace(args, before, r, seconds)
         status = _STATUS.get(r["status"], "failed")
         return finish(
             self.ss,
@@ -201,7 +213,30 @@ class CodegenSolver:
             solver=self.name,
             message=r["status"],
             violation=float("nan"),
+            trace=trace,
         )
+
+    def _trace(self, args, before: bytes, final: dict, seconds: float) -> Trace:
+        """The iterates of the solve just made: the same solve from the same warm start (the saved
+        workspace ``before``) at each smaller iteration budget, timed call by call; the workspace is
+        left as the full solve left it."""
+        o, g = self.options, self.planner
+        after = g.state()
+        its, secs, plans = [], [], []
+        for k in range(final["iterations"]):
+            g.restore(before)
+            g.set_budget(k, o.max_time or 0.0)
+            t = time.perf_counter()
+            r = g.solve(*args)
+            secs.append(time.perf_counter() - t)
+            its.append(r["iterations"])
+            plans.append(r["plan"])
+        g.restore(after)
+        g.set_budget(o.max_iter, o.max_time or 0.0)
+        its.append(final["iterations"])
+        secs.append(seconds)
+        plans.append(final["plan"])
+        return Trace(np.array(its, dtype=int), np.array(secs), np.stack(plans))
 
 
 @dataclass(frozen=True, eq=False)

@@ -381,3 +381,24 @@ def test_the_codegen_solvers_time_budget_reaches_the_c_solve_and_not_the_build(b
         np.stack([s.target_cov for s in snaps]),
     )
     assert r.status == ("max_time", "max_time") and np.all(r.iterations == 0)
+
+
+def test_a_codegen_trace_holds_the_iterate_of_every_smaller_budget_and_ends_at_the_solve(built, recorded):
+    cfg, out = built
+    opts = {"cflags": "-O1", "build_dir": str(out.parent)}
+    traced = make_solver(cfg, "codegen", {**opts, "trace": True})
+    plain = make_solver(cfg, "codegen", opts)
+    prev = None
+    for snap in recorded[:4]:
+        warm = None if prev is None else WarmStart.from_solution(prev)
+        a, b = traced.solve(snap, warm), plain.solve(snap, warm)
+        assert a.status == b.status and a.iterations == b.iterations  # tracing leaves the chain alone
+        np.testing.assert_array_equal(a.plan, b.plan)
+        tr = a.trace
+        assert list(tr.iterations) == list(range(a.iterations + 1)) and np.all(tr.seconds > 0)
+        np.testing.assert_array_equal(tr.plans[-1], a.plan)
+        if prev is None:  # cold: iterate k is the Python sqp solver's at max_iter = k
+            for k in range(a.iterations):
+                want = make_solver(cfg, "sqp", {"max_iter": k}).solve(snap)
+                np.testing.assert_allclose(tr.plans[k], want.plan, rtol=0, atol=1e-9)
+        prev = a

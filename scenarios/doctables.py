@@ -1,0 +1,166 @@
+"""Measured tables in the docs that cannot go stale silently: each is rendered from the JSON file the
+measurement wrote, kept beside the docs (``docs/data/``), and checked against it.
+
+A table is marked in the Markdown by a comment on the line before it::
+
+    <!-- table: KIND data/FILE.json -->
+    | ... the table ... |
+
+``KIND`` names a renderer of :data:`RENDERERS` (how the JSON's rows become the table), the path is
+relative to the Markdown file. ``python -m scenarios.doctables docs`` rewrites every marked table
+from its JSON; ``--check`` changes nothing and lists every table that differs from its JSON (the
+test suite runs it), so an edited number, a re-measured JSON whose table was not regenerated, or a
+table whose JSON is gone fails.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import re
+import sys
+from pathlib import Path
+
+from scenarios.tables import markdown_table
+
+MARKER = re.compile(r"^<!-- table: (?P<kind>[\w-]+) (?P<path>\S+) -->$")
+
+
+def _ms(v, spec=".3f") -> str:
+    return "n/a" if v is None or not math.isfinite(v) else f"{v:{spec}}"
+
+
+def closed_loop_stages(data) -> str:
+    """``benchmarks/bench_closed_loop.py --json``: ms per run-step by stage, per planner and batch."""
+    stages = list(data[0]["stages_ms_per_run_step"])
+    head = ("planner", "R", *[("rest" if s == "the rest" else s) for s in stages], "total")
+    body = [
+        (
+            r["solver"],
+            str(r["batch"]),
+            *[_ms(r["stages_ms_per_run_step"][s]) for s in stages],
+            _ms(r["ms_per_run_step"], ".2f"),
+        )
+        for r in data
+    ]
+    return _right(markdown_table(head, body, align=False), len(head), first=1)
+
+
+def compare_shares(data) -> str:
+    """``cooptrack compare --snapshots`` (``compare.json``): the share of the reference's gain over
+    straight flight at each wall-time budget, per solver and window."""
+    rows = data["budget_shares"]
+    budgets = [k for k in rows[0] if k.startswith("share_at_")]
+    head = ("solver", "window", "states", *[f"at {float(k[9:-1]) * 1e3:g} ms" for k in budgets])
+    body = [
+        (
+            r["solver"],
+            r["window"],
+            str(r["states"]),
+            *["n/a" if r[k] is None else f"{100 * r[k]:.1f} %" for k in budgets],
+        )
+        for r in rows
+    ]
+    return markdown_table(head, body, align=False)
+
+
+RENDERERS = {"closed-loop-stages": closed_loop_stages, "compare-shares": compare_shares}
+
+
+def _right(table: str, columns: int, first: int) -> str:
+    """``table`` with the columns from ``first`` on right-aligned (``---:``)."""
+    lines = table.splitlines()
+    lines[1] = "|" + "|".join(["---"] * first + ["---:"] * (columns - first)) + "|"
+    return "\n".join(lines)
+
+
+def tables(path: Path) -> list[tuple[int, int, str, Path, str]]:
+    """The marked tables of a Markdown file: ``(first line, end line, kind, json path, current text)``
+    (0-based line indices; the table runs from the line after the marker to before ``end``)."""
+    lines = path.read_text().splitlines()
+    out = []
+    for i, line in enumerate(lines):
+        m = MARKER.match(line.strip())
+        if not m:
+            continue
+        end = i + 1
+        while end < len(lines) and lines[end].startswith("|"):
+            end += 1
+        out.append((i + 1, end, m["kind"], path.parent / m["path"], "\n".join(lines[i + 1 : end])))
+    return out
+
+
+def render(kind: str, source: Path) -> str:
+    """The table ``kind`` renders from the JSON file ``source`` (a ValueError names what is wrong)."""
+    if kind not in RENDERERS:
+        raise ValueError(f"unknown table kind {kind!r} (one of {', '.join(RENDERERS)})")
+    try:
+        data = json.loads(source.read_text())
+    except OSError as e:
+        raise ValueError(f"{source}: {e.strerror}") from None
+    return RENDERERS[kind](data)
+
+
+def check(paths) -> list[str]:
+    """One line per marked table that differs from its JSON (empty: every table is current)."""
+    problems = []
+    for path in _markdown(paths):
+        for first, _, kind, source, text in tables(path):
+            try:
+                want = render(kind, source)
+            except ValueError as e:
+                problems.append(f"{path}:{first}: {e}")
+                continue
+            if want != text:
+                problems.append(
+                    f"{path}:{first}: the {kind} table differs from {source.name}{_first_diff(text, want)}"
+                )
+    return problems
+
+
+def _first_diff(have: str, want: str) -> str:
+    for a, b in zip(have.splitlines(), want.splitlines(), strict=False):
+        if a != b:
+            return f" (the docs: {a.strip()!r}; the JSON: {b.strip()!r})"
+    return " (a different number of rows)"
+
+
+def write(paths) -> list[Path]:
+    """Rewrite every marked table from its JSON; the files changed."""
+    changed = []
+    for path in _markdown(paths):
+        lines = path.read_text().splitlines()
+        for first, end, kind, source, _ in reversed(tables(path)):
+            lines[first:end] = render(kind, source).splitlines()
+        text = "\n".join(lines) + "\n"
+        if text != path.read_text():
+            path.write_text(text)
+            changed.append(path)
+    return changed
+
+
+def _markdown(paths):
+    for p in map(Path, paths):
+        yield from sorted(p.rglob("*.md")) if p.is_dir() else [p]
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description="Render the docs' measured tables from their JSON files.")
+    ap.add_argument("paths", nargs="+", help="Markdown files or folders")
+    ap.add_argument("--check", action="store_true", help="change nothing; list the tables that differ")
+    args = ap.parse_args(argv)
+    if args.check:
+        problems = check(args.paths)
+        print(
+            "\n".join(problems) or "every marked table equals its JSON",
+            file=sys.stderr if problems else sys.stdout,
+        )
+        return 1 if problems else 0
+    for path in write(args.paths):
+        print(f"{path}: tables rewritten from their JSON")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,39 @@
+"""The docs' measured tables equal the JSON files they were rendered from (scenarios.doctables), and
+the check catches an edited number, a missing JSON and an unknown kind."""
+
+import shutil
+from pathlib import Path
+
+from scenarios import doctables
+
+DOCS = Path(__file__).resolve().parents[2] / "docs"
+
+
+def test_every_marked_table_in_the_docs_equals_its_json():
+    assert doctables.check([DOCS]) == []
+    assert any(doctables.tables(p) for p in DOCS.glob("*.md"))  # the check has something to check
+
+
+def _copy(tmp_path) -> Path:
+    (tmp_path / "data").mkdir()
+    shutil.copy(DOCS / "data" / "bench_closed_loop.json", tmp_path / "data")
+    page = tmp_path / "page.md"
+    table = doctables.render("closed-loop-stages", DOCS / "data" / "bench_closed_loop.json")
+    page.write_text(
+        f"Text.\n\n<!-- table: closed-loop-stages data/bench_closed_loop.json -->\n{table}\n\nMore.\n"
+    )
+    return page
+
+
+def test_an_edited_number_a_missing_json_and_an_unknown_kind_fail_the_check(tmp_path):
+    page = _copy(tmp_path)
+    assert doctables.check([page]) == []
+    page.write_text(page.read_text().replace("| 6.53 |", "| 6.35 |"))
+    (problem,) = doctables.check([page])
+    assert "the closed-loop-stages table differs from bench_closed_loop.json" in problem and "6.35" in problem
+    assert doctables.write([page]) == [page] and doctables.check([page]) == []  # rewritten from the JSON
+    assert "Text.\n" in page.read_text() and page.read_text().endswith("More.\n")
+    page.write_text(page.read_text().replace("data/bench_closed_loop.json", "data/gone.json"))
+    assert "gone.json" in doctables.check([page])[0]
+    page.write_text(page.read_text().replace("closed-loop-stages data/gone", "stages data/gone"))
+    assert "unknown table kind 'stages'" in doctables.check([page])[0]
