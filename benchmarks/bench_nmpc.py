@@ -118,9 +118,10 @@ def replay(solver, states):
     return out
 
 
-def rows_for(cfg: PlannerConfig, jit: bool):
-    """``[(solver, setting, planner config, solver name, options)]`` in table order, IPOPT first."""
-    gjit = {"jit": True} if jit else {}
+def rows_for(cfg: PlannerConfig, jit: bool, max_iter=2000):
+    """``[(solver, setting, planner config, solver name, options)]`` in table order, IPOPT first;
+    ``max_iter``: the gradient rows' budget per descent (``"unlimited"``: the paper's rule alone)."""
+    gjit = {"jit": True, "max_iter": max_iter} if jit else {"max_iter": max_iter}
     rows = [("ipopt", "default", cfg, "ipopt", None)]
     if jit:
         rows.append(("ipopt", "jit", cfg, "ipopt", IpoptOptions(jit=True)))
@@ -166,6 +167,8 @@ def summarise(results, reference, J_U0, J_shift, windows):
                 "share_shift_median": float(np.median(s1)) if s1.size else float("nan"),
                 "share_shift_p10": float(np.percentile(s1, 10)) if s1.size else float("nan"),
                 "failures": int(sum(not sol.success for _, sol in res)),
+                "stopped_by_budget": int(sum(sol.status in ("max_iter", "max_time") for _, sol in res)),
+                "safety_limit_hits": int(sum(sol.status == "safety_limit" for _, sol in res)),
                 "states": len(res),
                 "share_median_by_window": {
                     w: float(np.median(_share(J_U0[m], J_ipopt[m], J[m]))) if m.any() else float("nan")
@@ -178,7 +181,7 @@ def summarise(results, reference, J_U0, J_shift, windows):
 
 
 def print_table(rows, n_u0, n_shift):
-    head = ("med ms", "p95 ms", "med it", "fail", "U0 med", "U0 p10", "shift med", "shift p10")
+    head = ("med ms", "p95 ms", "med it", "fail", "budget", "U0 med", "U0 p10", "shift med", "shift p10")
     print("  " + f"{'solver':<18}{'setting':<22}" + "".join(f"{h:>10}" for h in head))
     for r in rows:
         cells = (
@@ -186,12 +189,14 @@ def print_table(rows, n_u0, n_shift):
             f"{r['p95_ms']:.2f}",
             f"{r['iterations_median']:.0f}",
             f"{r['failures']:d}",
+            f"{r['stopped_by_budget'] + r['safety_limit_hits']:d}",
             *(f"{100 * r[k]:.1f}%" for k in SHARES),
         )
         print("  " + f"{r['solver']:<18}{r['setting']:<22}" + "".join(f"{c:>10}" for c in cells))
     print(
         f"  (share of IPOPT's improvement over U0 on {n_u0} states, over the loop's shifted plan on "
-        f"{n_shift} states where IPOPT improves on it)"
+        f"{n_shift} states where IPOPT improves on it; budget: the states a budget or the safety "
+        "limit stopped)"
     )
 
 
@@ -227,14 +232,16 @@ def first_steps(cfg, measured, settings):
     return {f"{label} | {w}": v.tolist() for (label, w), v in out.items()}
 
 
-def main(window: int = 20, seed: int = 0, jit: bool | None = None, drivers=DRIVERS, json_path=None):
+def main(
+    window: int = 20, seed: int = 0, jit: bool | None = None, drivers=DRIVERS, json_path=None, max_iter=2000
+):
     """Record the driving loops, replay their windows through every row, print (and write) the table."""
     jit = have_compiler() if jit is None else jit
     with one_core():
-        return _main(window, seed, jit, drivers, json_path)
+        return _main(window, seed, jit, drivers, json_path, max_iter)
 
 
-def _main(window, seed, jit, drivers, json_path):
+def _main(window, seed, jit, drivers, json_path, max_iter=2000):
     cfg = None
     states = []  # (driver, window name, index in window, snapshot, shifted plan), warm-ups flagged
     for driver in drivers:
@@ -250,9 +257,10 @@ def _main(window, seed, jit, drivers, json_path):
         + ", ".join(f"{n} ({t:g} s)" for n, t in WINDOWS.items())
         + f"; {len(drivers) * len(WINDOWS) * window} states; one core"
         + ("; gradient rows compiled" if jit else "")
+        + f"; gradient budget {max_iter} iterations per descent"
     )
     results = {}
-    for solver_name, setting, c, name, opts in rows_for(cfg, jit):
+    for solver_name, setting, c, name, opts in rows_for(cfg, jit, max_iter):
         t0 = time.perf_counter()
         solver = make_solver(c, name, opts)
         build = time.perf_counter() - t0
@@ -289,7 +297,7 @@ def _main(window, seed, jit, drivers, json_path):
     )
     if json_path:
         with open(json_path, "w") as f:
-            json.dump({"rows": rows, "first_steps": steps}, f, indent=1)
+            json.dump({"rows": rows, "first_steps": steps, "gradient_max_iter": max_iter}, f, indent=1)
         print(f"  wrote {json_path}")
     return rows
 
@@ -302,6 +310,12 @@ if __name__ == "__main__":
     ap.add_argument("--no-jit", action="store_true", help="no compiled functions (IPOPT row, gradient rows)")
     ap.add_argument("--json", metavar="FILE", help="also write the table as JSON")
     ap.add_argument(
+        "--gradient-max-iter",
+        default="2000",
+        help="the gradient rows' iteration budget per descent (default 2000; unlimited: the paper's rule "
+        "Delta <= eps alone, with the safety limit of 10^6, reported)",
+    )
+    ap.add_argument(
         "--horizons",
         metavar="N,N,...",
         help="instead: solve time against the horizon, every transcription x solver (bench_horizon.py)",
@@ -312,4 +326,5 @@ if __name__ == "__main__":
 
         bench_horizon.main(bench_horizon.parse_ints(a.horizons), json_path=a.json)
     else:
-        main(a.window, a.seed, False if a.no_jit else None, tuple(a.drivers), a.json)
+        budget = "unlimited" if a.gradient_max_iter == "unlimited" else int(a.gradient_max_iter)
+        main(a.window, a.seed, False if a.no_jit else None, tuple(a.drivers), a.json, budget)
