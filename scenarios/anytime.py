@@ -16,8 +16,10 @@ credited with at that budget (:func:`at_budget`).
   cost (IPOPT's when it is compared); median over a window's states.
 - **Performance profiles** (Dolan & More 2002): the time each solver needs to come within a
   tolerance of the best known cost, divided by the fastest solver's time on that state; the share
-  of states a solver solves within a ratio alpha, against alpha. A state no solver solves to the
-  tolerance is left out; a solver that never reaches it has an infinite ratio.
+  of states a solver solves within a ratio alpha, against alpha. A start already within the
+  tolerance takes no time (ratio 1 for every solver that has one on that state, infinite for the
+  others); a state no solver solves to the tolerance is left out; a solver that never reaches it
+  has an infinite ratio.
 """
 
 from __future__ import annotations
@@ -89,10 +91,11 @@ def share_of_gain(cost: np.ndarray, straight: np.ndarray, reference: np.ndarray)
 
 
 def time_to_tolerance(seconds: np.ndarray, cost: np.ndarray, best: np.ndarray, tol: float) -> np.ndarray:
-    """Per state, the first trace time at which the cost is within ``tol`` of ``best`` (inf if never)."""
+    """Per state, the first trace time at which the cost is within ``tol`` of ``best`` (inf if never);
+    0 when the start already is (it is there before the solve, as :func:`at_budget` credits it)."""
     hit = np.isfinite(cost) & np.isfinite(seconds) & (cost - best[:, None] <= tol)
     first = np.argmax(hit, axis=1)
-    t = seconds[np.arange(seconds.shape[0]), first]
+    t = np.where(first == 0, 0.0, seconds[np.arange(seconds.shape[0]), first])
     return np.where(hit.any(axis=1), t, np.inf)
 
 

@@ -528,7 +528,7 @@ def anytime_figure(path: Path, curves: list[dict], axis: str, title: str) -> Pat
         )
         ax.grid(alpha=0.3, which="both")
     axes[0].set_ylabel("cost J above the best known (log det units)")
-    axes[-1].legend(fontsize=8)
+    fig.legend(*axes[0].get_legend_handles_labels(), loc="outside right center", fontsize=8)
     fig.suptitle(
         f"{title}\n(median and 10-90 % band over the states; dotted line: at most {floor:.0e} above)",
         fontsize=10,
@@ -556,6 +556,6 @@ def profile_figure(path: Path, profiles: list[dict], title: str) -> Path:
         )
         ax.grid(alpha=0.3, which="both")
     axes[0].set_ylabel("states solved within alpha (%)")
-    axes[-1].legend(fontsize=8)
+    fig.legend(*axes[0].get_legend_handles_labels(), loc="outside right center", fontsize=8)
     fig.suptitle(f"{title}\nperformance profiles (Dolan and More)", fontsize=10)
     return save_figure(fig, path)

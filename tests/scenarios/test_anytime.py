@@ -60,6 +60,11 @@ def test_the_time_to_a_tolerance_is_the_first_trace_point_within_it():
     best = np.array([1.0, 2.0])
     np.testing.assert_array_equal(anytime.time_to_tolerance(SECONDS, COST, best, 3.5), [0.01, 0.02])
     np.testing.assert_array_equal(anytime.time_to_tolerance(SECONDS, COST, best, -1.0), [np.inf, np.inf])
+    np.testing.assert_array_equal(
+        anytime.time_to_tolerance(SECONDS, COST, best, 9.5), [0.0, 0.0]
+    )  # the start
+    t = np.array([[0.0, 0.3], [0.0, np.inf]])  # a start within the tolerance: ratio 1, the other never
+    np.testing.assert_array_equal(anytime.performance_profile(t, [1.0, 100.0]), [[1.0, 1.0], [0.5, 0.5]])
 
 
 def test_the_windows_of_the_loop_follow_the_transient_and_the_turns():
