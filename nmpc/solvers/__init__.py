@@ -9,9 +9,11 @@
 * ``codegen`` (:mod:`nmpc.solvers.codegen`): the ``sqp`` solver generated as self-contained C
   (:mod:`nmpc.codegen`), built once and called through ctypes.
 
-``ipopt`` poses the problem in the configuration's ``transcription``; fatrop always lifts, the others
-always condense, and refuse the other choice with a one-line error (:func:`check_transcription`, also
-run when a scenario is loaded; ``auto`` resolves to their one choice).
+Each solver class declares its name, options, the transcriptions it can solve and why it refuses
+the others (:data:`CLASSES`); ``ipopt`` poses the problem in the configuration's ``transcription``,
+fatrop always lifts, the others always condense, and refuse the other choice with a one-line error
+(:func:`check_transcription`, also run when a scenario is loaded; ``auto`` resolves to their one
+choice).
 
 :func:`make_solver` builds one for a configuration: joint, or distributed per the paper's J_i (section 4)
 (:class:`~nmpc.solvers.distributed.DistributedSolver` runs one of them per UAV in turn).
@@ -22,13 +24,13 @@ on ``solver`` so that the options are those of the chosen solver (a scenario's `
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Literal, Union
 
 from pydantic import Field, Tag, create_model, model_validator
 
 from estimation.config import model_tag
 from nmpc.problem import PlannerConfig, Problem
-from nmpc.solvers._common import check_transcription, resolve_transcription
+from nmpc.solvers import _common
 from nmpc.solvers.codegen import CodegenOptions, CodegenSolver
 from nmpc.solvers.distributed import DistributedSolver
 from nmpc.solvers.fatrop import FatropOptions, FatropSolver
@@ -37,15 +39,26 @@ from nmpc.solvers.gradient_scaled import ScaledGradientOptions, ScaledGradientSo
 from nmpc.solvers.ipopt import IpoptOptions, IpoptSolver
 from nmpc.solvers.sqp import SqpOptions, SqpSolver
 
-SOLVERS = {
-    "ipopt": (IpoptSolver, IpoptOptions),
-    "gradient": (GradientSolver, GradientOptions),
-    "gradient-scaled": (ScaledGradientSolver, ScaledGradientOptions),
-    "sqp": (SqpSolver, SqpOptions),
-    "fatrop": (FatropSolver, FatropOptions),
-    "codegen": (CodegenSolver, CodegenOptions),
-}
+#: The solver classes, in the order they are listed to a user. Each declares its ``name``, its
+#: ``Options`` (the settings class of ``[planner.options]``), the ``transcriptions`` it can solve and
+#: ``why_not`` the others; everything below is built from this list. A new solver is one module
+#: with such a class, and one entry here.
+CLASSES = (IpoptSolver, GradientSolver, ScaledGradientSolver, SqpSolver, FatropSolver, CodegenSolver)
+#: ``{name: (solver class, options class)}``
+SOLVERS = {c.name: (c, c.Options) for c in CLASSES}
 DEFAULT_SOLVER = "ipopt"
+
+
+def solver_class(name: str):
+    """The solver class registered as ``name`` (ValueError naming the allowed ones)."""
+    if name not in SOLVERS:
+        raise ValueError(f"solver must be one of {tuple(SOLVERS)}, got {name!r}")
+    return SOLVERS[name][0]
+
+
+def check_transcription(solver: str, transcription: str) -> None:
+    """:func:`nmpc.solvers._common.check_transcription` for the solver named ``solver``."""
+    _common.check_transcription(solver_class(solver), transcription)
 
 
 class _PlannerTable(PlannerConfig):
@@ -59,27 +72,24 @@ class _PlannerTable(PlannerConfig):
         return self
 
 
-def _settings_class(name, opt_cls):
-    cls_name = opt_cls.__name__.replace("Options", "Planner")
-    cls = create_model(
-        cls_name,
+def _settings_class(cls):
+    """The settings of a planner solved by ``cls``: the problem, ``solver = cls.name`` and its options."""
+    name, opt_cls = cls.name, cls.Options
+    settings = create_model(
+        opt_cls.__name__.replace("Options", "Planner"),
         __base__=_PlannerTable,
         __module__=__name__,
         __doc__=f"A planner solved by ``{name}``.",
         solver=(Literal[name], Field(name, description="The solver, by name: " + ", ".join(SOLVERS) + ".")),
         options=(opt_cls, Field(opt_cls(), description=f"Options of ``{name}``: {opt_cls.__doc__}")),
     )
-    globals()[cls_name] = cls  # importable by name, so that settings pickle (process pools)
-    return Annotated[cls, Tag(name)]
+    globals()[settings.__name__] = settings  # importable by name, so that settings pickle (process pools)
+    return Annotated[settings, Tag(name)]
 
 
+#: A whole planner's settings (a scenario's ``[planner]`` table), discriminated by ``solver``.
 PlannerSettings = Annotated[
-    _settings_class("ipopt", IpoptOptions)
-    | _settings_class("gradient", GradientOptions)
-    | _settings_class("gradient-scaled", ScaledGradientOptions)
-    | _settings_class("sqp", SqpOptions)
-    | _settings_class("fatrop", FatropOptions)
-    | _settings_class("codegen", CodegenOptions),
+    Union[tuple(_settings_class(c) for c in CLASSES)],  # noqa: UP007 - a union built from the list
     model_tag(default=DEFAULT_SOLVER, key="solver"),
 ]
 
@@ -95,20 +105,20 @@ def make_solver(config: PlannerConfig, name: str | None = None, options=None):
         name = getattr(config, "solver", DEFAULT_SOLVER)
         if options is None:
             options = getattr(config, "options", None)
-    if name not in SOLVERS:
-        raise ValueError(f"solver must be one of {tuple(SOLVERS)}, got {name!r}")
-    cls, opt_cls = SOLVERS[name]
+    cls = solver_class(name)
+    opt_cls = cls.Options
     if isinstance(options, dict):
         options = opt_cls(**options)
     elif options is not None and not isinstance(options, opt_cls):
         raise ValueError(f"options for {name!r} must be a {opt_cls.__name__} or a dict")
-    config = resolve_transcription(name, config)
+    config = _common.resolve_transcription(cls, config)
     if config.mode == "distributed":
         return DistributedSolver(config, lambda problem: cls(problem, options))
     return cls(Problem(config), options)
 
 
 __all__ = [
+    "CLASSES",
     "SOLVERS",
     "CodegenOptions",
     "CodegenSolver",
@@ -126,4 +136,5 @@ __all__ = [
     "SqpSolver",
     "check_transcription",
     "make_solver",
+    "solver_class",
 ]

@@ -192,40 +192,26 @@ def evaluation_failure(single: SingleShooting, plan, p, t0: float, solver: str, 
     )
 
 
-#: the solvers that can pose the problem in each transcription (``auto`` resolves to the only one)
-TRANSCRIPTIONS_OF = {
-    "ipopt": ("condensed", "lifted"),
-    "fatrop": ("lifted",),
-    "sqp": ("condensed",),
-    "gradient": ("condensed",),
-    "gradient-scaled": ("condensed",),
-    "codegen": ("condensed",),
-}
-_WHY = {
-    "fatrop": "it needs the stage-wise layout of the lifted transcription",
-    "sqp": "its Gauss-Newton Hessian is that of the condensed cost (the lifted Lagrangian is indefinite)",
-    "gradient": "it plans by single shooting",
-    "gradient-scaled": "it plans by single shooting",
-    "codegen": "it is the sqp solver generated as C",
-}
+#: Every transcription (nmpc.shooting); a solver class's ``transcriptions`` is the subset it can solve.
+TRANSCRIPTIONS = ("condensed", "lifted")
 
 
-def check_transcription(solver: str, transcription: str) -> None:
-    """ValueError (naming the field and the allowed values) when ``solver`` cannot pose the problem
-    in ``planner.transcription``."""
-    allowed = TRANSCRIPTIONS_OF.get(solver, ("condensed", "lifted"))
+def check_transcription(solver, transcription: str) -> None:
+    """ValueError (naming the field and the allowed values) when the solver class ``solver`` cannot
+    pose the problem in ``planner.transcription`` (its ``transcriptions``; ``why_not`` says why)."""
+    allowed = solver.transcriptions
     if transcription != "auto" and transcription not in allowed:
         raise ValueError(
-            f"planner.transcription = {transcription!r} cannot be solved by {solver}: {_WHY[solver]}; "
+            f"planner.transcription = {transcription!r} cannot be solved by {solver.name}: {solver.why_not}; "
             f"use {' or '.join(repr(t) for t in ('auto', *allowed))}"
         )
 
 
-def resolve_transcription(solver: str, config):
-    """``config`` with ``transcription`` fixed for a solver that can use only one (``auto`` resolves
-    to it), after :func:`check_transcription`."""
+def resolve_transcription(solver, config):
+    """``config`` with ``transcription`` fixed for a solver class that can use only one (``auto``
+    resolves to it), after :func:`check_transcription`."""
     check_transcription(solver, config.transcription)
-    allowed = TRANSCRIPTIONS_OF.get(solver, ("condensed", "lifted"))
+    allowed = solver.transcriptions
     if len(allowed) == 1 and config.transcription != allowed[0]:
         return config.replace(transcription=allowed[0])
     return config

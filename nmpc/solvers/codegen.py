@@ -53,7 +53,7 @@ class CodegenOptions(Config):
     """SQP iterations per solve (a budget: status ``max_iter`` when spent)."""
     max_time: MaxTime = None
     """Wall-time budget per solve (s; unset: none), checked in C before every SQP iteration
-    (``pfx_set_budget``; not part of the build); status ``max_time`` when spent."""
+    (the generated ``*_set_budget``; not part of the build); status ``max_time`` when spent."""
     trace: bool = False
     """Record the iterates (``Solution.trace``) by solving each state again from the same warm
     start at every smaller iteration budget (the C solve has no callback): iterate k's time is
@@ -150,9 +150,13 @@ class CodegenSolver:
     """The generated C planner of the problem's configuration; build once, call :meth:`solve`."""
 
     name = "codegen"
+    Options = CodegenOptions
+    transcriptions = ("condensed",)
+    #: why it refuses the other transcription
+    why_not = "it is the sqp solver generated as C"
 
     def __init__(self, problem: Problem, options: CodegenOptions | None = None):
-        check_transcription(self.name, problem.config.transcription)
+        check_transcription(type(self), problem.config.transcription)
         if problem.fixed:
             raise ValueError("codegen generates the joint planner: planner.mode must be 'joint'")
         self.problem = problem

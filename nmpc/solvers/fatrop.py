@@ -63,9 +63,13 @@ class FatropSolver:
     """FATROP on the lifted NLP; build once, call :meth:`solve` every step."""
 
     name = "fatrop"
+    Options = FatropOptions
+    transcriptions = ("lifted",)
+    #: why it refuses the other transcription
+    why_not = "it needs the stage-wise layout of the lifted transcription"
 
     def __init__(self, problem: Problem, options: FatropOptions | None = None):
-        check_transcription(self.name, problem.config.transcription)
+        check_transcription(type(self), problem.config.transcription)
         if not problem.lifted:  # 'auto' below LIFTED_FROM: make_solver resolves it
             raise ValueError("fatrop needs a Problem built with planner.transcription = 'lifted'")
         self.problem = problem

@@ -180,9 +180,13 @@ class GradientSolver:
     """The paper's penalty gradient descent and its switches; build once per problem."""
 
     name = "gradient"
+    Options = GradientOptions
+    transcriptions = ("condensed",)
+    #: why it refuses the other transcription
+    why_not = "it plans by single shooting"
 
     def __init__(self, problem: Problem, options: GradientOptions | None = None):
-        check_transcription("gradient", problem.config.transcription)
+        check_transcription(type(self), problem.config.transcription)
         self.problem = problem
         self.options = o = options or GradientOptions()
         if o.model == "cv6" and problem.config.planning_model == "cv4":

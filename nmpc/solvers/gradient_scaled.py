@@ -59,9 +59,13 @@ class ScaledGradientSolver:
     """Spectral projected gradient on the scaled controls; build once per problem."""
 
     name = "gradient-scaled"
+    Options = ScaledGradientOptions
+    transcriptions = ("condensed",)
+    #: why it refuses the other transcription
+    why_not = "it plans by single shooting"
 
     def __init__(self, problem: Problem, options: ScaledGradientOptions | None = None):
-        check_transcription("gradient-scaled", problem.config.transcription)
+        check_transcription(type(self), problem.config.transcription)
         self.problem = problem
         self.options = options or ScaledGradientOptions()
         self.ss = SingleShooting(problem)

@@ -28,7 +28,7 @@ from nmpc.problem import Problem
 from nmpc.shooting import transcription
 from nmpc.single_shooting import SingleShooting
 from nmpc.solution import Solution, Status, WarmStart
-from nmpc.solvers._common import MaxTime, make_watch, solve_multiple_shooting, with_watch
+from nmpc.solvers._common import TRANSCRIPTIONS, MaxTime, make_watch, solve_multiple_shooting, with_watch
 
 HESSIANS = ("exact", "limited-memory")
 
@@ -83,6 +83,10 @@ class IpoptSolver:
     """IPOPT on the multiple-shooting NLP; build once, call :meth:`solve` every step."""
 
     name = "ipopt"
+    Options = IpoptOptions
+    transcriptions = TRANSCRIPTIONS
+    #: why it refuses the other transcription
+    why_not = ""
 
     def __init__(self, problem: Problem, options: IpoptOptions | None = None):
         self.problem = problem

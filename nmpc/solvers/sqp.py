@@ -132,9 +132,13 @@ class SqpSolver:
     """sqpmethod + qrqp on the multiple-shooting NLP with a Gauss-Newton-type Hessian."""
 
     name = "sqp"
+    Options = SqpOptions
+    transcriptions = ("condensed",)
+    #: why it refuses the other transcription
+    why_not = "its Gauss-Newton Hessian is that of the condensed cost (the lifted Lagrangian is indefinite)"
 
     def __init__(self, problem: Problem, options: SqpOptions | None = None):
-        check_transcription(self.name, problem.config.transcription)
+        check_transcription(type(self), problem.config.transcription)
         self.problem = problem
         self.options = options or SqpOptions()
         o = self.options

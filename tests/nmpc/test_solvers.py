@@ -1,3 +1,5 @@
+import re
+
 import numpy as np
 import pytest
 from pydantic import TypeAdapter, ValidationError
@@ -7,6 +9,7 @@ from nmpc.problem import PlannerConfig, Problem, Snapshot
 from nmpc.single_shooting import SingleShooting
 from nmpc.solution import Solution, Solver, WarmStart
 from nmpc.solvers import (
+    CLASSES,
     SOLVERS,
     GradientOptions,
     GradientSolver,
@@ -16,6 +19,7 @@ from nmpc.solvers import (
     ScaledGradientSolver,
     SqpOptions,
     SqpSolver,
+    check_transcription,
     make_solver,
 )
 
@@ -173,6 +177,21 @@ def test_planner_settings_validate_the_options_of_the_chosen_solver():
     assert e.value.errors()[0]["loc"] == ("gradient", "options", "hessian")
     solver = make_solver(ta.validate_python({"solver": "gradient-scaled", "horizon": 4}))
     assert solver.name == "gradient-scaled" and solver.problem.N == 4
+
+
+@pytest.mark.parametrize("cls", CLASSES, ids=lambda c: c.name)
+def test_the_registry_and_the_settings_union_are_built_from_each_solver_classs_declaration(cls):
+    import pickle
+
+    assert SOLVERS[cls.name] == (cls, cls.Options) and set(cls.transcriptions) <= {"condensed", "lifted"}
+    settings = TypeAdapter(PlannerSettings).validate_python({"solver": cls.name})
+    assert isinstance(settings.options, cls.Options) and settings.solver == cls.name
+    assert pickle.loads(pickle.dumps(settings)) == settings  # process pools pickle settings
+    refused = {"condensed", "lifted"} - set(cls.transcriptions)
+    for t in refused:  # a refusal says why, from the class
+        with pytest.raises(ValueError, match=f"cannot be solved by {cls.name}: {re.escape(cls.why_not)}"):
+            check_transcription(cls.name, t)
+    assert list(SOLVERS) == [c.name for c in CLASSES]
 
 
 def test_warm_start_of_the_wrong_shape_is_rejected(solvers, snapshot2):
