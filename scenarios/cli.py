@@ -170,6 +170,13 @@ def build_parser() -> argparse.ArgumentParser:
         "(unlimited: each solver to its own stopping rule) and time=T per solve (e.g. 10ms, 0.01); "
         "default: each solver's own max_iter and no time budget",
     )
+    cmp.add_argument(
+        "--options",
+        action="append",
+        default=[],
+        metavar="SOLVER:KEY=VALUE",
+        help="an option of one solver only (repeatable), e.g. ipopt:jit=true; --set applies to every solver",
+    )
     _run_options(cmp, "output folder (default out/compare-NAME)")
 
     sw = sub.add_parser(
@@ -273,15 +280,25 @@ def _execute(sc, out: Path, args) -> int:
 
 
 def _compare(args) -> int:
-    from scenarios.compare import parse_budget, parse_solvers, run_compare
+    from scenarios.compare import parse_budget, parse_options, parse_solvers, run_compare
 
     solvers = parse_solvers(args.solvers)
     budget = parse_budget(args.budget)
+    options = parse_options(args.options, solvers)
     out = args.out or Path("out") / f"compare-{Path(args.scenario).stem}"
     overrides, labels = _overrides(args)
     with _executor(args) as executor:
         result = run_compare(
-            args.scenario, solvers, out, executor, not args.quiet, overrides, labels, args.snapshots, budget
+            args.scenario,
+            solvers,
+            out,
+            executor,
+            not args.quiet,
+            overrides,
+            labels,
+            args.snapshots,
+            budget,
+            options,
         )
     print(result["table"])
     print(f"written: {out / 'compare.md'}, {out / 'compare.csv'}, {out / 'compare.json'}")

@@ -140,20 +140,46 @@ def budget_text(budget: dict, n_uav: int) -> str:
     return "; ".join(parts) or "each solver's own max_iter (no time budget)"
 
 
-def solver_scenarios(name, solvers, overrides=(), labels=None, budget=None, trace=False) -> list[Scenario]:
-    """The scenario under each solver (the file's options belong to its own solver): with the
-    ``budget``'s overrides and, with ``trace``, ``planner.options.trace = true`` where the solver
-    records traces. A ScenarioError names a bad key, value or budget."""
+def parse_options(texts, solvers) -> dict[str, list[str]]:
+    """``["ipopt:jit=true", "gradient:max_iter=500"]`` -> ``{"ipopt": ["planner.options.jit=true"], ...}``:
+    options for one solver only (``--set`` applies to every solver). A ScenarioError names a bad entry."""
+    out: dict[str, list[str]] = {}
+    for text in texts:
+        solver, sep, assignment = text.partition(":")
+        if not sep or "=" not in assignment:
+            raise ScenarioError(f"--options {text}: give SOLVER:KEY=VALUE, e.g. ipopt:jit=true")
+        if solver not in solvers:
+            raise ScenarioError(
+                f"--options {text}: {solver!r} is not one of the compared solvers ({', '.join(solvers)})"
+            )
+        out.setdefault(solver, []).append(f"planner.options.{assignment.strip()}")
+    return out
+
+
+def solver_scenarios(
+    name, solvers, overrides=(), labels=None, budget=None, trace=False, options=None
+) -> list[Scenario]:
+    """The scenario under each solver (the file's options belong to its own solver): with that
+    solver's ``options`` (:func:`parse_options`), the ``budget``'s overrides and, with ``trace``,
+    ``planner.options.trace = true`` where the solver records traces. A ScenarioError names a bad
+    key, value or budget."""
     ref = load(name, overrides, labels)
     n_uav = len(ref.config.uavs)
     out = []
     for solver in solvers:
-        base = [*overrides, f"planner.solver={json.dumps(solver)}"]
-        settings = load(name, base, labels).config.planner.options
+        base = [*overrides, f"planner.solver={json.dumps(solver)}", *(options or {}).get(solver, [])]
+        marks = {
+            **(labels or {}),
+            **{
+                o.split("=")[0]: f"--options {solver}:{o.removeprefix('planner.options.')}"
+                for o in (options or {}).get(solver, [])
+            },
+        }
+        settings = load(name, base, marks).config.planner.options
         extra = budget_overrides(solver, budget or {}, n_uav, settings)
         if trace and traced(solver):
             extra.append("planner.options.trace=true")
-        out.append(load(name, [*base, *extra], labels))
+        out.append(load(name, [*base, *extra], marks))
     return out
 
 
@@ -197,16 +223,17 @@ def run_compare(
     labels=None,
     snapshots=False,
     budget=None,
+    options=None,
 ) -> dict:
     """Run (or resume) the comparison into ``out``; returns ``{"rows", "figures", "table"}``.
     ``budget``: ``{"iterations": N | "unlimited", "time": seconds}`` for every solver
-    (:func:`parse_budget`)."""
+    (:func:`parse_budget`); ``options``: one solver's own options (:func:`parse_options`)."""
     budget = budget or {}
     if snapshots:
-        return run_snapshots(name, solvers, out, executor, progress, overrides, labels, budget)
+        return run_snapshots(name, solvers, out, executor, progress, overrides, labels, budget, options)
     t0 = time.perf_counter()
     _planned(load(name, overrides, labels))  # before the solver's override creates a [planner] table
-    scenarios = solver_scenarios(name, solvers, overrides, labels, budget)
+    scenarios = solver_scenarios(name, solvers, overrides, labels, budget, options=options)
     out = prepare_output(out, runs=False)
     views: dict[str, list[dict]] = {}
     rows: dict[str, dict] = {}
@@ -401,7 +428,7 @@ def replay(settings, recorded: dict) -> dict:
 
 
 def run_snapshots(
-    name, solvers, out, executor=None, progress=True, overrides=(), labels=None, budget=None
+    name, solvers, out, executor=None, progress=True, overrides=(), labels=None, budget=None, options=None
 ) -> dict:
     """The snapshot comparison (see the module docstring), every solver traced where it can be
     (:mod:`scenarios.anytime`)."""
@@ -409,7 +436,7 @@ def run_snapshots(
     budget = budget or {}
     ref = load(name, overrides, labels)
     _planned(ref)
-    scenarios = solver_scenarios(name, solvers, overrides, labels, budget, trace=True)
+    scenarios = solver_scenarios(name, solvers, overrides, labels, budget, trace=True, options=options)
     out = prepare_output(out, runs=False)
     runs, base = ref.config.monte_carlo.runs, ref.config.monte_carlo.seed
     shapes = record_shapes(ref)

@@ -137,3 +137,18 @@ def test_a_budgeted_snapshot_comparison_stops_solvers_and_writes_curves_shares_a
         ["snapshots-cost-time.png", "compare-solve-time.png", "anytime-time.png", "anytime-iterations.png",
          "performance-profiles.png"]
     )  # fmt: skip
+
+
+def test_options_of_one_solver_reach_that_solver_only():
+    from scenarios.compare import parse_options, solver_scenarios
+
+    opts = parse_options(["ipopt:jit=true", "ipopt:tol=1e-4"], ["ipopt", "gradient"])
+    ipopt, grad = solver_scenarios("paper-6.2a", ["ipopt", "gradient"], options=opts, budget={"time": 0.01})
+    assert ipopt.config.planner.options.jit and ipopt.config.planner.options.tol == 1e-4
+    assert not grad.config.planner.options.jit and grad.config.planner.options.max_time == 0.01
+    with pytest.raises(ScenarioError, match="--options sqp:jit=true: 'sqp' is not one of the compared"):
+        parse_options(["sqp:jit=true"], ["ipopt"])
+    with pytest.raises(ScenarioError, match="give SOLVER:KEY=VALUE"):
+        parse_options(["jit=true"], ["ipopt"])
+    with pytest.raises(ScenarioError, match=r"tol = -1 \(from --options ipopt:tol=-1\): must be > 0"):
+        solver_scenarios("paper-6.2a", ["ipopt"], options=parse_options(["ipopt:tol=-1"], ["ipopt"]))
