@@ -16,7 +16,7 @@
 
 Rows: ``ipopt`` condensed and lifted, ``fatrop`` (lifted), ``sqp`` (condensed). Timings are
 printed, never asserted. ``python benchmarks/bench_horizon.py [--horizons 5,9,15,20,30,40]
-[--uavs 2,3] [--window 50] [--json FILE] [--figure PNG]`` (also ``bench_nmpc.py --horizons ...``);
+[--uavs 2,3] [--window 50] [--json FILE] [--figure PNG]``;
 ``--replot FILE.json --figure PNG`` redraws the figure of an earlier run.
 """
 

@@ -22,8 +22,8 @@ Rows: ipopt (and ipopt with JIT), sqp, gradient-scaled, distributed ipopt, and t
 solver in its published setting, with each switch of docs/solvers.md flipped alone, and as the
 monotone log-det method (``MONOTONE_LOGDET``). The gradient rows use the compiled cost-and-gradient
 function when a C compiler is present (``--no-jit`` to switch off). Timings are printed, never
-asserted. ``python benchmarks/bench_nmpc.py [--window 20] [--json FILE]``; with ``--horizons 9,30``
-the horizon-scaling benchmark instead (:mod:`bench_horizon`).
+asserted. ``python benchmarks/bench_nmpc.py [--window 20] [--json FILE]``; the horizon-scaling
+benchmark, on the same windows, is :mod:`bench_horizon`.
 """
 
 from __future__ import annotations
@@ -315,16 +315,6 @@ if __name__ == "__main__":
         help="the gradient rows' iteration budget per descent (default 2000; unlimited: the paper's rule "
         "Delta <= eps alone, with the safety limit of 10^6, reported)",
     )
-    ap.add_argument(
-        "--horizons",
-        metavar="N,N,...",
-        help="instead: solve time against the horizon, every transcription x solver (bench_horizon.py)",
-    )
     a = ap.parse_args()
-    if a.horizons:
-        import bench_horizon
-
-        bench_horizon.main(bench_horizon.parse_ints(a.horizons), json_path=a.json)
-    else:
-        budget = "unlimited" if a.gradient_max_iter == "unlimited" else int(a.gradient_max_iter)
-        main(a.window, a.seed, False if a.no_jit else None, tuple(a.drivers), a.json, budget)
+    budget = "unlimited" if a.gradient_max_iter == "unlimited" else int(a.gradient_max_iter)
+    main(a.window, a.seed, False if a.no_jit else None, tuple(a.drivers), a.json, budget)

@@ -47,8 +47,8 @@ import numpy as np
 
 from estimation import fim
 from nmpc import uav
-from nmpc.problem import POSITION_SCALE, Problem
-from nmpc.shooting import MultipleShooting
+from nmpc.problem import Problem
+from nmpc.transcription import Transcription
 from nmpc.uav import NU, NX
 
 
@@ -88,15 +88,16 @@ def rest_criterion(Q_rest: np.ndarray, kind: str) -> float:
     return float(np.linalg.slogdet(Q_rest)[1]) if kind == "D" else float(np.trace(Q_rest))
 
 
-class LiftedShooting(MultipleShooting):
-    """The lifted NLP ``{x: w, p, f, g}``, with the interface of :class:`nmpc.shooting.MultipleShooting`
-    (bounds, index maps, :meth:`initial_guess`, :meth:`plan_from`, :meth:`violation`, :meth:`shift`)
-    and :attr:`equality`, the rows of ``g`` that are equalities."""
+class LiftedShooting(Transcription):
+    """The lifted NLP ``{x: w, p, f, g}``, a :class:`nmpc.transcription.Transcription` like
+    :class:`nmpc.shooting.MultipleShooting` (bounds, index maps, :meth:`initial_guess`,
+    :meth:`plan_from`, :meth:`violation`, :meth:`shift`, :attr:`equality`), with the covariances
+    as stage variables."""
 
     def __init__(self, problem: Problem):
         if not problem.lifted:
             raise ValueError("LiftedShooting needs a Problem built with transcription 'lifted'")
-        self.problem = problem
+        super().__init__(problem)
         cfg, c = problem.uav, problem.config
         N, nf, ns = problem.N, problem.n_free, problem.n_soft_per_step
         model = problem.model
@@ -106,7 +107,6 @@ class LiftedShooting(MultipleShooting):
         nP = n * (n + 1) // 2
         rate = c.rate_weight > 0
         nc = NU * nf if rate else 0
-        self.state_scale = np.array([POSITION_SCALE, POSITION_SCALE, 1.0, cfg.dv_max, cfg.omega_max])
         S = ca.DM(self.state_scale)
         center, half = ca.DM(cfg.u_center), ca.DM(cfg.u_halfwidth)
         d = problem.p_cov_scale
@@ -195,20 +195,11 @@ class LiftedShooting(MultipleShooting):
         """``w`` for a free-UAV plan ``(n_free, N, 2)`` and its rollout ``states``: the UAV states, the
         previous controls and the covariances of the recursion (a feasible point), and the
         smallest feasible slacks."""
-        cfg = self.problem.uav
-        x0, xs = states[:, 0, :], states[:, 1:, :]
-        ref = np.column_stack([x0[:, 0], x0[:, 1], x0[:, 2], np.full(len(x0), cfg.v0), np.zeros(len(x0))])
-        w = np.zeros(self.nw)
-        us = (plan - cfg.u_center) / cfg.u_halfwidth
-        w[self.iu] = us
-        w[self.ix] = (xs - ref[:, None, :]) / self.state_scale
+        w = self._uav_guess(plan, states)
         if self.problem.config.rate_weight > 0:
-            w[self.ic] = us
+            w[self.ic] = w[self.iu]
         w[self.iP] = np.asarray(self.covariance_rollout(w, p)).T
-        if self.soft_function is not None:
-            h = np.asarray(self.soft_function(w, p)).ravel()
-            w[self.is_.T.ravel()] = np.maximum(0.0, -h)
-        return w
+        return self._feasible_slacks(w, p)
 
     def shift(self, lam_x, lam_g, steps: int):
         """Multipliers shifted along the stage axis by ``steps`` (the last stage repeated)."""

@@ -1,4 +1,5 @@
-"""Multiple-shooting transcription of the planning problem, the sibling of :mod:`nmpc.single_shooting`.
+"""Multiple-shooting transcription of the planning problem (condensed: the covariances follow from
+the UAV states), a :class:`nmpc.transcription.Transcription` beside :mod:`nmpc.lifted`.
 
 Shared by the ``ipopt`` and ``sqp`` solvers, started from the single-shooting rollout of a plan.
 
@@ -20,18 +21,18 @@ import casadi as ca
 import numpy as np
 
 from nmpc import uav
-from nmpc.problem import POSITION_SCALE, Problem
+from nmpc.problem import Problem
+from nmpc.transcription import Transcription
 from nmpc.uav import NU, NX
 
 
-class MultipleShooting:
+class MultipleShooting(Transcription):
     """The NLP ``{x: w, p, f, g}`` with bounds, index maps for shifting, and scaling helpers."""
 
     def __init__(self, problem: Problem):
-        self.problem = problem
+        super().__init__(problem)
         cfg = problem.uav
         N, nf, ns = problem.N, problem.n_free, problem.n_soft_per_step
-        self.state_scale = np.array([POSITION_SCALE, POSITION_SCALE, 1.0, cfg.dv_max, cfg.omega_max])
         c, h = cfg.u_center, cfg.u_halfwidth
         S = ca.DM(self.state_scale)
         blocks, defects, positions, controls = [], [], [], []
@@ -74,69 +75,11 @@ class MultipleShooting:
         g = ca.vertcat(*defects, ca.vec(soft + slack))
         self._finalise(w, g, J, ca.vec(soft))
 
-    def _finalise(self, w, g, J, soft):
-        """The NLP, its bounds and the evaluation functions, from the decision vector ``w``, the
-        constraints ``g``, the cost ``J`` and the soft residuals ``soft`` (in the order of :attr:`is_`
-        read column by column), once :attr:`iu`, :attr:`is_`, :attr:`gd` and :attr:`gs` are set."""
-        problem = self.problem
-        self.nw, self.ng = w.shape[0], g.shape[0]
-        self.w, self.g = w, g
-        self.J = J
-        self.nlp = {"x": w, "p": problem.p, "f": problem.p_cost_scale * (J - problem.p_cost_offset), "g": g}
-        self.lbx = np.full(self.nw, -np.inf)
-        self.ubx = np.full(self.nw, np.inf)
-        self.lbx[self.iu.ravel()] = -1.0
-        self.ubx[self.iu.ravel()] = 1.0
-        self.lbx[self.is_.ravel()] = 0.0
-        self.lbg = np.zeros(self.ng)
-        self.ubg = np.zeros(self.ng)
-        self.ubg[self.gs.ravel()] = np.inf
-        self.equality = np.ones(self.ng, dtype=bool)
-        self.equality[self.gs.ravel()] = False
-        self.soft_function = ca.Function("soft", [w, problem.p], [soft]) if soft.numel() else None
-        self.constraint_function = ca.Function("constraints", [w, problem.p], [g])
-        lam_g = ca.SX.sym("lam_g", self.ng)
-        grad_lag = ca.gradient(self.nlp["f"] + ca.dot(lam_g, g), w)
-        self.lagrangian_gradient = ca.Function("grad_lag", [w, problem.p, lam_g], [grad_lag])
-
     def initial_guess(self, plan, states, p) -> np.ndarray:
         """``w`` for a free-UAV plan ``(n_free, N, 2)`` in the box and its rollout ``states``
         ``(n_free, N + 1, 5)`` from the current states (:meth:`nmpc.single_shooting.SingleShooting.states`),
         with the smallest feasible slacks."""
-        cfg = self.problem.uav
-        x0, xs = states[:, 0, :], states[:, 1:, :]
-        ref = np.column_stack([x0[:, 0], x0[:, 1], x0[:, 2], np.full(len(x0), cfg.v0), np.zeros(len(x0))])
-        w = np.zeros(self.nw)
-        w[self.iu] = (plan - cfg.u_center) / cfg.u_halfwidth
-        w[self.ix] = (xs - ref[:, None, :]) / self.state_scale
-        if self.soft_function is not None:
-            h = np.asarray(self.soft_function(w, p)).ravel()
-            w[self.is_.T.ravel()] = np.maximum(0.0, -h)
-        return w
-
-    def plan_from(self, w) -> np.ndarray:
-        """Physical controls ``(n_free, N, 2)`` of a decision vector, projected onto the box."""
-        cfg = self.problem.uav
-        w = np.asarray(w, dtype=float).ravel()
-        return uav.clip_controls(cfg.u_center + cfg.u_halfwidth * w[self.iu], cfg)
-
-    def violation(self, w, p) -> float:
-        """Largest violation at ``w``: dynamics defects and soft-constraint rows below zero (scaled)
-        and the control box (in bound units)."""
-        w = np.asarray(w, dtype=float).ravel()
-        g = np.asarray(self.constraint_function(w, p)).ravel()
-        v = max(
-            float(np.max(np.abs(g[self.gd]), initial=0.0)),
-            float(np.max(-g[self.gs], initial=0.0)),
-            float(np.max(np.abs(w[self.iu]) - 1.0, initial=0.0)),
-        )
-        return v if np.isfinite(v) else float("inf")
-
-    def stationarity(self, w, p, lam_x, lam_g) -> float:
-        """``|grad f + J_g' lam_g + lam_x|_inf`` of the scaled NLP (the dual infeasibility)."""
-        r = np.asarray(self.lagrangian_gradient(w, p, lam_g)).ravel() + np.asarray(lam_x).ravel()
-        v = float(np.max(np.abs(r), initial=0.0))
-        return v if np.isfinite(v) else float("inf")
+        return self._feasible_slacks(self._uav_guess(plan, states), p)
 
     def shift(self, lam_x, lam_g, steps: int):
         """Multipliers shifted along the stage axis by ``steps`` (the last stage repeated)."""
@@ -150,13 +93,3 @@ class MultipleShooting:
         out_g[self.gd] = lg[self.gd[:, k, :]]
         out_g[self.gs] = lg[self.gs[k, :]]
         return out_x, out_g
-
-
-def transcription(problem: Problem) -> MultipleShooting:
-    """The constrained solvers' NLP for ``problem``: lifted (:class:`nmpc.lifted.LiftedShooting`) or
-    condensed multiple shooting, as the problem's configuration resolves ``transcription``."""
-    if problem.lifted:
-        from nmpc.lifted import LiftedShooting  # the lifted module builds on this one
-
-        return LiftedShooting(problem)
-    return MultipleShooting(problem)

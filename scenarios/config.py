@@ -8,6 +8,8 @@ written in the file (``uavs[0].attitude.systematic_deg``), the value given and w
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 import re
 import tomllib
@@ -370,3 +372,35 @@ def error_line(err: dict, model, raw: dict, labels: dict[str, str]) -> str:
     model_level = isinstance(_unwrap(tp)[0], type) and issubclass(_unwrap(tp)[0], BaseModel)
     # a model's own check names its key relative to the model: "mu0 = ..." becomes "filter.mu0 = ..."
     return f"{path}.{message}" if model_level and re.match(r"\w+ ", message) else f"{path}: {message}"
+
+
+# ---- the fingerprint of a configuration ------------------------------------------------------------
+#: Keys added after runs were recorded, with the value that behaves as before they existed: there a
+#: key is left out of the fingerprint, so earlier run folders still resume, replot and replay.
+ADDED = {
+    "replay": None,
+    "correction.weights": "covariance",
+    "fusion": "central",
+    "filter.q_rate": 3e-6,
+    "filter.q_ctr": 1e-5,
+    "planner.options.max_time": None,
+    "planner.options.trace": False,
+}
+
+
+def fingerprint(config: BaseModel) -> str:
+    """Hash of everything that determines a run's result: the resolved configuration (every default
+    included) without the run count, the name, the description and the metrics (which only shape the
+    summary), and without the keys of :data:`ADDED` while they have their earlier behaviour."""
+    cfg = config.model_dump(mode="json")
+    cfg["monte_carlo"].pop("runs", None)
+    for key in ("name", "description", "metrics"):
+        cfg.pop(key, None)
+    for key, before in ADDED.items():  # at their earlier behaviour, as if they did not exist
+        *tables, last = key.split(".")
+        table = cfg
+        for t in tables:
+            table = table.get(t) if isinstance(table, dict) else None
+        if isinstance(table, dict) and last in table and table[last] == before:
+            del table[last]
+    return hashlib.sha256(json.dumps(cfg, sort_keys=True).encode()).hexdigest()[:16]

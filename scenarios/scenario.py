@@ -3,27 +3,15 @@
 from __future__ import annotations
 
 import copy
-import hashlib
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from nmpc.solvers import DEFAULT_SOLVER
-from scenarios.config import ScenarioConfig, ScenarioError, apply_override, read_toml, validate
+from scenarios.config import ScenarioConfig, ScenarioError, apply_override, fingerprint, read_toml, validate
 from scenarios.experiments import EXPERIMENTS
 
 FILES = Path(__file__).resolve().parent / "files"
-#: Keys added after runs were recorded, with the value that behaves as before they existed: there a
-#: key is left out of the fingerprint, so earlier run folders still resume, replot and replay.
-ADDED = {
-    "replay": None,
-    "correction.weights": "covariance",
-    "fusion": "central",
-    "filter.q_rate": 3e-6,
-    "filter.q_ctr": 1e-5,
-    "planner.options.max_time": None,
-    "planner.options.trace": False,
-}
 #: Tables whose ``options`` are those of their ``solver``, and that solver's default.
 SOLVER_TABLES = {"planner": DEFAULT_SOLVER}
 
@@ -55,20 +43,8 @@ class Scenario:
         return self.config.model_dump(mode="json")
 
     def fingerprint(self) -> str:
-        """Hash of everything that determines a run's result: the resolved configuration without the
-        run count, the name, the description and the metrics (which only shape the summary)."""
-        cfg = self.resolved()
-        cfg["monte_carlo"].pop("runs", None)
-        for key in ("name", "description", "metrics"):
-            cfg.pop(key, None)
-        for key, before in ADDED.items():  # at their earlier behaviour, as if they did not exist
-            *tables, last = key.split(".")
-            table = cfg
-            for t in tables:
-                table = table.get(t) if isinstance(table, dict) else None
-            if isinstance(table, dict) and last in table and table[last] == before:
-                del table[last]
-        return hashlib.sha256(json.dumps(cfg, sort_keys=True).encode()).hexdigest()[:16]
+        """Hash of everything that determines a run's result (:func:`scenarios.config.fingerprint`)."""
+        return fingerprint(self.config)
 
 
 def shipped() -> dict[str, Path]:

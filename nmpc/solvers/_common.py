@@ -13,10 +13,12 @@ import numpy as np
 from pydantic import Field
 
 from nmpc import uav
+from nmpc.lifted import LiftedShooting
 from nmpc.problem import Problem
 from nmpc.shooting import MultipleShooting
 from nmpc.single_shooting import SingleShooting
 from nmpc.solution import Duals, Solution, Status, Trace, WarmStart
+from nmpc.transcription import Transcription
 
 #: The iteration limit of a solver asked to run to its own stopping rule (``max_iter = None``):
 #: ours, not a method's, so that a rule that never fires cannot hang a loop; a solve that hits it
@@ -192,6 +194,13 @@ def evaluation_failure(single: SingleShooting, plan, p, t0: float, solver: str, 
     )
 
 
+def transcription(problem: Problem) -> Transcription:
+    """The constrained solvers' NLP for ``problem``: lifted (:class:`nmpc.lifted.LiftedShooting`) or
+    condensed multiple shooting (:class:`nmpc.shooting.MultipleShooting`), as the problem's
+    configuration resolves ``transcription``."""
+    return LiftedShooting(problem) if problem.lifted else MultipleShooting(problem)
+
+
 #: Every transcription (nmpc.shooting); a solver class's ``transcriptions`` is the subset it can solve.
 TRANSCRIPTIONS = ("condensed", "lifted")
 
@@ -239,7 +248,7 @@ def start_plan(problem: Problem, snap, warm_start) -> np.ndarray:
 
 def solve_multiple_shooting(
     ss: SingleShooting,
-    ms: MultipleShooting,
+    ms: Transcription,
     snapshot,
     warm_start: WarmStart | None,
     *,

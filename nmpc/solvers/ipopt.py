@@ -25,10 +25,16 @@ from pydantic import Field
 from estimation.config import Config, PositiveFloat
 from nmpc.jit import compile_nlp, compiled_nlpsol
 from nmpc.problem import Problem
-from nmpc.shooting import transcription
 from nmpc.single_shooting import SingleShooting
 from nmpc.solution import Solution, Status, WarmStart
-from nmpc.solvers._common import TRANSCRIPTIONS, MaxTime, make_watch, solve_multiple_shooting, with_watch
+from nmpc.solvers._common import (
+    TRANSCRIPTIONS,
+    MaxTime,
+    make_watch,
+    solve_multiple_shooting,
+    transcription,
+    with_watch,
+)
 
 HESSIANS = ("exact", "limited-memory")
 

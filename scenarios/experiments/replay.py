@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from nmpc.controller import BatchStep
+from scenarios.config import fingerprint
 from scenarios.experiments.common import PLANNER_KEYS
 
 #: the keys a replay may set differently from the folder it replays (dotted: one key of a table)
@@ -96,9 +97,7 @@ def check(cfg) -> None:
 
 
 def _fingerprint(cfg) -> str:
-    from scenarios.scenario import Scenario  # the runner's fingerprint of a configuration
-
-    return Scenario(cfg, "").fingerprint()
+    return fingerprint(cfg)  # the runner's fingerprint of a configuration
 
 
 def recorded_runs(folder: Path, seeds) -> list[dict[str, np.ndarray]]:

@@ -10,9 +10,10 @@ from estimation import fim, models
 from estimation.measurement import range_bearing_noise
 from nmpc.lifted import LiftedShooting, unvech, vech, vech_index
 from nmpc.problem import LIFTED_FROM, PlannerConfig, Problem, Snapshot, lifted_block
-from nmpc.shooting import MultipleShooting, transcription
+from nmpc.shooting import MultipleShooting
 from nmpc.single_shooting import SingleShooting
 from nmpc.solvers import SOLVERS, PlannerSettings, make_solver
+from nmpc.solvers._common import transcription
 from scenarios.experiments import tracking
 from scenarios.scenario import load
 
