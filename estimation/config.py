@@ -16,10 +16,12 @@ so every rule is written once. Conventions:
 from __future__ import annotations
 
 import math
-from typing import Annotated, Any
+import typing
+from typing import Annotated, Any, Literal
 
 import numpy as np
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Discriminator, Field, model_validator
+from pydantic_core import to_jsonable_python
 
 
 class _AngleMark:
@@ -102,3 +104,28 @@ class Config(BaseModel):
     def replace(self, **changes):
         """A validated copy with some fields changed (like ``dataclasses.replace``)."""
         return type(self)(**{**dict(self), **changes})
+
+
+def non_default(model: BaseModel) -> dict:
+    """The JSON-ready values of a settings object that differ from their defaults, recursively
+    (nested tables and lists of tables are compared field by field). A field without a default and
+    the tag of a tagged table (a field whose type is a ``Literal`` of one value) are always kept, so
+    that two different settings never read the same."""
+    out = {}
+    for name, field in type(model).model_fields.items():
+        value = getattr(model, name)
+        tag = typing.get_origin(field.annotation) is Literal and len(typing.get_args(field.annotation)) == 1
+        if not (field.is_required() or tag):
+            default = field.get_default(call_default_factory=True)
+            if to_jsonable_python(value) == to_jsonable_python(default):
+                continue
+        out[name] = _non_default_value(value)
+    return out
+
+
+def _non_default_value(value):
+    if isinstance(value, BaseModel):
+        return non_default(value)
+    if isinstance(value, list | tuple) and any(isinstance(v, BaseModel) for v in value):
+        return [_non_default_value(v) for v in value]
+    return to_jsonable_python(value)

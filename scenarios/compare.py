@@ -443,7 +443,12 @@ def run_snapshots(
     rec_dir = make_folder(out / "snapshots" / "recorded")
     record_tasks = []
     for r in range(runs):
-        meta = {"fingerprint": ref.fingerprint(), "run": r, "seed": run_seed(base, r)}
+        meta = {
+            "fingerprint": ref.fingerprint(),
+            "run": r,
+            "seed": run_seed(base, r),
+            "accepts": ref.fingerprints(),
+        }
         label = f"recording run {r} (seed {meta['seed']}) of {ref.name} under {ref.config.planner.solver}"
         record_tasks.append(
             Task(rec_dir / f"run-{r:05d}.npz", meta, shapes, record, (ref, meta["seed"]), label)
@@ -454,11 +459,8 @@ def run_snapshots(
     for sc, s in zip(scenarios, solvers, strict=True):
         folder = make_folder(out / "snapshots" / s)
         for r in range(runs):
-            meta = {
-                "fingerprint": f"{sc.fingerprint()}:{ref.fingerprint()}",
-                "run": r,
-                "seed": run_seed(base, r),
-            }
+            pairs = tuple(f"{a}:{b}" for a in sc.fingerprints() for b in ref.fingerprints())
+            meta = {"fingerprint": pairs[0], "run": r, "seed": run_seed(base, r), "accepts": pairs}
             task = Task(
                 folder / f"run-{r:05d}.npz",
                 meta,

@@ -21,7 +21,7 @@ from typing import Annotated, get_args, get_origin
 import numpy as np
 from pydantic import AfterValidator, BaseModel, Discriminator, Field, Tag, ValidationError, model_validator
 
-from estimation.config import Config, NonNegativeFloat, PositiveFloat
+from estimation.config import Config, NonNegativeFloat, PositiveFloat, non_default
 
 #: Longest run (time steps per run) and most runs a scenario may ask for; the file and the CLI share them.
 MAX_STEPS = 1_000_000
@@ -375,8 +375,28 @@ def error_line(err: dict, model, raw: dict, labels: dict[str, str]) -> str:
 
 
 # ---- the fingerprint of a configuration ------------------------------------------------------------
-#: Keys added after runs were recorded, with the value that behaves as before they existed: there a
-#: key is left out of the fingerprint, so earlier run folders still resume, replot and replay.
+#: The version of the fingerprint's meaning: bump it when a default changes what a run computes (a
+#: folder made under the old default must not resume under the new one). Adding a key whose default
+#: keeps the old behaviour needs nothing: the fingerprint holds only the values that differ from
+#: their defaults (:func:`estimation.config.non_default`), so earlier folders keep theirs.
+SCHEMA = 1
+
+
+def fingerprint(config: BaseModel) -> str:
+    """Hash of everything that determines a run's result: the schema version and the configuration's
+    values that differ from their defaults, without the run count, the name, the description and
+    the metrics (which only shape the summary)."""
+    cfg = non_default(config)
+    cfg.get("monte_carlo", {}).pop("runs", None)
+    for key in ("name", "description", "metrics"):
+        cfg.pop(key, None)
+    return hashlib.sha256(json.dumps({"schema": SCHEMA, "config": cfg}, sort_keys=True).encode()).hexdigest()[
+        :16
+    ]
+
+
+#: Keys added before the fingerprint held only non-default values (:func:`legacy_fingerprint`), with
+#: the value that behaves as before they existed.
 ADDED = {
     "replay": None,
     "correction.weights": "covariance",
@@ -388,10 +408,10 @@ ADDED = {
 }
 
 
-def fingerprint(config: BaseModel) -> str:
-    """Hash of everything that determines a run's result: the resolved configuration (every default
-    included) without the run count, the name, the description and the metrics (which only shape the
-    summary), and without the keys of :data:`ADDED` while they have their earlier behaviour."""
+def legacy_fingerprint(config: BaseModel) -> str:
+    """The fingerprint folders were made with until schema 1: every resolved value (defaults
+    included), without the keys of :data:`ADDED` while they have their earlier behaviour. Accepted
+    beside :func:`fingerprint`, so that those folders still resume, replot and replay."""
     cfg = config.model_dump(mode="json")
     cfg["monte_carlo"].pop("runs", None)
     for key in ("name", "description", "metrics"):
@@ -404,3 +424,8 @@ def fingerprint(config: BaseModel) -> str:
         if isinstance(table, dict) and last in table and table[last] == before:
             del table[last]
     return hashlib.sha256(json.dumps(cfg, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def fingerprints(config: BaseModel) -> tuple[str, str]:
+    """The fingerprints a folder of ``config`` may carry: :func:`fingerprint`, then the legacy one."""
+    return fingerprint(config), legacy_fingerprint(config)

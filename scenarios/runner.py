@@ -82,7 +82,8 @@ def _load(path: Path, meta: dict, shapes: dict) -> tuple[dict | None, str, dict]
             data = {k: z[k] for k in z.files if k != "__meta__"}
     except (OSError, ValueError, EOFError, KeyError, TypeError, zipfile.BadZipFile, json.JSONDecodeError):
         return None, "unreadable (empty, truncated or corrupt)", {}
-    if not isinstance(stored, dict) or stored.get("fingerprint") != meta["fingerprint"]:
+    accepted = meta.get("accepts", (meta["fingerprint"],))
+    if not isinstance(stored, dict) or stored.get("fingerprint") not in accepted:
         raise ScenarioError(
             f"{path}: holds a run of a different scenario or seed; use another --out or remove the folder"
         )
@@ -232,10 +233,13 @@ def _code() -> dict:
 
 
 def _meta(scenario: Scenario, r: int) -> dict:
+    """A run file's header: the scenario's fingerprint, the run and its seed; ``accepts`` (not
+    written) the fingerprints a saved file may carry (the legacy one of older folders too)."""
     return {
         "fingerprint": scenario.fingerprint(),
         "run": r,
         "seed": run_seed(scenario.config.monte_carlo.seed, r),
+        "accepts": scenario.fingerprints(),
     }
 
 
@@ -327,7 +331,8 @@ def compute(
                 bad = _shape_problem(arrays, task.shapes)
                 if bad:
                     raise RunFailed(f"{task.label} returned wrong results: {bad}")
-                _save(task.path, arrays, {**task.meta, "compute_s": share, "code": _code()})
+                header = {k: v for k, v in task.meta.items() if k != "accepts"}
+                _save(task.path, arrays, {**header, "compute_s": share, "code": _code()})
                 done[i] = arrays if keep else None
                 bar.update()
                 if on_done:
@@ -534,7 +539,7 @@ def replot(out) -> list[Path]:
         scenario = from_data(config, source)
     except ScenarioError as e:
         raise ScenarioError(f"{path}: its configuration does not validate: {e}") from None
-    if scenario.fingerprint() != fingerprint:
+    if fingerprint not in scenario.fingerprints():
         raise ScenarioError(f"{path}: its configuration no longer gives the scenario its runs were made for")
     runs = scenario.config.monte_carlo.runs
     done = load_runs(scenario, out, runs, then="skipped")

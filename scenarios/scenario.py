@@ -8,7 +8,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from nmpc.solvers import DEFAULT_SOLVER
-from scenarios.config import ScenarioConfig, ScenarioError, apply_override, fingerprint, read_toml, validate
+from scenarios.config import (
+    ADDED,  # noqa: F401 - re-exported: the keys added before schema 1
+    ScenarioConfig,
+    ScenarioError,
+    apply_override,
+    fingerprint,
+    fingerprints,
+    read_toml,
+    validate,
+)
 from scenarios.experiments import EXPERIMENTS
 
 FILES = Path(__file__).resolve().parent / "files"
@@ -45,6 +54,11 @@ class Scenario:
     def fingerprint(self) -> str:
         """Hash of everything that determines a run's result (:func:`scenarios.config.fingerprint`)."""
         return fingerprint(self.config)
+
+    def fingerprints(self) -> tuple[str, ...]:
+        """The fingerprints a run folder of this scenario may carry: the current one, then the
+        legacy one of folders made before schema 1 (:func:`scenarios.config.fingerprints`)."""
+        return fingerprints(self.config)
 
 
 def shipped() -> dict[str, Path]:

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from nmpc.controller import BatchStep
-from scenarios.config import fingerprint
+from scenarios.config import fingerprints
 from scenarios.experiments.common import PLANNER_KEYS
 
 #: the keys a replay may set differently from the folder it replays (dotted: one key of a table)
@@ -76,7 +76,7 @@ def check(cfg) -> None:
     if data.get("experiment") != cfg.experiment:
         raise ValueError(f"replay = {str(folder)!r}: a run folder of experiment {data.get('experiment')!r}")
     theirs = type(cfg).model_validate(data)
-    if _fingerprint(theirs) != fingerprint:
+    if fingerprint not in fingerprints(theirs):
         raise ValueError(
             f"replay = {str(folder)!r}: its configuration no longer gives the runs it was made for "
             "(the configuration's keys changed since); rerun it first"
@@ -94,10 +94,6 @@ def check(cfg) -> None:
             f"monte_carlo.runs = {cfg.monte_carlo.runs}: the replayed folder {str(folder)!r} has "
             f"{theirs.monte_carlo.runs} runs (1 to {theirs.monte_carlo.runs} allowed)"
         )
-
-
-def _fingerprint(cfg) -> str:
-    return fingerprint(cfg)  # the runner's fingerprint of a configuration
 
 
 def recorded_runs(folder: Path, seeds) -> list[dict[str, np.ndarray]]:

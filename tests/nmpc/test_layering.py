@@ -50,7 +50,8 @@ def _module_graph(package, top=ROOT):
             elif isinstance(node, ast.ImportFrom):
                 base = node.module or ""
                 if node.level:
-                    base = ".".join(pkg.split(".")[: len(pkg.split(".")) - node.level + 1] + ([base] if base else []))
+                    parts = pkg.split(".")[: len(pkg.split(".")) - node.level + 1]
+                    base = ".".join(parts + ([base] if base else []))
                 targets = [base] + [f"{base}.{a.name}" for a in node.names]
             for t in targets:
                 if t not in mods and f"{package}.{t}" in mods:

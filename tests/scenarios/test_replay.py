@@ -112,11 +112,11 @@ def test_the_command_line_replays_into_its_own_folder(recorded, tmp_path, capsys
     assert main(["replay", str(folder), "--set", "planner.horizon=5", "--out", str(out / "x")]) == 2
 
 
-def test_a_configuration_without_replay_keeps_the_fingerprint_it_had_before_the_key_existed():
+def test_folders_made_before_schema_1_are_still_recognised_by_their_legacy_fingerprint():
     # recorded with the code of commit d7def05, before `replay` existed: earlier run folders still
     # resume, replot and replay
-    assert load("paper-6.2a").fingerprint() == "900ec4401dfc6ae2"
-    assert load("paper-6.2b", ['filter.bias="consider"']).fingerprint() == "9fd217cd1a699f34"
+    assert "900ec4401dfc6ae2" in load("paper-6.2a").fingerprints()
+    assert "9fd217cd1a699f34" in load("paper-6.2b", ['filter.bias="consider"']).fingerprints()
     # the same for every key added since at the value that behaves as before it existed
-    assert load("paper-6.2a", ['correction.weights="covariance"']).fingerprint() == "900ec4401dfc6ae2"
-    assert load("paper-6.2a", ['correction.weights="paper"']).fingerprint() != "900ec4401dfc6ae2"
+    assert "900ec4401dfc6ae2" in load("paper-6.2a", ['correction.weights="covariance"']).fingerprints()
+    assert "900ec4401dfc6ae2" not in load("paper-6.2a", ['correction.weights="paper"']).fingerprints()
