@@ -15,6 +15,7 @@ so every rule is written once. Conventions:
 
 from __future__ import annotations
 
+import json
 import math
 import typing
 from typing import Annotated, Any, Literal
@@ -129,3 +130,53 @@ def _non_default_value(value):
     if isinstance(value, list | tuple) and any(isinstance(v, BaseModel) for v in value):
         return [_non_default_value(v) for v in value]
     return to_jsonable_python(value)
+
+
+# ---- settings as TOML (the one writer: scenario files, `cooptrack config`, the generated C's README) --
+def toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v, ensure_ascii=False)
+    if isinstance(v, list):
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {type(v).__name__} as a TOML value")
+
+
+def _degrees_comment(v) -> str:
+    if isinstance(v, list):
+        return "  # = [" + ", ".join(f"{math.degrees(x):.6g}" for x in v) + "] in degrees"
+    return f"  # = {math.degrees(v):.6g} in degrees"
+
+
+def _is_table_array(v) -> bool:
+    return isinstance(v, list | tuple) and bool(v) and all(isinstance(x, BaseModel) for x in v)
+
+
+def _write(lines: list[str], obj: BaseModel, prefix: str) -> None:
+    data = obj.model_dump(mode="json")
+    angles = obj.angle_fields() if isinstance(obj, Config) else frozenset()
+    keys = sorted(type(obj).model_fields, key=lambda k: k not in ("model", "solver"))  # the variant tag first
+    tables = [k for k in keys if isinstance(getattr(obj, k), BaseModel) or _is_table_array(getattr(obj, k))]
+    for k in keys:
+        if k not in tables and data[k] is not None:
+            lines.append(f"{k} = {toml_value(data[k])}" + (_degrees_comment(data[k]) if k in angles else ""))
+    for k in tables:
+        v = getattr(obj, k)
+        for item, brackets in [(v, "[{}]")] if isinstance(v, BaseModel) else [(x, "[[{}]]") for x in v]:
+            lines += ["", brackets.format(f"{prefix}{k}")]
+            _write(lines, item, f"{prefix}{k}.")
+
+
+def to_toml(config: BaseModel, header: str = "", table: str = "") -> str:
+    """``config`` with every default, as TOML text that validates back to an equal object (unset
+    optional values left out); with ``table`` (e.g. ``"planner"``) as that table of a larger file."""
+    lines = [f"# {line}" if line else "#" for line in header.splitlines()]
+    if table:
+        lines.append(f"[{table}]")
+    _write(lines, config, f"{table}." if table else "")
+    return "\n".join(lines).lstrip("\n") + "\n"

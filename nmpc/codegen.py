@@ -28,13 +28,13 @@ can count them, stop on its own test and report a status; the iterations and tol
 
 from __future__ import annotations
 
-import json
 import re
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
+from estimation.config import to_toml
 from nmpc.problem import PlannerConfig, Problem
 from nmpc.shooting import MultipleShooting
 from nmpc.single_shooting import SingleShooting
@@ -180,18 +180,8 @@ def generate(
 
 def _toml(config: PlannerConfig, o: SqpOptions) -> str:
     """The planner configuration and the SQP options, as the ``[planner]`` tables of a scenario file."""
-
-    def value(v):
-        if isinstance(v, bool):
-            return "true" if v else "false"
-        return json.dumps(v) if isinstance(v, str) else repr(v)
-
-    d = config.model_dump()
-    uav = d.pop("uav")
-    lines = ["[planner]", 'solver = "sqp"', *(f"{k} = {value(v)}" for k, v in d.items())]
-    lines += ["", "[planner.uav]", *(f"{k} = {value(v)}" for k, v in uav.items())]
-    lines += ["", "[planner.options]", *(f"{k} = {value(v)}" for k, v in o.model_dump().items())]
-    return "\n".join(lines)
+    planner = to_toml(config, table="planner").replace("[planner]\n", '[planner]\nsolver = "sqp"\n', 1)
+    return planner + "\n" + to_toml(o, table="planner.options")
 
 
 def _write_data(path: Path, name: str, pb: Problem, ms: MultipleShooting, o: SqpOptions, warm_max: bool):

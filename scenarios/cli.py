@@ -357,7 +357,7 @@ def main(argv=None) -> int:
                 print(f"{name:<16} {load(name).description}")
             return 0
         if args.command == "config":
-            from scenarios.describe import to_toml
+            from estimation.config import to_toml
             from scenarios.scenario import load
 
             sc = load(args.scenario, args.overrides)

@@ -17,57 +17,11 @@ from typing import Annotated, Literal, get_args, get_origin
 
 from pydantic import BaseModel
 
-from estimation.config import Config
+from estimation.config import Config, toml_value
 from scenarios.config import discriminator_key, tables_of
 from scenarios.tables import markdown_table
 
 # ---- TOML ----------------------------------------------------------------------------------------
-
-
-def _value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v, ensure_ascii=False)
-    if isinstance(v, list):
-        return "[" + ", ".join(_value(x) for x in v) + "]"
-    raise TypeError(f"cannot write {type(v).__name__} as a TOML value")
-
-
-def _degrees_comment(v) -> str:
-    if isinstance(v, list):
-        return "  # = [" + ", ".join(f"{math.degrees(x):.6g}" for x in v) + "] in degrees"
-    return f"  # = {math.degrees(v):.6g} in degrees"
-
-
-def _is_table_array(v) -> bool:
-    return isinstance(v, list | tuple) and bool(v) and all(isinstance(x, BaseModel) for x in v)
-
-
-def _write(lines: list[str], obj: BaseModel, prefix: str) -> None:
-    data = obj.model_dump(mode="json")
-    angles = obj.angle_fields() if isinstance(obj, Config) else frozenset()
-    keys = sorted(type(obj).model_fields, key=lambda k: k not in ("model", "solver"))  # the variant tag first
-    tables = [k for k in keys if isinstance(getattr(obj, k), BaseModel) or _is_table_array(getattr(obj, k))]
-    for k in keys:
-        if k not in tables and data[k] is not None:
-            lines.append(f"{k} = {_value(data[k])}" + (_degrees_comment(data[k]) if k in angles else ""))
-    for k in tables:
-        v = getattr(obj, k)
-        for item, brackets in [(v, "[{}]")] if isinstance(v, BaseModel) else [(x, "[[{}]]") for x in v]:
-            lines += ["", brackets.format(f"{prefix}{k}")]
-            _write(lines, item, f"{prefix}{k}.")
-
-
-def to_toml(config: BaseModel, header: str = "") -> str:
-    """``config`` with every default, as TOML text that validates back to an equal object."""
-    lines = [f"# {line}" if line else "#" for line in header.splitlines()]
-    _write(lines, config, "")
-    return "\n".join(lines).lstrip("\n") + "\n"
 
 
 # ---- the file-format reference -------------------------------------------------------------------
@@ -114,7 +68,7 @@ def _type_text(tp, angle=False) -> str:
 
 
 def _float_text(x) -> str:
-    return f"{x:.6g}" if isinstance(x, float) else _value(x)
+    return f"{x:.6g}" if isinstance(x, float) else toml_value(x)
 
 
 def _default_text(field, angle: bool) -> str:

@@ -58,6 +58,17 @@ def test_a_cached_build_is_found_from_its_recipe_without_generating(built, monke
     assert digest(cfg, options) != digest(cfg.replace(horizon=5), options)
     assert digest(cfg, options) != digest(cfg, options.replace(max_iter=20))
     assert digest(cfg, options) == digest(cfg, options.replace(build_dir="elsewhere"))
+    assert digest(cfg, options) == digest(cfg, options.replace(max_time=0.01, trace=True))  # run time
+
+
+def test_the_readme_of_a_build_holds_its_planner_as_a_scenario_files_tables(built):
+    import tomllib
+
+    cfg, folder = built
+    text = (folder / "README.md").read_text()
+    block = text.split("## Configuration")[1].split("```toml\n")[1].split("```")[0]
+    planner = TypeAdapter(PlannerSettings).validate_python(tomllib.loads(block)["planner"])
+    assert planner.solver == "sqp" and planner.horizon == cfg.horizon and planner.uav == cfg.uav
 
 
 @pytest.fixture(scope="module")

@@ -8,11 +8,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from estimation.attitude import CorrectionConfig
+from estimation.config import to_toml
 from nmpc.problem import PlannerConfig
 from nmpc.solvers import IpoptOptions, SqpOptions
 from scenarios.cli import main
 from scenarios.config import ScenarioError
-from scenarios.describe import reference, to_toml
+from scenarios.describe import reference
 from scenarios.experiments import EXPERIMENTS
 from scenarios.scenario import from_data, load, shipped
 
