@@ -181,7 +181,7 @@ def reproduce_attitude(out, overrides=(), executor=None, progress=True, labels=N
 TRACKING = {
     "paper-6.2a": "Table 11 — 6.2(a), two UAVs, attitude errors 0.1°",
     "paper-6.2b": "Table 12 — 6.2(b), two UAVs, attitude errors 0.2°",
-    "paper-6.2c": "Table 13 — 6.2(c), three UAVs, UAV3's attitude errors 0.2°",
+    "paper-6.2c": "Table 13 — 6.2(c), three UAVs, attitude errors 0.2°",
 }
 
 

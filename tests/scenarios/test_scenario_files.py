@@ -289,3 +289,33 @@ def test_any_valid_config_round_trips_through_its_toml_exactly(tmp_path_factory,
     path = tmp_path_factory.mktemp("rt") / "s.toml"
     path.write_text(to_toml(sc.config))
     assert load(str(path)).config == sc.config
+
+
+#: SPEC section 5, the paper's section 6.2: the UAVs of each scenario and their attitude errors (deg)
+SECTION_6_2 = {"paper-6.2a": (2, 0.1), "paper-6.2b": (2, 0.2), "paper-6.2c": (3, 0.2)}
+STARTS = {"uav1": (16200.0, 11700.0), "uav2": (11700.0, 16200.0), "uav3": (13950.0, 13950.0)}
+
+
+@pytest.mark.parametrize("name", sorted(SECTION_6_2))
+def test_the_section_6_2_files_carry_the_papers_values(name):
+    # 6.2(c) is 6.2(b) plus UAV3: "the other simulation parameters were consistent with those in 6.2(b)"
+    cfg, (n, att) = load(name).config, SECTION_6_2[name]
+    deg = math.radians
+    assert [u.name for u in cfg.uavs] == ["uav1", "uav2", "uav3"][:n]
+    for u in cfg.uavs:
+        assert u.start == STARTS[u.name] and u.speed == 100.0 and u.rtk_std == (1.0, 1.0, 1.0)
+        assert u.attitude.systematic == pytest.approx((deg(att),) * 3)
+        assert u.attitude.random_std == pytest.approx((deg(att),) * 3)
+        for s in (u.target_sensor, u.platform_sensor):
+            assert (s.range_systematic, s.range_random_std) == (5.0, 5.0)
+            assert s.angle_systematic == pytest.approx((deg(0.03),) * 2)
+            assert s.angle_random_std == pytest.approx((deg(0.2),) * 2)
+    assert (cfg.time.duration, cfg.time.dt, cfg.monte_carlo.runs) == (1500.0, 0.5, 200)
+    assert [p.position for p in cfg.platforms] == [(0.0, 0.0, 0.0)]
+    assert cfg.target.start == (95000.0, 95000.0) and cfg.target.velocity == (10.0, 10.0)
+    turns = [x for w in cfg.target.turns for x in (w.start, w.end, w.rate)]
+    assert turns == pytest.approx([350.0, 650.0, -deg(0.2), 850.0, 1150.0, deg(0.2)])  # right, left
+    assert cfg.filter.mu0 == pytest.approx((0.3, 0.3, 0.4)) and cfg.filter.p_stay == (0.95,) * 3
+    p = cfg.planner
+    assert (p.horizon, p.uav.v0, p.uav.dv_max, p.uav.omega_max) == (9, 100.0, 10.0, 0.35)
+    assert (p.uav.tau_v, p.uav.tau_omega, p.uav.altitude) == (0.5, 0.5, 2000.0)
