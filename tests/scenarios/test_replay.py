@@ -42,7 +42,7 @@ def test_a_replay_with_the_folders_settings_reproduces_every_recorded_array(reco
 
 def test_other_filter_settings_change_the_tracks_not_the_paths_or_the_data(recorded, tmp_path):
     folder, runs = recorded
-    _, again = _replayed(folder, tmp_path / "replay", ["filter.acc_floor=1e-3", "monte_carlo.runs=1"])
+    _, again = _replayed(folder, tmp_path / "replay", ["filter.acc_floor=1e-6", "monte_carlo.runs=1"])
     assert set(again) == {0}
     same = ["uav/states", "truth/xy", "planner/controls", "navigation/uav1/loc3d2", "corrected/uav2/loc3d2"]
     for key in same:  # the paths flown and what was measured along them
@@ -113,10 +113,11 @@ def test_the_command_line_replays_into_its_own_folder(recorded, tmp_path, capsys
 
 
 def test_folders_made_before_schema_1_are_still_recognised_by_their_legacy_fingerprint():
-    # recorded with the code of commit d7def05, before `replay` existed: earlier run folders still
-    # resume, replot and replay
-    assert "900ec4401dfc6ae2" in load("paper-6.2a").fingerprints()
-    assert "9fd217cd1a699f34" in load("paper-6.2b", ['filter.bias="consider"']).fingerprints()
+    # recorded with the code of commit d7def05, before `replay` existed, and with the files' CV floor
+    # of then (1e-6): earlier run folders still resume, replot and replay
+    old = "filter.acc_floor=1e-6"
+    assert "900ec4401dfc6ae2" in load("paper-6.2a", [old]).fingerprints()
+    assert "9fd217cd1a699f34" in load("paper-6.2b", [old, 'filter.bias="consider"']).fingerprints()
     # the same for every key added since at the value that behaves as before it existed
-    assert "900ec4401dfc6ae2" in load("paper-6.2a", ['correction.weights="covariance"']).fingerprints()
-    assert "900ec4401dfc6ae2" not in load("paper-6.2a", ['correction.weights="paper"']).fingerprints()
+    assert "900ec4401dfc6ae2" in load("paper-6.2a", [old, 'correction.weights="covariance"']).fingerprints()
+    assert "900ec4401dfc6ae2" not in load("paper-6.2a", [old, 'correction.weights="paper"']).fingerprints()

@@ -291,7 +291,7 @@ def test_any_valid_config_round_trips_through_its_toml_exactly(tmp_path_factory,
     assert load(str(path)).config == sc.config
 
 
-#: SPEC section 5, the paper's section 6.2: the UAVs of each scenario and their attitude errors (deg)
+#: the paper's section 6.2: the UAVs of each scenario and their attitude errors (deg)
 SECTION_6_2 = {"paper-6.2a": (2, 0.1), "paper-6.2b": (2, 0.2), "paper-6.2c": (3, 0.2)}
 STARTS = {"uav1": (16200.0, 11700.0), "uav2": (11700.0, 16200.0), "uav3": (13950.0, 13950.0)}
 
