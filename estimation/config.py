@@ -15,13 +15,15 @@ so every rule is written once. Conventions:
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
+import types
 import typing
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Discriminator, Field, model_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Discriminator, Field, Tag, model_validator
 from pydantic_core import to_jsonable_python
 
 
@@ -53,6 +55,15 @@ NonNegativeVec3 = Annotated[
 ]
 
 
+@dataclasses.dataclass(frozen=True, slots=True)
+class TagDiscriminator(Discriminator):
+    """A pydantic ``Discriminator`` that also names the ``key`` selecting the variant and its
+    ``default`` (read by the error messages and the reference docs; :func:`model_tag`)."""
+
+    key: str = "model"
+    default: str = ""
+
+
 def model_tag(default: str, key: str = "model") -> Discriminator:
     """Discriminator of a union of tables tagged by their ``key`` entry; a table without it is the
     ``default`` variant (use with ``Annotated[A, Tag("a")] | Annotated[B, Tag("b")]``)."""
@@ -60,8 +71,59 @@ def model_tag(default: str, key: str = "model") -> Discriminator:
     def tag(v):
         return v.get(key, default) if isinstance(v, dict) else getattr(v, key, None)
 
-    tag.key = key  # read back by the error messages of the scenario files
-    return Discriminator(tag)
+    return TagDiscriminator(tag, key=key, default=default)
+
+
+# ---- the model walker: the settings' type trees, for the error messages and the reference ---------
+def unwrap(tp):
+    """``(type, metadata)`` with the ``Annotated`` layers removed."""
+    meta = []
+    while typing.get_origin(tp) is Annotated:
+        tp, *m = typing.get_args(tp)
+        meta = m + meta
+    return tp, meta
+
+
+def field_type(field):
+    """A model field's type with its metadata (constraints, a discriminator) as ``Annotated``."""
+    meta = [
+        *field.metadata,
+        *([field.discriminator] if isinstance(field.discriminator, Discriminator) else []),
+    ]
+    return Annotated[(field.annotation, *meta)] if meta else field.annotation
+
+
+def is_union(tp) -> bool:
+    return typing.get_origin(tp) in (typing.Union, types.UnionType)
+
+
+def tables_of(tp) -> dict:
+    """The models (tables) a field of type ``tp`` holds, by variant tag (``None`` when untagged)."""
+    tp, _ = unwrap(tp)
+    if is_union(tp):
+        out = {}
+        for arg in typing.get_args(tp):
+            tag = next((m.tag for m in unwrap(arg)[1] if isinstance(m, Tag)), None)
+            for t, m in tables_of(arg).items():
+                out[tag if tag is not None else t] = m
+        return out
+    if typing.get_origin(tp) in (list, tuple):
+        args = typing.get_args(tp)
+        return tables_of(args[0]) if args else {}
+    return {None: tp} if isinstance(tp, type) and issubclass(tp, BaseModel) else {}
+
+
+def discriminator_key(tp) -> str:
+    """The key that selects a union's variant (``model_tag``'s :class:`TagDiscriminator`), else ``model``."""
+    tp, meta = unwrap(tp)
+    for m in meta:
+        if isinstance(m, TagDiscriminator):
+            return m.key
+    if is_union(tp):  # e.g. an optional tagged union
+        for arg in typing.get_args(tp):
+            if arg is not type(None):
+                return discriminator_key(arg)
+    return "model"
 
 
 def _radians(v):

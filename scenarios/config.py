@@ -13,15 +13,22 @@ import json
 import math
 import re
 import tomllib
-import types
-import typing
 from pathlib import Path
 from typing import Annotated, get_args, get_origin
 
 import numpy as np
-from pydantic import AfterValidator, BaseModel, Discriminator, Field, Tag, ValidationError, model_validator
+from pydantic import AfterValidator, BaseModel, Field, Tag, ValidationError, model_validator
 
-from estimation.config import Config, NonNegativeFloat, PositiveFloat, non_default
+from estimation.config import (
+    Config,
+    NonNegativeFloat,
+    PositiveFloat,
+    discriminator_key,
+    field_type,
+    is_union,
+    non_default,
+    unwrap,
+)
 
 #: Longest run (time steps per run) and most runs a scenario may ask for; the file and the CLI share them.
 MAX_STEPS = 1_000_000
@@ -200,40 +207,14 @@ def validate(model: type[BaseModel], data: dict, labels: dict[str, str] | None =
 
 
 # ---- one-line messages ---------------------------------------------------------------------------
-def _unwrap(tp):
-    """``(type, metadata)`` with Annotated layers removed."""
-    meta = []
-    while get_origin(tp) is Annotated:
-        tp, *m = get_args(tp)
-        meta = m + meta
-    return tp, meta
-
-
-def tables_of(tp) -> dict:
-    """The models (tables) a field of type ``tp`` holds, by variant tag (``None`` when untagged)."""
-    tp, _ = _unwrap(tp)
-    origin = get_origin(tp)
-    if origin in (typing.Union, types.UnionType):
-        out = {}
-        for arg in get_args(tp):
-            tag = next((m.tag for m in _unwrap(arg)[1] if isinstance(m, Tag)), None)
-            for t, m in tables_of(arg).items():
-                out[tag if tag is not None else t] = m
-        return out
-    if origin in (list, tuple):
-        args = get_args(tp)
-        return tables_of(args[0]) if args else {}
-    return {None: tp} if isinstance(tp, type) and issubclass(tp, BaseModel) else {}
-
-
 def _step(tp, item):
     """The type one loc item deeper, and whether that item is a union tag (not a key the user wrote)."""
-    tp, meta = _unwrap(tp)
+    tp, meta = unwrap(tp)
     origin = get_origin(tp)
-    if origin in (typing.Union, types.UnionType):
+    if is_union(tp):
         members = {}
         for arg in get_args(tp):
-            inner, m = _unwrap(arg)
+            inner, m = unwrap(arg)
             tags = [x.tag for x in m if isinstance(x, Tag)]
             if tags:
                 members[tags[0]] = inner
@@ -246,35 +227,21 @@ def _step(tp, item):
         f = tp.model_fields.get(item)
         if f is None:
             return None, False
-        meta = [*f.metadata, *([f.discriminator] if isinstance(f.discriminator, Discriminator) else [])]
-        return (Annotated[(f.annotation, *meta)] if meta else f.annotation), False
+        return field_type(f), False
     if origin in (list, tuple):
         args = get_args(tp)
         return (args[0] if args else None), False
     return None, False
 
 
-def discriminator_key(tp) -> str:
-    """The key that selects a union's variant (``model_tag`` discriminators carry it as ``.key``)."""
-    tp, meta = _unwrap(tp)
-    for m in meta:
-        if isinstance(m, Discriminator):
-            return getattr(m.discriminator, "key", str(m.discriminator))
-    if get_origin(tp) in (typing.Union, types.UnionType):  # e.g. an optional tagged union
-        for arg in get_args(tp):
-            if arg is not type(None):
-                return discriminator_key(arg)
-    return "model"
-
-
 def _tuple_length(tp):
-    tp, _ = _unwrap(tp)
+    tp, _ = unwrap(tp)
     args = get_args(tp)
     return len(args) if get_origin(tp) is tuple and Ellipsis not in args else None
 
 
 def _allowed_keys(tp) -> list[str]:
-    tp, _ = _unwrap(tp)
+    tp, _ = unwrap(tp)
     if not (isinstance(tp, type) and issubclass(tp, BaseModel)):
         return []
     keys = []
@@ -369,7 +336,7 @@ def error_line(err: dict, model, raw: dict, labels: dict[str, str]) -> str:
     message = str(ctx.get("error", err["msg"])) if kind == "value_error" else err["msg"]
     if not path:
         return message
-    model_level = isinstance(_unwrap(tp)[0], type) and issubclass(_unwrap(tp)[0], BaseModel)
+    model_level = isinstance(unwrap(tp)[0], type) and issubclass(unwrap(tp)[0], BaseModel)
     # a model's own check names its key relative to the model: "mu0 = ..." becomes "filter.mu0 = ..."
     return f"{path}.{message}" if model_level and re.match(r"\w+ ", message) else f"{path}: {message}"
 

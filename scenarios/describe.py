@@ -17,8 +17,7 @@ from typing import Annotated, Literal, get_args, get_origin
 
 from pydantic import BaseModel
 
-from estimation.config import Config, toml_value
-from scenarios.config import discriminator_key, tables_of
+from estimation.config import Config, discriminator_key, field_type, tables_of, toml_value, unwrap
 from scenarios.tables import markdown_table
 
 # ---- TOML ----------------------------------------------------------------------------------------
@@ -95,18 +94,12 @@ def _text(doc: str | None) -> str:
     return " ".join(first.split())
 
 
-def _annotation(f):
-    return Annotated[(f.annotation, *f.metadata)] if f.metadata else f.annotation
-
-
 def _tables(f):
     """``(brackets, {tag: model})`` when field ``f`` holds tables, else ``None``."""
     models = tables_of(f.annotation)
     if not models:
         return None
-    inner = f.annotation
-    while get_origin(inner) is Annotated:
-        inner = get_args(inner)[0]
+    inner, _ = unwrap(f.annotation)
     return ("[[{}]]" if get_origin(inner) is list else "[{}]"), models
 
 
@@ -120,13 +113,13 @@ def _rows(model, names) -> list[tuple[str, str, str, str]]:
         if tables:
             kind = "tables" if tables[0] == "[[{}]]" else "table"
             if len(tables[1]) > 1:
-                key = discriminator_key(_annotation(f))
+                key = discriminator_key(field_type(f))
                 desc += f" Variants by `{key}`: " + ", ".join(f"`{json.dumps(t)}`" for t in tables[1]) + "."
             rows.append((f"`{name}`", kind, _default_text(f, False), desc))
             continue
         angle = name in angles
         key = f"`{name}_deg` or `{name}`" if angle else f"`{name}`"
-        rows.append((key, _type_text(_annotation(f), angle), _default_text(f, angle), desc))
+        rows.append((key, _type_text(field_type(f), angle), _default_text(f, angle), desc))
     return rows
 
 
@@ -142,7 +135,7 @@ def _section(out: list[str], label: str, models: dict, path: str, seen: dict, ta
         n
         for n in first.model_fields
         if all(
-            n in m.model_fields and _annotation(m.model_fields[n]) == _annotation(first.model_fields[n])
+            n in m.model_fields and field_type(m.model_fields[n]) == field_type(first.model_fields[n])
             for _, m in variants
         )
     ]
@@ -169,7 +162,7 @@ def _section(out: list[str], label: str, models: dict, path: str, seen: dict, ta
         if len(variants) > 1 and name not in common:
             tag = next(t for t, v in variants if v is m)
             sub_label += f" ({tag_key} = {json.dumps(tag)})"
-        key = discriminator_key(_annotation(m.model_fields[name]))
+        key = discriminator_key(field_type(m.model_fields[name]))
         _section(out, sub_label, sub, f"{path}{name}.", seen, key)
 
 
