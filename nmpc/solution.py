@@ -67,7 +67,8 @@ class Solution:
 class Trace:
     """The iterates of one solve, for anytime curves: ``iterations (k,)`` (0 is the start),
     ``seconds (k,)`` since the solve call began when each was reached, and ``plans (k, n_free, N, 2)``,
-    each iterate's controls as the solver held them (before projection onto the input box). A
+    each iterate's controls (the gradient methods' as they held them, before projection onto the
+    input box; the multiple-shooting solvers' read from the iterate, projected). A
     solver stopped at any of these points would return that plan, projected; a solver with many
     iterations keeps a geometric subset of them (every one up to 10, then about 20 per decade),
     always with the last."""

@@ -33,6 +33,7 @@ from nmpc.problem import Snapshot, shift_plan
 from nmpc.single_shooting import SingleShooting
 from nmpc.solution import STATUSES
 from nmpc.solvers import SOLVERS
+from nmpc.solvers._common import iteration_budget
 from scenarios import anytime, plots, provenance
 from scenarios.config import ScenarioError
 from scenarios.experiments.common import PLANNER_KEYS, make_controller, planner_records, planner_summary
@@ -100,23 +101,18 @@ def _seconds(value: str) -> float:
 
 def budget_overrides(solver: str, budget: dict, n_uav: int, settings=None) -> list[str]:
     """The ``--set`` overrides that give ``solver`` the ``budget`` (:func:`parse_budget`): its
-    ``max_iter`` (the published gradient's per-UAV descents share it: ``iterations // n_uav`` each;
-    ``unlimited``: every solver's own stopping rule, with the safety limit of
-    :data:`nmpc.solvers._common.SAFETY_ITER` as the others' ``max_iter``) and ``max_time``."""
-    from nmpc.solvers._common import SAFETY_ITER
-
-    fields = SOLVERS[solver][1].model_fields
+    ``max_iter``, as the solver class reads an iteration budget per solve (its
+    ``iteration_budget``, else :func:`nmpc.solvers._common.iteration_budget`: the published
+    gradient's per-UAV descents share it; ``unlimited``: every solver's own stopping rule), and
+    its ``max_time``."""
+    cls, options = SOLVERS[solver]
     out = []
     if "iterations" in budget:
-        n = budget["iterations"]
-        if solver == "gradient":
-            per_uav = settings is None or getattr(settings, "descent", "per-uav") == "per-uav"
-            value = '"unlimited"' if n == "unlimited" else str(n // n_uav if per_uav else n)
-        else:
-            value = str(SAFETY_ITER if n == "unlimited" else n)
-        out.append(f"planner.options.max_iter={value}")
+        read = getattr(cls, "iteration_budget", iteration_budget)
+        value = read(budget["iterations"], settings if settings is not None else options(), n_uav)
+        out.append(f"planner.options.max_iter={json.dumps(value)}")
     if "time" in budget:
-        if "max_time" not in fields:
+        if "max_time" not in options.model_fields:
             raise ScenarioError(
                 f"--budget time: {solver} cannot be stopped by time (CasADi's interface to it calls no "
                 "callback per iteration); compare it by iterations, or leave it out"

@@ -20,10 +20,17 @@ from nmpc.single_shooting import SingleShooting
 from nmpc.solution import Duals, Solution, Status, Trace, WarmStart
 from nmpc.transcription import Transcription
 
-#: The iteration limit of a solver asked to run to its own stopping rule (``max_iter = None``):
+#: The iteration limit of a solver asked to run to its own stopping rule (``max_iter = "unlimited"``):
 #: ours, not a method's, so that a rule that never fires cannot hang a loop; a solve that hits it
 #: reports ``status = "safety_limit"``.
 SAFETY_ITER = 1_000_000
+
+
+def iteration_budget(n, options, n_uav: int):
+    """A solver's ``max_iter`` for a budget of ``n`` iterations per solve (``"unlimited"``: its own
+    stopping rule, up to :data:`SAFETY_ITER`); a solver class whose ``max_iter`` means something
+    else defines its own ``iteration_budget`` (``gradient``: per descent)."""
+    return SAFETY_ITER if n == "unlimited" else int(n)
 
 
 #: The type of every solver's ``max_time`` option: a wall-time budget per solve call (s), or None.
@@ -201,7 +208,7 @@ def transcription(problem: Problem) -> Transcription:
     return LiftedShooting(problem) if problem.lifted else MultipleShooting(problem)
 
 
-#: Every transcription (nmpc.shooting); a solver class's ``transcriptions`` is the subset it can solve.
+#: Every transcription (nmpc.transcription); a solver class's ``transcriptions`` is the subset it can solve.
 TRANSCRIPTIONS = ("condensed", "lifted")
 
 

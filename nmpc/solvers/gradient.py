@@ -185,6 +185,14 @@ class GradientSolver:
     #: why it refuses the other transcription
     why_not = "it plans by single shooting"
 
+    @staticmethod
+    def iteration_budget(n, options: GradientOptions, n_uav: int):
+        """``max_iter`` for a budget of ``n`` iterations per solve: the per-UAV descents share it
+        (``n // n_uav`` each); ``"unlimited"``: the paper's rule alone."""
+        if n == "unlimited":
+            return "unlimited"
+        return int(n) // n_uav if options.descent == "per-uav" else int(n)
+
     def __init__(self, problem: Problem, options: GradientOptions | None = None):
         check_transcription(type(self), problem.config.transcription)
         self.problem = problem
