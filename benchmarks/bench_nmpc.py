@@ -118,9 +118,11 @@ def replay(solver, states):
     return out
 
 
-def rows_for(cfg: PlannerConfig, jit: bool, max_iter=2000):
+def rows_for(cfg: PlannerConfig, jit: bool, max_iter=2000, settings=None):
     """``[(solver, setting, planner config, solver name, options)]`` in table order, IPOPT first;
-    ``max_iter``: the gradient rows' budget per descent (``"unlimited"``: the paper's rule alone)."""
+    ``max_iter``: the gradient rows' budget per descent (``"unlimited"``: the paper's rule alone);
+    ``settings``: the gradient rows to keep, by setting (``"published"``, ``"costate=exact"``, ...;
+    None: all)."""
     gjit = {"jit": True, "max_iter": max_iter} if jit else {"max_iter": max_iter}
     rows = [("ipopt", "default", cfg, "ipopt", None)]
     if jit:
@@ -135,6 +137,11 @@ def rows_for(cfg: PlannerConfig, jit: bool, max_iter=2000):
         opts = GradientOptions(**{name: alt}, **gjit)
         rows.append(("gradient", opts.setting(), cfg, "gradient", opts))
     rows.append(("gradient", "monotone log-det", cfg, "gradient", GradientOptions(**MONOTONE_LOGDET, **gjit)))
+    if settings is not None:
+        unknown = set(settings) - {r[1] for r in rows if r[0] == "gradient"}
+        if unknown:
+            raise SystemExit(f"--gradient-rows: no such setting {sorted(unknown)}")
+        rows = [r for r in rows if r[0] != "gradient" or r[1] in settings]
     return rows
 
 
@@ -233,15 +240,21 @@ def first_steps(cfg, measured, settings):
 
 
 def main(
-    window: int = 20, seed: int = 0, jit: bool | None = None, drivers=DRIVERS, json_path=None, max_iter=2000
+    window: int = 20,
+    seed: int = 0,
+    jit: bool | None = None,
+    drivers=DRIVERS,
+    json_path=None,
+    max_iter=2000,
+    settings=None,
 ):
     """Record the driving loops, replay their windows through every row, print (and write) the table."""
     jit = have_compiler() if jit is None else jit
     with one_core():
-        return _main(window, seed, jit, drivers, json_path, max_iter)
+        return _main(window, seed, jit, drivers, json_path, max_iter, settings)
 
 
-def _main(window, seed, jit, drivers, json_path, max_iter=2000):
+def _main(window, seed, jit, drivers, json_path, max_iter=2000, settings=None):
     cfg = None
     states = []  # (driver, window name, index in window, snapshot, shifted plan), warm-ups flagged
     for driver in drivers:
@@ -260,7 +273,7 @@ def _main(window, seed, jit, drivers, json_path, max_iter=2000):
         + f"; gradient budget {max_iter} iterations per descent"
     )
     results = {}
-    for solver_name, setting, c, name, opts in rows_for(cfg, jit, max_iter):
+    for solver_name, setting, c, name, opts in rows_for(cfg, jit, max_iter, settings):
         t0 = time.perf_counter()
         solver = make_solver(c, name, opts)
         build = time.perf_counter() - t0
@@ -310,6 +323,12 @@ if __name__ == "__main__":
     ap.add_argument("--no-jit", action="store_true", help="no compiled functions (IPOPT row, gradient rows)")
     ap.add_argument("--json", metavar="FILE", help="also write the table as JSON")
     ap.add_argument(
+        "--gradient-rows",
+        metavar="SETTING,...",
+        help="only these gradient rows, by setting: published, criterion=logdet, costate=exact, ... "
+        "(default: all; with --gradient-max-iter unlimited a row can take hours)",
+    )
+    ap.add_argument(
         "--gradient-max-iter",
         default="2000",
         help="the gradient rows' iteration budget per descent (default 2000; unlimited: the paper's rule "
@@ -317,4 +336,5 @@ if __name__ == "__main__":
     )
     a = ap.parse_args()
     budget = "unlimited" if a.gradient_max_iter == "unlimited" else int(a.gradient_max_iter)
-    main(a.window, a.seed, False if a.no_jit else None, tuple(a.drivers), a.json, budget)
+    rows = None if a.gradient_rows is None else [r.strip() for r in a.gradient_rows.split(",")]
+    main(a.window, a.seed, False if a.no_jit else None, tuple(a.drivers), a.json, budget, rows)
