@@ -454,8 +454,8 @@ def run_snapshots(
     replay_tasks, owner = [], []
     for sc, s in zip(scenarios, solvers, strict=True):
         folder = make_folder(out / "snapshots" / s)
+        pairs = tuple(f"{a}:{b}" for a in sc.fingerprints() for b in ref.fingerprints())
         for r in range(runs):
-            pairs = tuple(f"{a}:{b}" for a in sc.fingerprints() for b in ref.fingerprints())
             meta = {"fingerprint": pairs[0], "run": r, "seed": run_seed(base, r), "accepts": pairs}
             task = Task(
                 folder / f"run-{r:05d}.npz",

@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import json
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 from nmpc.solvers import DEFAULT_SOLVER
@@ -13,7 +14,6 @@ from scenarios.config import (
     ScenarioConfig,
     ScenarioError,
     apply_override,
-    fingerprint,
     fingerprints,
     read_toml,
     validate,
@@ -53,11 +53,16 @@ class Scenario:
 
     def fingerprint(self) -> str:
         """Hash of everything that determines a run's result (:func:`scenarios.config.fingerprint`)."""
-        return fingerprint(self.config)
+        return self.fingerprints()[0]
 
     def fingerprints(self) -> tuple[str, ...]:
         """The fingerprints a run folder of this scenario may carry: the current one, then the
-        legacy one of folders made before schema 1 (:func:`scenarios.config.fingerprints`)."""
+        legacy one of folders made before schema 1 (:func:`scenarios.config.fingerprints`). Computed
+        once (the configuration is frozen): every run's task header asks for them."""
+        return self._fingerprints
+
+    @cached_property
+    def _fingerprints(self) -> tuple[str, ...]:
         return fingerprints(self.config)
 
 
