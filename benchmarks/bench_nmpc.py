@@ -32,6 +32,7 @@ import argparse
 import json
 import os
 import shutil
+import sys
 import time
 from contextlib import contextmanager
 
@@ -42,6 +43,7 @@ from nmpc.single_shooting import SingleShooting
 from nmpc.solution import WarmStart
 from nmpc.solvers import GradientOptions, IpoptOptions, make_solver
 from nmpc.solvers.gradient import MONOTONE_LOGDET, SWITCHES
+from scenarios import provenance
 from scenarios.experiments import tracking
 from scenarios.scenario import load
 
@@ -310,7 +312,14 @@ def _main(window, seed, jit, drivers, json_path, max_iter=2000, settings=None):
     )
     if json_path:
         with open(json_path, "w") as f:
-            json.dump({"rows": rows, "first_steps": steps, "gradient_max_iter": max_iter}, f, indent=1)
+            stamp = {
+                "command": "python benchmarks/bench_nmpc.py " + " ".join(sys.argv[1:]),
+                "git": provenance.git_revision(),
+                "versions": provenance.versions(),
+                "date": provenance.now(),
+            }
+            body = {"rows": rows, "first_steps": steps, "gradient_max_iter": max_iter, "provenance": stamp}
+            json.dump(body, f, indent=1)
         print(f"  wrote {json_path}")
     return rows
 
