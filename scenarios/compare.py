@@ -276,8 +276,9 @@ def run_compare(
     return {"rows": ordered, "figures": figures, "table": text}
 
 
-def _loop_table(rows: list[dict], sc: Scenario) -> str:
-    tr = sc.config.metrics.transient_s
+def loop_table(rows: list[dict], transient_s: float) -> str:
+    """The closed-loop comparison's table (the rows of ``compare.json``)."""
+    tr = transient_s
     head = (
         "solver",
         f"fused position RMSE, t >= {tr:g} s (m)",
@@ -305,8 +306,12 @@ def _loop_table(rows: list[dict], sc: Scenario) -> str:
         )
         for r in rows
     ]
+    return markdown_table(head, body)
+
+
+def _loop_table(rows: list[dict], sc: Scenario) -> str:
     return (
-        markdown_table(head, body)
+        loop_table(rows, sc.config.metrics.transient_s)
         + f"\n\nBrackets: 95 % interval over runs. {rows[0]['steps'] // max(rows[0]['runs'], 1)} "
         "planner steps per run; the cost J (log det of the predicted covariance summed over the "
         "horizon) is each loop's own, at the states that loop reached; the violation is that of a "
@@ -526,8 +531,9 @@ def run_snapshots(
     return {"rows": rows, "figures": figures, "table": text, "anytime": any_}
 
 
-def _shares_table(any_: dict, solvers) -> str:
-    """The share of the reference's gain over straight flight at each budget, per window."""
+def shares_table(shares: list[dict]) -> str:
+    """The share of the reference's gain over straight flight at each budget, per window (the
+    ``budget_shares`` of ``compare.json``)."""
     head = ("solver", "window", "states", *[f"at {b * 1e3:g} ms" for b in anytime.BUDGETS_S])
     body = [
         (
@@ -536,10 +542,14 @@ def _shares_table(any_: dict, solvers) -> str:
             str(r["states"]),
             *[_pct(r[f"share_at_{b:g}s"]) for b in anytime.BUDGETS_S],
         )
-        for r in any_["shares"]
+        for r in shares
     ]
+    return markdown_table(head, body)
+
+
+def _shares_table(any_: dict, solvers) -> str:
     return (
-        markdown_table(head, body)
+        shares_table(any_["shares"])
         + f"\n\nShare of {any_['reference']}'s gain over straight flight, (J_straight - J) / (J_straight - "
         "J_ref), reached within each wall-time budget (median over the window's states): a solve stopped "
         "at the budget returns its last iterate, or its start (its warm start) if it reached none. Windows: "
@@ -556,7 +566,8 @@ def _loops(n: int) -> str:
     return "1 closed loop" if n == 1 else f"{n} closed loops"
 
 
-def _snapshot_table(rows: list[dict], ref: Scenario) -> str:
+def snapshot_table(rows: list[dict]) -> str:
+    """The snapshot comparison's table (the rows of ``compare.json``)."""
     head = (
         "solver",
         "solve ms, median",
@@ -588,8 +599,12 @@ def _snapshot_table(rows: list[dict], ref: Scenario) -> str:
         )
         for r in rows
     ]
+    return markdown_table(head, body)
+
+
+def _snapshot_table(rows: list[dict], ref: Scenario) -> str:
     return (
-        markdown_table(head, body)
+        snapshot_table(rows)
         + f"\n\nEvery solver planned from the same {rows[0]['steps']} states, recorded in "
         f"{_loops(rows[0]['runs'])} steered by {ref.config.planner.solver}, each warm-started from "
         "its own previous plan. Cost above the best: J minus the lowest J any solver reached at the same "

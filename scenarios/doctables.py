@@ -22,6 +22,7 @@ import re
 import sys
 from pathlib import Path
 
+from scenarios import compare
 from scenarios.tables import markdown_table
 
 MARKER = re.compile(r"^<!-- table: (?P<kind>[\w-]+) (?P<path>\S+) -->$")
@@ -47,25 +48,83 @@ def closed_loop_stages(data) -> str:
     return _right(markdown_table(head, body, align=False), len(head), first=1)
 
 
+def compare_loop(data) -> str:
+    """``cooptrack compare`` (``compare.json`` of the closed-loop mode): the table of ``compare.md``."""
+    return compare.loop_table(data["rows"], data["compare"]["config"]["metrics"]["transient_s"])
+
+
+def compare_snapshots(data) -> str:
+    """``cooptrack compare --snapshots`` (``compare.json``): the table of ``compare.md``."""
+    return compare.snapshot_table(data["rows"])
+
+
 def compare_shares(data) -> str:
     """``cooptrack compare --snapshots`` (``compare.json``): the share of the reference's gain over
     straight flight at each wall-time budget, per solver and window."""
-    rows = data["budget_shares"]
-    budgets = [k for k in rows[0] if k.startswith("share_at_")]
-    head = ("solver", "window", "states", *[f"at {float(k[9:-1]) * 1e3:g} ms" for k in budgets])
+    return compare.shares_table(data["budget_shares"])
+
+
+def _setting(r) -> str:
+    return "–" if r["setting"] == "default" else r["setting"]
+
+
+def bench_nmpc(data) -> str:
+    """``benchmarks/bench_nmpc.py --json``: every row's time, iterations, stops and shares of IPOPT's
+    improvement over U0 and over the loop's shifted plan."""
+    head = (
+        "solver",
+        "setting",
+        "median ms",
+        "p95 ms",
+        "median it",
+        "failures",
+        "budget stops",
+        "share over U0, median",
+        "10th pct",
+        "share over the shifted plan, median",
+        "10th pct",
+    )
     body = [
         (
             r["solver"],
-            r["window"],
-            str(r["states"]),
-            *["n/a" if r[k] is None else f"{100 * r[k]:.1f} %" for k in budgets],
+            _setting(r),
+            _ms(r["median_ms"], ".1f"),
+            _ms(r["p95_ms"], ".1f"),
+            f"{r['iterations_median']:.0f}",
+            str(r["failures"]),
+            f"{r['stopped_by_budget']}"
+            + (f" + {r['safety_limit_hits']} safety" if r["safety_limit_hits"] else ""),
+            *[_share(r[k]) for k in ("share_median", "share_p10", "share_shift_median", "share_shift_p10")],
         )
-        for r in rows
+        for r in data["rows"]
     ]
-    return markdown_table(head, body, align=False)
+    return _right(markdown_table(head, body, align=False), len(head), first=2)
 
 
-RENDERERS = {"closed-loop-stages": closed_loop_stages, "compare-shares": compare_shares}
+def bench_nmpc_windows(data) -> str:
+    """``benchmarks/bench_nmpc.py --json``: every row's median share over U0, by window."""
+    windows = list(data["rows"][0]["share_median_by_window"])
+    head = ("solver", "setting", *windows)
+    body = [
+        (r["solver"], _setting(r), *[_share(r["share_median_by_window"][w]) for w in windows])
+        for r in data["rows"]
+    ]
+    return _right(markdown_table(head, body, align=False), len(head), first=2)
+
+
+def _share(v) -> str:
+    """A share in per cent; "100 %" only when it rounds to it at 0.1 %."""
+    return "n/a" if v is None or not math.isfinite(v) else f"{100 * v:.1f} %"
+
+
+RENDERERS = {
+    "closed-loop-stages": closed_loop_stages,
+    "compare-loop": compare_loop,
+    "compare-snapshots": compare_snapshots,
+    "compare-shares": compare_shares,
+    "bench-nmpc": bench_nmpc,
+    "bench-nmpc-windows": bench_nmpc_windows,
+}
 
 
 def _right(table: str, columns: int, first: int) -> str:
@@ -99,6 +158,13 @@ def render(kind: str, source: Path) -> str:
         data = json.loads(source.read_text())
     except OSError as e:
         raise ValueError(f"{source}: {e.strerror}") from None
+    return render_data(kind, data)
+
+
+def render_data(kind: str, data) -> str:
+    """The table ``kind`` renders from the JSON document ``data``."""
+    if kind not in RENDERERS:
+        raise ValueError(f"unknown table kind {kind!r} (one of {', '.join(RENDERERS)})")
     return RENDERERS[kind](data)
 
 

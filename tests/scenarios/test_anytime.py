@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from estimation.truth import TurnWindow
-from scenarios import anytime
+from scenarios import anytime, doctables
 from scenarios.compare import budget_overrides, parse_budget, run_compare
 from scenarios.config import ScenarioError
 from scenarios.executors import SerialExecutor
@@ -132,6 +132,9 @@ def test_a_budgeted_snapshot_comparison_stops_solvers_and_writes_curves_shares_a
     curves = result["anytime"]["curves"]
     last = [r for r in curves if r["axis"] == "iterations" and r["x"] == anytime.ITERATION_GRID[-1]]
     assert last and all(r["gap_median"] >= 0 for r in last)
+    report = (tmp_path / "compare.md").read_text()  # the docs' tables rendered from compare.json
+    for kind in ("compare-snapshots", "compare-shares"):
+        assert doctables.render(kind, tmp_path / "compare.json") in report
     names = sorted(p.name for p in result["figures"])
     assert names == sorted(
         ["snapshots-cost-time.png", "compare-solve-time.png", "anytime-time.png", "anytime-iterations.png",

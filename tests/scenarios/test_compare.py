@@ -8,6 +8,7 @@ import pytest
 
 from nmpc.controller import Controller
 from nmpc.solvers import GradientOptions
+from scenarios import doctables
 from scenarios.compare import parse_solvers, record, replay, run_compare
 from scenarios.config import ScenarioError
 from scenarios.executors import SerialExecutor
@@ -59,6 +60,10 @@ def test_a_tiny_comparison_of_two_solvers_gives_every_column_finite(tmp_path):
     ]
     for solver in ("ipopt", "sqp"):
         assert (tmp_path / "solvers" / solver / "summary.json").is_file()
+    # a docs table rendered from compare.json is the table of compare.md
+    assert (
+        doctables.render("compare-loop", tmp_path / "compare.json") in (tmp_path / "compare.md").read_text()
+    )
 
 
 def test_snapshot_mode_feeds_every_solver_identical_states(tmp_path, monkeypatch):

@@ -37,3 +37,33 @@ def test_an_edited_number_a_missing_json_and_an_unknown_kind_fail_the_check(tmp_
     assert "gone.json" in doctables.check([page])[0]
     page.write_text(page.read_text().replace("closed-loop-stages data/gone", "stages data/gone"))
     assert "unknown table kind 'stages'" in doctables.check([page])[0]
+
+
+def test_the_benchmark_tables_show_each_rows_numbers_and_its_budget_stops():
+    row = {
+        "solver": "gradient",
+        "setting": "published",
+        "median_ms": 106.84,
+        "p95_ms": 207.1,
+        "iterations_median": 4000.0,
+        "failures": 0,
+        "stopped_by_budget": 17,
+        "safety_limit_hits": 2,
+        "share_median": 0.0981,
+        "share_p10": -0.0004,
+        "share_shift_median": -91.94,
+        "share_shift_p10": float("nan"),
+        "share_median_by_window": {"start": 0.0, "spreading": 0.18149},
+    }
+    ipopt = {**row, "solver": "ipopt", "setting": "default", "stopped_by_budget": 0, "safety_limit_hits": 0}
+    data = {"rows": [ipopt, row]}
+    table = doctables.render_data("bench-nmpc", data).splitlines()
+    assert table[0].startswith("| solver | setting | median ms |") and table[1].startswith("|---|---|---:|")
+    assert table[2].startswith("| ipopt | – | 106.8 | 207.1 | 4000 | 0 | 0 | 9.8 % |")
+    assert table[3] == (
+        "| gradient | published | 106.8 | 207.1 | 4000 | 0 | 17 + 2 safety "
+        "| 9.8 % | -0.0 % | -9194.0 % | n/a |"
+    )
+    windows = doctables.render_data("bench-nmpc-windows", data).splitlines()
+    assert windows[0] == "| solver | setting | start | spreading |"
+    assert windows[3] == "| gradient | published | 0.0 % | 18.1 % |"
