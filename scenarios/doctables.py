@@ -112,6 +112,19 @@ def bench_nmpc_windows(data) -> str:
     return _right(markdown_table(head, body, align=False), len(head), first=2)
 
 
+def bench_nmpc_first_steps(data) -> str:
+    """``benchmarks/bench_nmpc.py --json``: the first step the paper's method takes from U0 (speed in
+    m/s / turn rate in rad/s), median per setting and window."""
+    cells: dict[str, dict[str, list[float]]] = {}
+    for key, value in data["first_steps"].items():
+        setting, window = key.split(" | ")
+        cells.setdefault(setting, {})[window] = value
+    windows = list(next(iter(cells.values())))
+    head = ("setting", *windows)
+    body = [(s, *[f"{by[w][0]:.1g} / {by[w][1]:.1g}" for w in windows]) for s, by in cells.items()]
+    return _right(markdown_table(head, body, align=False), len(head), first=1)
+
+
 def _share(v) -> str:
     """A share in per cent; "100 %" only when it rounds to it at 0.1 %."""
     return "n/a" if v is None or not math.isfinite(v) else f"{100 * v:.1f} %"
@@ -124,6 +137,7 @@ RENDERERS = {
     "compare-shares": compare_shares,
     "bench-nmpc": bench_nmpc,
     "bench-nmpc-windows": bench_nmpc_windows,
+    "bench-nmpc-first-steps": bench_nmpc_first_steps,
 }
 
 

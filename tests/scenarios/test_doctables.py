@@ -56,7 +56,8 @@ def test_the_benchmark_tables_show_each_rows_numbers_and_its_budget_stops():
         "share_median_by_window": {"start": 0.0, "spreading": 0.18149},
     }
     ipopt = {**row, "solver": "ipopt", "setting": "default", "stopped_by_budget": 0, "safety_limit_hits": 0}
-    data = {"rows": [ipopt, row]}
+    first = {"published | start": [2.1e-10, 4.4e-9], "published | spreading": [0.0012, 0.0003]}
+    data = {"rows": [ipopt, row], "first_steps": first}
     table = doctables.render_data("bench-nmpc", data).splitlines()
     assert table[0].startswith("| solver | setting | median ms |") and table[1].startswith("|---|---|---:|")
     assert table[2].startswith("| ipopt | – | 106.8 | 207.1 | 4000 | 0 | 0 | 9.8 % |")
@@ -67,3 +68,6 @@ def test_the_benchmark_tables_show_each_rows_numbers_and_its_budget_stops():
     windows = doctables.render_data("bench-nmpc-windows", data).splitlines()
     assert windows[0] == "| solver | setting | start | spreading |"
     assert windows[3] == "| gradient | published | 0.0 % | 18.1 % |"
+    steps = doctables.render_data("bench-nmpc-first-steps", data).splitlines()
+    assert steps[0] == "| setting | start | spreading |"
+    assert steps[2] == "| published | 2e-10 / 4e-09 | 0.001 / 0.0003 |"
