@@ -16,10 +16,13 @@ credited with at that budget (:func:`at_budget`).
   cost (IPOPT's when it is compared); median over a window's states.
 - **Performance profiles** (Dolan & More 2002): the time each solver needs to come within a
   tolerance of the best known cost, divided by the fastest solver's time on that state; the share
-  of states a solver solves within a ratio alpha, against alpha. A start already within the
-  tolerance takes no time (ratio 1 for every solver that has one on that state, infinite for the
-  others); a state no solver solves to the tolerance is left out; a solver that never reaches it
-  has an infinite ratio.
+  of states a solver solves within a ratio alpha, against alpha. The tolerance is a fraction tau of
+  the state's gain over straight flight (the test of More & Wild 2009, ``J - J_best <= tau
+  (J_straight - J_best)``), so that it means the same on a state where planning gains 10^-6 and on
+  one where it gains 10^-1 (log det units); states with no gain above 10^-9 are left out. A start
+  already within the tolerance takes no time (ratio 1 for every solver that has one on that state,
+  infinite for the others); a state no solver solves to the tolerance is left out; a solver that
+  never reaches it has an infinite ratio.
 """
 
 from __future__ import annotations
@@ -90,10 +93,12 @@ def share_of_gain(cost: np.ndarray, straight: np.ndarray, reference: np.ndarray)
         return np.where(np.abs(gain) > 1e-12, (straight - cost) / gain, np.nan)
 
 
-def time_to_tolerance(seconds: np.ndarray, cost: np.ndarray, best: np.ndarray, tol: float) -> np.ndarray:
-    """Per state, the first trace time at which the cost is within ``tol`` of ``best`` (inf if never);
-    0 when the start already is (it is there before the solve, as :func:`at_budget` credits it)."""
-    hit = np.isfinite(cost) & np.isfinite(seconds) & (cost - best[:, None] <= tol)
+def time_to_tolerance(seconds: np.ndarray, cost: np.ndarray, best: np.ndarray, tol) -> np.ndarray:
+    """Per state, the first trace time at which the cost is within ``tol`` (a number, or one per
+    state) of ``best`` (inf if never); 0 when the start already is (it is there before the solve,
+    as :func:`at_budget` credits it)."""
+    tol = np.broadcast_to(np.asarray(tol, dtype=float), best.shape)
+    hit = np.isfinite(cost) & np.isfinite(seconds) & (cost - best[:, None] <= tol[:, None])
     first = np.argmax(hit, axis=1)
     t = np.where(first == 0, 0.0, seconds[np.arange(seconds.shape[0]), first])
     return np.where(hit.any(axis=1), t, np.inf)
@@ -120,8 +125,10 @@ def performance_profile(times: np.ndarray, alphas) -> np.ndarray:
 #: The anytime curves' budgets: wall time (s) and iterations.
 TIME_GRID = np.logspace(-4, 1, 51)
 ITERATION_GRID = np.unique(np.concatenate([[0], np.round(np.logspace(0, 6, 61))])).astype(int)
-#: The tolerances of the performance profiles (log det units, above the best known cost).
-TOLERANCES = (1e-6, 1e-3)
+#: The tolerances of the performance profiles: fractions of the state's gain over straight flight.
+TOLERANCES = (1e-1, 1e-3)
+#: Gains over straight flight below this (log det units) leave a state out of the profiles.
+MIN_GAIN = 1e-9
 #: The ratios at which the profiles are tabulated.
 ALPHAS = np.logspace(0, 4, 41)
 
@@ -158,14 +165,22 @@ def summarise(traces: dict[str, dict], labels: np.ndarray, reference: str | None
                 share = share_of_gain(cost, straight[sel], ref[sel])
                 row[f"share_at_{b:g}s"] = float(np.nanmedian(share)) if np.isfinite(share).any() else None
             shares.append(row)
+    gain = straight - best
+    kept = gain > MIN_GAIN
     for tol in TOLERANCES:
         times = np.stack(
-            [time_to_tolerance(traces[s]["seconds"], traces[s]["cost"], best, tol) for s in solvers]
+            [
+                time_to_tolerance(
+                    traces[s]["seconds"][kept], traces[s]["cost"][kept], best[kept], tol * gain[kept]
+                )
+                for s in solvers
+            ]
         )
         rho = performance_profile(times, ALPHAS)
+        n = int(np.isfinite(times.min(axis=0)).sum())  # the states some solver solves to it
         for i, s in enumerate(solvers):
             profiles += [
-                {"solver": s, "tolerance": tol, "alpha": float(a), "share": float(rho[i, j])}
+                {"solver": s, "tolerance": tol, "states": n, "alpha": float(a), "share": float(rho[i, j])}
                 for j, a in enumerate(ALPHAS)
             ]
     return {"curves": curves, "shares": shares, "profiles": profiles, "reference": reference or "best known"}

@@ -552,7 +552,7 @@ def profile_figure(path: Path, profiles: list[dict], title: str) -> Path:
         ax.set_ylim(-2, 102)
         ax.set(
             xlabel="time ratio to the fastest solver on the state (alpha)",
-            title=f"within {tol:g} of the best known cost",
+            title=f"{100 * (1 - tol):g} % of the gain over straight flight ({sel[0]['states']} states)",
         )
         ax.grid(alpha=0.3, which="both")
     axes[0].set_ylabel("states solved within alpha (%)")

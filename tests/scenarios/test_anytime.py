@@ -67,6 +67,24 @@ def test_the_time_to_a_tolerance_is_the_first_trace_point_within_it():
     np.testing.assert_array_equal(anytime.performance_profile(t, [1.0, 100.0]), [[1.0, 1.0], [0.5, 0.5]])
 
 
+def test_the_profiles_tolerance_is_a_fraction_of_each_states_gain_over_straight_flight():
+    # state 0 gains 9 (straight 10 -> best 1), state 1 gains 1e-3: 10 % of the gain is 0.9 and 1e-4
+    best, straight = np.array([1.0, 2.0]), np.array([10.0, 2.001])
+    cost = np.array([[10.0, 1.5, 1.0], [2.001, 2.00005, 2.0]])
+    np.testing.assert_array_equal(
+        anytime.time_to_tolerance(SECONDS, cost, best, 0.1 * (straight - best)), [0.01, 0.02]
+    )
+    traces = {
+        s: {"seconds": SECONDS, "iterations": ITERATIONS, "cost": cost, "straight": straight} for s in "ab"
+    }
+    traces["b"] = {**traces["b"], "cost": np.array([[10.0, 5.0, 1.0], [2.001, 2.0002, 2.0]])}
+    out = anytime.summarise(traces, np.array(["turns", "turns"]), "a")
+    at_1 = {(r["solver"], r["tolerance"]): r["share"] for r in out["profiles"] if r["alpha"] == 1.0}
+    assert at_1[("a", 0.1)] == 1.0 and at_1[("b", 0.1)] == 0.0  # b needs 0.1 s on state 0, 0.02 on 1
+    states = {r["tolerance"]: r["states"] for r in out["profiles"]}
+    assert states == {0.1: 2, 0.001: 1}  # 0.1 % of state 1's gain: no trace point gets there in time
+
+
 def test_the_windows_of_the_loop_follow_the_transient_and_the_turns():
     turns = [TurnWindow(start=350.0, end=650.0, rate=-0.003), TurnWindow(start=850.0, end=1150.0, rate=0.003)]
     labels = anytime.windows([0.0, 99.5, 100.0, 349.5, 350.0, 700.0, 900.0, 1200.0], 100.0, turns)
