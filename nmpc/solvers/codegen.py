@@ -57,7 +57,8 @@ class CodegenOptions(Config):
     trace: bool = False
     """Record the iterates (``Solution.trace``) by solving each state again from the same warm
     start at every smaller iteration budget (the C solve has no callback): iterate k's time is
-    that of a solve stopped at k, and the solve returned is the one with the full budget."""
+    that of a solve stopped at k, and the solve returned is the one with the full budget (its
+    ``wall_time`` leaves the re-solves out)."""
     tol_pr: PositiveFloat = 1e-8
     """Primal stopping tolerance (scaled problem)."""
     tol_du: PositiveFloat = 1e-6
@@ -203,8 +204,10 @@ class CodegenSolver:
         t_call = time.perf_counter()
         r = self.planner.solve(*args)
         seconds = time.perf_counter() - t_call
-        if self.options.trace:
+        if self.options.trace:  # the re-solves are not part of this solve's time
+            t_trace = time.perf_counter()
             trace = self._trace(args, before, r, seconds)
+            t0 += time.perf_counter() - t_trace
         status = _STATUS.get(r["status"], "failed")
         return finish(
             self.ss,
