@@ -297,8 +297,8 @@ def loop_table(rows: list[dict], transient_s: float) -> str:
             _ci(r, "fused_rmse_pos_m", ".1f"),
             _ci(r, "fused_rmse_vel_mps", ".3f"),
             _num(r["cost_mean"], ".2f"),
-            f"{r['solve_ms_median']:.2f}",
-            f"{r['solve_ms_p95']:.2f}",
+            _num(r["solve_ms_median"], ".2f"),
+            _num(r["solve_ms_p95"], ".2f"),
             f"{r['iterations_median']:g}",
             str(r["failures"]),
             str(r["fallbacks"]),
@@ -321,14 +321,18 @@ def _loop_table(rows: list[dict], sc: Scenario) -> str:
 
 def _num(v, spec: str) -> str:
     """``v`` formatted, or "n/a" when there is none (a violation codegen does not report, a mean
-    cost with no solved step)."""
+    cost with no solved step; None where ``compare.json`` holds a NaN)."""
     return "n/a" if v is None or not math.isfinite(v) else f"{v:{spec}}"
+
+
+def _times(v, k: float):
+    return None if v is None else v * k
 
 
 def _ci(row, key, fmt) -> str:
     lo, hi = row[f"{key}_ci95_low"], row[f"{key}_ci95_high"]
-    ci = f" [{lo:{fmt}}, {hi:{fmt}}]" if math.isfinite(lo) else ""
-    return f"{row[key]:{fmt}}{ci}"
+    ci = f" [{lo:{fmt}}, {hi:{fmt}}]" if lo is not None and math.isfinite(lo) else ""
+    return f"{_num(row[key], fmt)}{ci}"
 
 
 # ---- snapshots -----------------------------------------------------------------------------------
@@ -585,14 +589,14 @@ def snapshot_table(rows: list[dict]) -> str:
     body = [
         (
             r["solver"],
-            f"{r['solve_ms_median']:.2f}",
-            f"{r['solve_ms_p95']:.2f}",
+            _num(r["solve_ms_median"], ".2f"),
+            _num(r["solve_ms_p95"], ".2f"),
             f"{r['iterations_median']:g}",
             str(r["failures"]),
             str(r["fallbacks"]),
-            f"{r['cost_above_best_median']:.3g}",
-            f"{r['cost_above_best_p90']:.3g}",
-            f"{100 * r['share_at_best']:.0f} %",
+            _num(r["cost_above_best_median"], ".3g"),
+            _num(r["cost_above_best_p90"], ".3g"),
+            _num(_times(r["share_at_best"], 100), ".0f") + " %",
             _num(r["cost_mean"], ".4f"),
             _num(r["violation_max"], ".2g"),
             f"{r['stopped_max_iter']} / {r['stopped_max_time']} / {r['stopped_safety_limit']}",
