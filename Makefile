@@ -21,10 +21,10 @@ demo: $(VENV)/.base
 
 test: $(VENV)/.dev
 	$(PY) -m ruff check estimation nmpc scenarios tests benchmarks
-	MPLBACKEND=Agg $(PY) -m pytest -q -n auto
+	MPLBACKEND=Agg $(PY) -m pytest -q -n auto --dist loadgroup
 
 test-all: $(VENV)/.dev
-	MPLBACKEND=Agg $(PY) -m pytest -q -n auto -m ""
+	MPLBACKEND=Agg $(PY) -m pytest -q -n auto --dist loadgroup -m ""
 
 bench: $(VENV)/.dev
 	$(PY) benchmarks/run.py

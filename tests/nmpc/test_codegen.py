@@ -20,9 +20,10 @@ from nmpc.solvers.codegen import build
 from scenarios.experiments import tracking
 from scenarios.scenario import load
 
-pytestmark = pytest.mark.skipif(
-    shutil.which("cc") is None and shutil.which("gcc") is None, reason="no C compiler"
-)
+pytestmark = [
+    pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None, reason="no C compiler"),
+    pytest.mark.xdist_group("codegen"),  # one worker builds the module's planner, not each (make test)
+]
 
 
 def _config(**kw):

@@ -19,6 +19,9 @@ from scenarios.scenario import load
 
 from .conftest import fused_track, small_config
 
+# one worker computes the module's fixtures, not each (make test: --dist loadgroup)
+pytestmark = pytest.mark.xdist_group("lifted")
+
 TIGHT = {"tol": 1e-10, "acceptable_tol": 1e-10, "max_iter": 300}
 
 

@@ -23,6 +23,9 @@ from nmpc.solvers import (
     make_solver,
 )
 
+# one worker computes the module's fixtures, not each (make test: --dist loadgroup)
+pytestmark = pytest.mark.xdist_group("solvers")
+
 NAMES = tuple(n for n in SOLVERS if n != "codegen")  # the generated C planner: test_codegen.py
 
 

@@ -94,6 +94,7 @@ def _install(tmp_path, monkeypatch, name, extra=""):
     return module
 
 
+@pytest.mark.figures
 def test_an_experiment_added_as_the_guide_says_runs_and_survives_a_new_defaulted_option(
     tmp_path, monkeypatch, capsys
 ):

@@ -4,8 +4,10 @@ import os
 import pytest
 
 from scenarios.cli import build_parser, main
+from scenarios.experiments import attitude
 
 
+@pytest.mark.figures
 def test_demo_runs_the_closed_loop_and_says_where_its_figures_are(tmp_path, capsys):
     out = tmp_path / "demo"
     argv = ["demo", "--runs", "1", "--workers", "1", "--out", str(out), "--quiet"]
@@ -89,15 +91,17 @@ def test_config_prints_the_resolved_defaults(capsys):
     assert "gd_max_iter = 2000" in text  # a default the file does not spell out
 
 
-def test_reproduce_attitude_writes_a_report_with_every_table(tmp_path, capsys):
+def test_reproduce_attitude_writes_a_report_with_every_table(tmp_path, capsys, monkeypatch):
+    # its 20 figures took 13 of its 15 s; test_plot_redraws_the_figures_from_saved_runs draws them
+    monkeypatch.setattr(attitude, "figures", lambda *args: [])
     out = tmp_path / "rep"
     argv = ["reproduce", "attitude", "--runs", "1", "--quiet", "--out", str(out)]
-    argv += ["--set", "time.duration=20", "--set", "metrics.transient_s=5"]
+    argv += ["--set", "time.duration=8", "--set", "metrics.transient_s=2"]
     assert main(argv) == 0
     report = (out / "report.md").read_text()
     for table in ("Table 2", "Table 4", "Table 5", "Table 7"):
         assert table in report
-    assert "Overrides applied to every scenario: `time.duration=20`" in report
+    assert "Overrides applied to every scenario: `time.duration=8`" in report
     assert json.loads((out / "paper-6.1d-4" / "summary.json").read_text())["runs"] == 1
     assert "resumed" not in report
     assert main(argv) == 0  # a rerun resumes every run and says how long they took when computed
@@ -135,6 +139,7 @@ def test_reproduce_checks_every_scenario_before_running_any(tmp_path, capsys):
     assert not list(tmp_path.rglob("run-*.npz"))
 
 
+@pytest.mark.figures
 def test_plot_redraws_the_figures_from_saved_runs(tmp_path, capsys):
     out = tmp_path / "o"
     assert (

@@ -13,6 +13,7 @@ from scenarios.runner import run_scenario, run_seed
 from scenarios.scenario import load
 
 SHORT = ["time.duration=60", "metrics.transient_s=10"]
+BRIEF = ["time.duration=30", "metrics.transient_s=5"]  # 60 planner steps: the bounds and the rollout
 
 
 def _numbers(summary):
@@ -23,7 +24,7 @@ def _numbers(summary):
 @pytest.mark.parametrize("solver", sorted(set(SOLVERS) - {"codegen"}))  # codegen: tests/nmpc/test_codegen.py
 def test_the_loop_runs_with_every_solver_inside_the_bounds_on_the_model_rollout(scenario, solver):
     extra = ["planner.options.max_iter=60"] if solver.startswith("gradient") else []  # a short test
-    cfg = load(scenario, [*SHORT, f'planner.solver="{solver}"', *extra]).config
+    cfg = load(scenario, [*BRIEF, f'planner.solver="{solver}"', *extra]).config
     out = closed_loop.run_once(cfg, run_seed(0, 0))
     u = out["planner/controls"]
     box = cfg.planner.uav
@@ -42,7 +43,7 @@ def test_the_loop_runs_with_every_solver_inside_the_bounds_on_the_model_rollout(
 
 @pytest.mark.parametrize("solver", ["ipopt", "fatrop"])
 def test_the_loop_runs_on_the_lifted_transcription_at_a_long_horizon(solver):
-    cfg = load("paper-6.2a", [*SHORT, f'planner.solver="{solver}"', "planner.horizon=20"]).config
+    cfg = load("paper-6.2a", [*BRIEF, f'planner.solver="{solver}"', "planner.horizon=20"]).config
     assert cfg.planner.lifted  # auto lifts from N_p = 12
     out = closed_loop.run_once(cfg, run_seed(0, 0))
     u = out["planner/controls"]
@@ -111,6 +112,7 @@ def test_the_summary_has_every_track_planner_and_geometry(tmp_path):
     assert header.startswith('"t (s)","navigation/uav1 pos (m)"') and '"fused vel (m/s)"' in header
 
 
+@pytest.mark.slow  # 19 s; the pool and the resume are also checked in test_loop_batch.py and test_runner.py
 def test_results_do_not_depend_on_the_workers_and_a_resume_gives_the_same_summary(tmp_path):
     sc = load("paper-6.2a", ["time.duration=20", "metrics.transient_s=5", "monte_carlo.runs=3"])
     one = run_scenario(sc, tmp_path / "w1", SerialExecutor(), progress=False)

@@ -271,7 +271,7 @@ def test_ctrl_c_stops_the_run_and_keeps_only_trustworthy_runs(tmp_path, workers)
     """CasADi swallows an interrupt inside a solve; the runner must still stop, exit 130, and never
     save a run that was computed across the interrupt."""
     out = tmp_path / "o"
-    overrides = ["time.duration=100", "metrics.transient_s=2"]
+    overrides = ["time.duration=40", "metrics.transient_s=2"]
     cmd = [
         sys.executable,
         "-m",

@@ -13,6 +13,9 @@ from scenarios.config import ScenarioError
 from scenarios.runner import load_runs, run_scenario
 from scenarios.scenario import load, replay
 
+# one worker computes the module's fixtures, not each (make test: --dist loadgroup)
+pytestmark = pytest.mark.xdist_group("replay")
+
 SHORT = ["time.duration=20", "metrics.transient_s=5", "monte_carlo.runs=2", 'planner.solver="sqp"']
 
 

@@ -246,6 +246,7 @@ def test_list_prints_names_and_descriptions(capsys):
     assert "paper-6.1a" in out and "6.1(d)" in out and "paper-6.2a" in out
 
 
+@pytest.mark.figures
 def test_run_writes_summary_table_figures_and_provenance(tmp_path, capsys):
     out = tmp_path / "o"
     argv = ["run", "paper-6.1a", "--runs", "2", "--out", str(out), "--quiet"]

@@ -13,6 +13,9 @@ from scenarios.config import ScenarioError
 from scenarios.executors import DaskExecutor, ExecutorError, ProcessExecutor, SerialExecutor, make_executor
 from scenarios.sweep import combinations, flatten, interval, parse_grid, run_sweep, split_values, sweep_points
 
+# one worker computes the module's fixtures, not each (make test: --dist loadgroup)
+pytestmark = pytest.mark.xdist_group("sweep")
+
 TINY = ["time.duration=10", "metrics.transient_s=2", "monte_carlo.runs=2"]
 GRID = {"planner.horizon": ["5", "7"], "planner.uav.omega_max": ["0.2", "0.35"]}
 #: Columns that measure time, which no two runs share.
@@ -119,6 +122,7 @@ def test_a_2x2_sweep_gives_one_row_per_point_with_its_summary(serial):
     assert sorted(p.name for p in figures) == ["sweep-planner.horizon.png", "sweep-planner.uav.omega_max.png"]
 
 
+@pytest.mark.slow  # 21 s (Dask's local cluster alone 9 s); the pool: test_runner.py, test_loop_batch.py
 def test_the_rows_are_identical_on_every_executor(serial, tmp_path):
     _, ref, _ = serial
     pytest.importorskip("distributed")

@@ -7,6 +7,9 @@ from scenarios.experiments.closed_loop import nees_band
 from scenarios.runner import run_scenario, run_seed
 from scenarios.scenario import load
 
+# one worker computes the module's fixtures, not each (make test: --dist loadgroup)
+pytestmark = pytest.mark.xdist_group("tracking")
+
 
 def test_ct_mode_probability_rises_during_the_turns_of_the_paper_truth():
     cfg = load("tracking-1uav").config
@@ -81,6 +84,7 @@ def test_a_planned_loop_applies_bounded_controls_through_the_uav_model(solver):
         assert np.ptp(u[:, :, 1]) > 0  # the planner turns the UAVs, not straight flight
 
 
+@pytest.mark.figures
 def test_a_planned_run_reports_planner_statistics(tmp_path):
     sc = load("tracking-6.2a", ["time.duration=20", "metrics.transient_s=5", "monte_carlo.runs=2"])
     s = run_scenario(sc, tmp_path, progress=False)
