@@ -331,7 +331,7 @@ def solve_multiple_shooting(
         t0=t0,
         iterations=iterations,
         status=status,
-        success=status == "converged",
+        success=status != "failed",  # a budget's stop returns its last iterate, to be flown
         solver=name,
         message=message,
         violation=0.0 if failed else ms.violation(w, p),

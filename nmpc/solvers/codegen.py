@@ -216,7 +216,7 @@ class CodegenSolver:
             t0=t0,
             iterations=r["iterations"],
             status=status,
-            success=status == "converged",
+            success=status != "failed",  # a budget's stop returns its last iterate, to be flown
             solver=self.name,
             message=r["status"],
             violation=float("nan"),
@@ -249,7 +249,7 @@ class CodegenSolver:
 @dataclass(frozen=True, eq=False)
 class BatchSolution:
     """The solves of one call for ``R`` problems: ``plan (R, n_uav, N, 2)`` (inside the input box),
-    and per problem its ``status`` (:data:`~nmpc.solution.Status`), ``success`` (converged),
+    and per problem its ``status`` (:data:`~nmpc.solution.Status`), ``success`` (not failed),
     ``cost`` (the problem cost of the plan, evaluated in C by the same function as the Python
     solvers'), ``iterations`` and ``wall_time`` (s: the C solve plus an equal share of the call's
     Python overhead)."""
@@ -278,5 +278,5 @@ class CodegenBatch:
         r = self.generated.solve(uav_states, target_mean, target_cov, warm_plans, measurement_cov)
         status = tuple(_STATUS.get(s, "failed") for s in r["status"])
         wall = r["seconds"] + (time.perf_counter() - t0 - r["seconds"].sum()) / self.runs
-        success = np.array([s == "converged" for s in status])
+        success = np.array([s != "failed" for s in status])
         return BatchSolution(r["plan"], status, success, r["cost"], r["iterations"], wall)

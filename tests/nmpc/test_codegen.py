@@ -384,7 +384,7 @@ def test_the_codegen_solvers_time_budget_reaches_the_c_solve_and_not_the_build(b
     quick = make_solver(cfg, "codegen", {"cflags": "-O1", "build_dir": str(cache), "max_time": 1e-9})
     assert quick.folder == out  # the same build: the budget is set at run time
     sol = quick.solve(recorded[0])
-    assert sol.status == "max_time" and sol.iterations == 0 and not sol.success
+    assert sol.status == "max_time" and sol.iterations == 0 and sol.success  # its start, to be flown
     batch = quick.batch(2)
     snaps = recorded[:2]
     r = batch.solve(

@@ -29,11 +29,12 @@ def _in_bounds(U, cfg):
     return np.all(U >= cfg.u_lower - 1e-9) and np.all(U <= cfg.u_upper + 1e-9)
 
 
-def test_a_solver_forced_to_fail_still_yields_bounded_controls(snapshot2, problem2):
+def test_a_solve_stopped_by_its_budget_is_flown_not_replaced_by_the_fallback(snapshot2, problem2):
+    # no iteration allowed: each solve returns its start (straight flight, then the shifted plan)
     ctl = Controller(IpoptSolver(problem2, IpoptOptions(max_iter=0)))
     U = _run(ctl, snapshot2, 4)
     assert _in_bounds(U, problem2.uav)
-    assert ctl.failures == 4 and all(r.fallback and r.status == "max_iter" for r in ctl.history)
+    assert ctl.failures == 0 and all(r.status == "max_iter" and not r.fallback for r in ctl.history)
     np.testing.assert_array_equal(U, np.tile(problem2.uav.u_nominal, (4, 2, 1)))  # straight flight
 
 
