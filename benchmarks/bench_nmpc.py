@@ -120,12 +120,12 @@ def replay(solver, states):
     return out
 
 
-def rows_for(cfg: PlannerConfig, jit: bool, max_iter=2000, settings=None):
+def rows_for(cfg: PlannerConfig, jit: bool, max_iter=2000, settings=None, max_time=None):
     """``[(solver, setting, planner config, solver name, options)]`` in table order, IPOPT first;
     ``max_iter``: the gradient rows' budget per descent (``"unlimited"``: the paper's rule alone);
     ``settings``: the gradient rows to keep, by setting (``"published"``, ``"costate=exact"``, ...;
     None: all)."""
-    gjit = {"jit": True, "max_iter": max_iter} if jit else {"max_iter": max_iter}
+    gjit = {"max_iter": max_iter, "max_time": max_time} | ({"jit": True} if jit else {})
     rows = [("ipopt", "default", cfg, "ipopt", None)]
     if jit:
         rows.append(("ipopt", "jit", cfg, "ipopt", IpoptOptions(jit=True)))
@@ -249,14 +249,15 @@ def main(
     json_path=None,
     max_iter=2000,
     settings=None,
+    max_time=None,
 ):
     """Record the driving loops, replay their windows through every row, print (and write) the table."""
     jit = have_compiler() if jit is None else jit
     with one_core():
-        return _main(window, seed, jit, drivers, json_path, max_iter, settings)
+        return _main(window, seed, jit, drivers, json_path, max_iter, settings, max_time)
 
 
-def _main(window, seed, jit, drivers, json_path, max_iter=2000, settings=None):
+def _main(window, seed, jit, drivers, json_path, max_iter=2000, settings=None, max_time=None):
     cfg = None
     states = []  # (driver, window name, index in window, snapshot, shifted plan), warm-ups flagged
     for driver in drivers:
@@ -273,9 +274,10 @@ def _main(window, seed, jit, drivers, json_path, max_iter=2000, settings=None):
         + f"; {len(drivers) * len(WINDOWS) * window} states; one core"
         + ("; gradient rows compiled" if jit else "")
         + f"; gradient budget {max_iter} iterations per descent"
+        + ("" if max_time is None else f" and {max_time * 1e3:g} ms per solve")
     )
     results = {}
-    for solver_name, setting, c, name, opts in rows_for(cfg, jit, max_iter, settings):
+    for solver_name, setting, c, name, opts in rows_for(cfg, jit, max_iter, settings, max_time):
         t0 = time.perf_counter()
         solver = make_solver(c, name, opts)
         build = time.perf_counter() - t0
@@ -318,7 +320,13 @@ def _main(window, seed, jit, drivers, json_path, max_iter=2000, settings=None):
                 "versions": provenance.versions(),
                 "date": provenance.now(),
             }
-            body = {"rows": rows, "first_steps": steps, "gradient_max_iter": max_iter, "provenance": stamp}
+            body = {
+                "rows": rows,
+                "first_steps": steps,
+                "gradient_max_iter": max_iter,
+                "gradient_max_time_s": max_time,
+                "provenance": stamp,
+            }
             json.dump(body, f, indent=1)
         print(f"  wrote {json_path}")
     return rows
@@ -343,7 +351,16 @@ if __name__ == "__main__":
         help="the gradient rows' iteration budget per descent (default 2000; unlimited: the paper's rule "
         "Delta <= eps alone, with the safety limit of 10^6, reported)",
     )
+    ap.add_argument(
+        "--gradient-max-time",
+        type=float,
+        metavar="SECONDS",
+        help="the gradient rows' wall-time budget per solve, shared by the per-UAV descents (default none)",
+    )
     a = ap.parse_args()
     budget = "unlimited" if a.gradient_max_iter == "unlimited" else int(a.gradient_max_iter)
     rows = None if a.gradient_rows is None else [r.strip() for r in a.gradient_rows.split(",")]
-    main(a.window, a.seed, False if a.no_jit else None, tuple(a.drivers), a.json, budget, rows)
+    if a.gradient_max_time is not None and not a.gradient_max_time > 0:
+        ap.error(f"--gradient-max-time {a.gradient_max_time}: must be a positive time in seconds")
+    jit = False if a.no_jit else None
+    main(a.window, a.seed, jit, tuple(a.drivers), a.json, budget, rows, a.gradient_max_time)
