@@ -35,8 +35,9 @@ class Solution:
     ``u0 (n_free, 2)``: the first control of each free UAV; ``plan (n_free, N, 2)``: the whole
     control sequence; ``states (n_free, N + 1, 5)``: its rollout from the current states; ``cost``:
     the problem cost J of ``plan``; ``iterations``; ``wall_time`` (s, the whole call);
-    ``status`` (:data:`Status`, checked); ``success``: the plan may be applied (every status but ``failed``: a solve stopped by a budget
-    returns its last iterate, projected onto the box); ``solver``: name;
+    ``status`` (:data:`Status`, checked); ``success``: the plan may be applied (every status but
+    ``failed``: a solve stopped by a budget returns its last iterate, projected onto the box);
+    ``solver``: name;
     ``message``: the solver's own status text; ``violation``: the largest constraint violation
     of the solver's own final iterate before projection — input bounds in units of their
     half-width and, for multiple shooting, dynamics defects in scaled units (km, rad, bound units);

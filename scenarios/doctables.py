@@ -126,7 +126,7 @@ def bench_nmpc_first_steps(data) -> str:
 
 
 def _share(v) -> str:
-    """A share in per cent; "100 %" only when it rounds to it at 0.1 %."""
+    """A share in per cent, to 0.1 %."""
     return "n/a" if v is None or not math.isfinite(v) else f"{100 * v:.1f} %"
 
 
