@@ -296,13 +296,13 @@ def loop_table(rows: list[dict], transient_s: float) -> str:
             r["solver"],
             _ci(r, "fused_rmse_pos_m", ".1f"),
             _ci(r, "fused_rmse_vel_mps", ".3f"),
-            _num(r["cost_mean"], ".2f"),
-            _num(r["solve_ms_median"], ".2f"),
-            _num(r["solve_ms_p95"], ".2f"),
+            number(r["cost_mean"], ".2f"),
+            number(r["solve_ms_median"], ".2f"),
+            number(r["solve_ms_p95"], ".2f"),
             f"{r['iterations_median']:g}",
             str(r["failures"]),
             str(r["fallbacks"]),
-            _num(r["violation_max"], ".2g"),
+            number(r["violation_max"], ".2g"),
         )
         for r in rows
     ]
@@ -319,20 +319,16 @@ def _loop_table(rows: list[dict], sc: Scenario) -> str:
     )
 
 
-def _num(v, spec: str) -> str:
+def number(v, spec: str) -> str:
     """``v`` formatted, or "n/a" when there is none (a violation codegen does not report, a mean
     cost with no solved step; None where ``compare.json`` holds a NaN)."""
     return "n/a" if v is None or not math.isfinite(v) else f"{v:{spec}}"
 
 
-def _times(v, k: float):
-    return None if v is None else v * k
-
-
 def _ci(row, key, fmt) -> str:
     lo, hi = row[f"{key}_ci95_low"], row[f"{key}_ci95_high"]
     ci = f" [{lo:{fmt}}, {hi:{fmt}}]" if lo is not None and math.isfinite(lo) else ""
-    return f"{_num(row[key], fmt)}{ci}"
+    return f"{number(row[key], fmt)}{ci}"
 
 
 # ---- snapshots -----------------------------------------------------------------------------------
@@ -544,7 +540,7 @@ def shares_table(shares: list[dict]) -> str:
             r["solver"],
             r["window"],
             str(r["states"]),
-            *[_pct(r[f"share_at_{b:g}s"]) for b in anytime.BUDGETS_S],
+            *[percent(r[f"share_at_{b:g}s"]) for b in anytime.BUDGETS_S],
         )
         for r in shares
     ]
@@ -562,8 +558,9 @@ def _shares_table(any_: dict, solvers) -> str:
     )
 
 
-def _pct(v) -> str:
-    return "n/a" if v is None or not math.isfinite(v) else f"{100 * v:.1f} %"
+def percent(v, spec: str = ".1f") -> str:
+    """A share ``v`` in per cent, or "n/a" (as :func:`number`)."""
+    return "n/a" if v is None or not math.isfinite(v) else f"{100 * v:{spec}} %"
 
 
 def _loops(n: int) -> str:
@@ -589,16 +586,16 @@ def snapshot_table(rows: list[dict]) -> str:
     body = [
         (
             r["solver"],
-            _num(r["solve_ms_median"], ".2f"),
-            _num(r["solve_ms_p95"], ".2f"),
+            number(r["solve_ms_median"], ".2f"),
+            number(r["solve_ms_p95"], ".2f"),
             f"{r['iterations_median']:g}",
             str(r["failures"]),
             str(r["fallbacks"]),
-            _num(r["cost_above_best_median"], ".3g"),
-            _num(r["cost_above_best_p90"], ".3g"),
-            _num(_times(r["share_at_best"], 100), ".0f") + " %",
-            _num(r["cost_mean"], ".4f"),
-            _num(r["violation_max"], ".2g"),
+            number(r["cost_above_best_median"], ".3g"),
+            number(r["cost_above_best_p90"], ".3g"),
+            percent(r["share_at_best"], ".0f"),
+            number(r["cost_mean"], ".4f"),
+            number(r["violation_max"], ".2g"),
             f"{r['stopped_max_iter']} / {r['stopped_max_time']} / {r['stopped_safety_limit']}",
         )
         for r in rows

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import re
 import sys
 from pathlib import Path
@@ -28,10 +27,6 @@ from scenarios.tables import markdown_table
 MARKER = re.compile(r"^<!-- table: (?P<kind>[\w-]+) (?P<path>\S+) -->$")
 
 
-def _ms(v, spec=".3f") -> str:
-    return "n/a" if v is None or not math.isfinite(v) else f"{v:{spec}}"
-
-
 def closed_loop_stages(data) -> str:
     """``benchmarks/bench_closed_loop.py --json``: ms per run-step by stage, per planner and batch."""
     stages = list(data[0]["stages_ms_per_run_step"])
@@ -40,8 +35,8 @@ def closed_loop_stages(data) -> str:
         (
             r["solver"],
             str(r["batch"]),
-            *[_ms(r["stages_ms_per_run_step"][s]) for s in stages],
-            _ms(r["ms_per_run_step"], ".2f"),
+            *[compare.number(r["stages_ms_per_run_step"][s], ".3f") for s in stages],
+            compare.number(r["ms_per_run_step"], ".2f"),
         )
         for r in data
     ]
@@ -68,6 +63,10 @@ def _setting(r) -> str:
     return "–" if r["setting"] == "default" else r["setting"]
 
 
+#: the benchmark's shares of IPOPT's improvement, in the table's order
+SHARES = ("share_median", "share_p10", "share_shift_median", "share_shift_p10")
+
+
 def bench_nmpc(data) -> str:
     """``benchmarks/bench_nmpc.py --json``: every row's time, iterations, stops and shares of IPOPT's
     improvement over U0 and over the loop's shifted plan."""
@@ -88,13 +87,13 @@ def bench_nmpc(data) -> str:
         (
             r["solver"],
             _setting(r),
-            _ms(r["median_ms"], ".1f"),
-            _ms(r["p95_ms"], ".1f"),
+            compare.number(r["median_ms"], ".1f"),
+            compare.number(r["p95_ms"], ".1f"),
             f"{r['iterations_median']:.0f}",
             str(r["failures"]),
             f"{r['stopped_by_budget']}"
             + (f" + {r['safety_limit_hits']} safety" if r["safety_limit_hits"] else ""),
-            *[_share(r[k]) for k in ("share_median", "share_p10", "share_shift_median", "share_shift_p10")],
+            *[compare.percent(r[k]) for k in SHARES],
         )
         for r in data["rows"]
     ]
@@ -106,7 +105,7 @@ def bench_nmpc_windows(data) -> str:
     windows = list(data["rows"][0]["share_median_by_window"])
     head = ("solver", "setting", *windows)
     body = [
-        (r["solver"], _setting(r), *[_share(r["share_median_by_window"][w]) for w in windows])
+        (r["solver"], _setting(r), *[compare.percent(r["share_median_by_window"][w]) for w in windows])
         for r in data["rows"]
     ]
     return _right(markdown_table(head, body, align=False), len(head), first=2)
@@ -123,11 +122,6 @@ def bench_nmpc_first_steps(data) -> str:
     head = ("setting", *windows)
     body = [(s, *[f"{by[w][0]:.1g} / {by[w][1]:.1g}" for w in windows]) for s, by in cells.items()]
     return _right(markdown_table(head, body, align=False), len(head), first=1)
-
-
-def _share(v) -> str:
-    """A share in per cent, to 0.1 %."""
-    return "n/a" if v is None or not math.isfinite(v) else f"{100 * v:.1f} %"
 
 
 RENDERERS = {
