@@ -124,7 +124,66 @@ def bench_nmpc_first_steps(data) -> str:
     return _right(markdown_table(head, body, align=False), len(head), first=1)
 
 
+#: the folder names docs/data/bias_tables.py labels by their parts (any other is shown by its name)
+BIAS_FOLDER = re.compile(
+    r"paper-(6\.2[a-c])-(measurements|prediction)-(fixed|drawn)-(white|consider|estimate)(-signed|-rate)?$"
+)
+
+
+def _bias_label(name: str) -> list[str]:
+    m = BIAS_FOLDER.match(name)
+    if not m:
+        return [name, "", "", "", ""]
+    sc, point, offsets, bias, turn = m.groups()
+    return [f"6.2({sc[-1]})", offsets, f"`{bias}`", point, turn[1:] if turn else "axis"]
+
+
+def bias_fusion(data) -> str:
+    """``docs/data/bias_tables.py --json``: per run folder of every group the fused RMSE and its
+    paired ratio to the group's reference's, the fused NEES by segment, the share of straight steps
+    in the band, the position- and velocity-only NEES, the local tracks and the planner's
+    fallbacks; the turn model's column only where a row has other turns than CA/CT(|Omega|)."""
+    rows = [r for g in data["groups"] for r in g["rows"]]
+    labels = [_bias_label(r["name"]) for r in rows]
+    turns = any(lab[4] != "axis" for lab in labels)
+    head = [
+        "scenario", "offsets", "filter", "noise at", "turns", "fused RMSE (m)", "vs reference",
+        "fused NEES, each straight", "in the turns", "straight steps in band", "pos / vel NEES, straight",
+        "corrected RMSE (m)", "corrected NEES, straight", "navigation RMSE (m)", "planner fallbacks",
+    ]  # fmt: skip
+
+    def join(values, fmt):
+        return " / ".join(format(v, fmt) for v in values)
+
+    body = []
+    for r, label in zip(rows, labels, strict=True):
+        vs = (
+            "—"
+            if r["ratio"] is None
+            else "{:+.0f} % [{:+.0f}, {:+.0f}]".format(*(100 * (x - 1) for x in r["ratio"]))
+        )
+        body.append(
+            [
+                *(label if turns else label[:4]),
+                f"{r['rmse']:.1f}",
+                vs,
+                join(r["straights"], ".1f"),
+                "—" if r["turns"] is None else f"{r['turns']:.1f}",
+                f"{r['inside']:.2f}",
+                join(r["pos_vel"], ".1f"),
+                join(r["corrected"], ".0f"),
+                join(r["corrected_nees"], ".0f"),
+                join(r["navigation"], ".0f"),
+                str(r["fallbacks"]),
+            ]
+        )
+    if not turns:
+        del head[4]
+    return markdown_table(head, body, align=False)
+
+
 RENDERERS = {
+    "bias-fusion": bias_fusion,
     "closed-loop-stages": closed_loop_stages,
     "compare-loop": compare_loop,
     "compare-snapshots": compare_snapshots,

@@ -1,6 +1,6 @@
 """The tables of docs/bias-aware-fusion.md from finished run folders of the closed loop.
 
-    python docs/data/bias_tables.py [--rows] REFERENCE FOLDER...
+    python docs/data/bias_tables.py [--json OUT] [--group] REFERENCE FOLDER... [--group REFERENCE FOLDER...]
 
 Every folder is a ``cooptrack run`` of one scenario with the same seeds; REFERENCE is the one the
 fused RMSE of the others is compared with, run by run (the ratio of the RMSEs and its 95 % interval
@@ -10,22 +10,22 @@ segment and in the turns, the share of straight steps whose run-averaged NEES li
 band of the run count, the position-only and velocity-only NEES (2 dof each), the local tracks'
 RMSE and NEES, and the planner's fallbacks. A folder named ``paper-6.2X-NOISEPOINT-OFFSETS-FILTER``
 (``-signed`` for the signed turns, ``-rate`` for CTR) is shown in those columns, any other by its
-name. ``--rows`` prints the rows alone, to append to another table's.
+name. ``--group REFERENCE FOLDER...`` (repeated) puts several groups, each with its own reference,
+into one table; ``--json OUT`` writes them with each folder's command and commit, from which
+``make docs`` renders a marked table (``<!-- table: bias-fusion data/OUT -->``,
+:func:`scenarios.doctables.bias_fusion`).
 """
 
 from __future__ import annotations
 
 import json
-import re
 import sys
 from pathlib import Path
 
 import numpy as np
 from scipy.stats import chi2
 
-NAME = re.compile(
-    r"paper-(6\.2[a-c])-(measurements|prediction)-(fixed|drawn)-(white|consider|estimate)(-signed|-rate)?$"
-)
+from scenarios.doctables import render_data
 
 
 def load(folder: Path):
@@ -81,66 +81,64 @@ def row(folder: Path, ref_ms):
     return out, ms
 
 
-def _join(values, fmt):
-    return " / ".join(format(v, fmt) for v in values)
+def command(s) -> str:
+    """The command that made a folder, from its summary's provenance (a run or a replay)."""
+    prov = s["provenance"]
+    sets = [o for o in prov["overrides"] if not o.startswith(("monte_carlo.runs=", "replay="))]
+    replay = next((o.split("=", 1)[1].strip('"') for o in prov["overrides"] if o.startswith("replay=")), None)
+    head = f"cooptrack replay {Path(replay).name}" if replay else f"cooptrack run {s['scenario']}"
+    return " ".join([head, f"--runs {s['runs']}", *(f"--set '{o}'" for o in sets)])
 
 
-def _label(name):
-    m = NAME.match(name)
-    if not m:
-        return [name, "", "", "", ""]
-    sc, point, offsets, bias, turn = m.groups()
-    return [f"6.2({sc[-1]})", offsets, f"`{bias}`", point, turn[1:] if turn else "axis"]
-
-
-def main(folders, rows_only=False):
-    """Print the table (``rows_only``: its rows alone, to append to another table's); the turn-model
-    column only where a row has other turns than CA/CT(|Omega|)."""
+def measure(folders) -> dict:
+    """One group of rows, the first folder the reference, with each folder's command and commit."""
     ref, ref_ms = row(Path(folders[0]), None)
     rows = [ref] + [row(Path(f), ref_ms)[0] for f in folders[1:]]
-    lo, hi = ref["band"]
-    turn_column = any(_label(r["name"])[4] != "axis" for r in rows)
-    header = [
-        "scenario", "offsets", "filter", "noise at", "turns", "fused RMSE (m)", "vs reference",
-        "fused NEES, each straight", "in the turns", "straight steps in band", "pos / vel NEES, straight",
-        "corrected RMSE (m)", "corrected NEES, straight", "navigation RMSE (m)", "planner fallbacks",
-    ]  # fmt: skip
-    if not turn_column:
-        del header[4]
-    if not rows_only:
-        print(f"band of {ref['runs']} runs: [{lo:.2f}, {hi:.2f}]; reference {ref['name']}")
-        print("| " + " | ".join(header) + " |")
-        print("|" + "---|" * len(header))
-    for r in rows:
-        vs = (
-            "—"
-            if r["ratio"] is None
-            else "{:+.0f} % [{:+.0f}, {:+.0f}]".format(*(100 * (x - 1) for x in r["ratio"]))
-        )
-        label = _label(r["name"])
-        cells = [
-            *(label if turn_column else label[:4]),
-            f"{r['rmse']:.1f}",
-            vs,
-            _join(r["straights"], ".1f"),
-            "—" if r["turns"] is None else f"{r['turns']:.1f}",
-            f"{r['inside']:.2f}",
-            _join(r["pos_vel"], ".1f"),
-            _join(r["corrected"], ".0f"),
-            _join(r["corrected_nees"], ".0f"),
-            _join(r["navigation"], ".0f"),
-            str(r["fallbacks"]),
-        ]
-        print("| " + " | ".join(cells) + " |")
-    for r in [] if rows_only else rows:
-        if r["bias_std_ratio"]:
-            v = r["bias_std_ratio"]
-            best = ", ".join(f"{k} {x:.2f}" for k, x in sorted(v.items(), key=lambda kv: kv[1])[:4])
-            print(
-                f"{r['name']}: bias_std_ratio {min(v.values()):.2f}-{max(v.values()):.2f}; smallest: {best}"
-            )
+    for r, f in zip(rows, folders, strict=True):
+        s = json.loads((Path(f) / "summary.json").read_text())
+        git = s["provenance"]["git"]
+        r["command"] = command(s)
+        r["commit"] = (git["commit"] or "unknown")[:7] + (" (modified)" if git["dirty"] else "")
+    return {"reference": ref["name"], "band": ref["band"], "rows": rows}
+
+
+def main(argv):
+    """Print the table of one or more groups (``--group REFERENCE FOLDER...``, each compared with its
+    own reference; without ``--group`` the folders are one group); ``--json OUT`` also writes the
+    groups, with each folder's command and commit, for ``make docs``."""
+    out = None
+    if "--json" in argv:
+        i = argv.index("--json")
+        out = Path(argv[i + 1])
+        del argv[i : i + 2]
+    groups, current = [], None
+    for a in argv:
+        if a == "--group":
+            current = []
+            groups.append(current)
+        elif current is None:
+            current = [a]
+            groups.append(current)
+        else:
+            current.append(a)
+    data = {
+        "command": "python docs/data/bias_tables.py " + " ".join(argv),
+        "groups": [measure(g) for g in groups],
+    }
+    if out is not None:
+        out.write_text(json.dumps(data, indent=1) + "\n")
+    for g in data["groups"]:
+        lo, hi = g["band"]
+        print(f"band of {g['rows'][0]['runs']} runs: [{lo:.2f}, {hi:.2f}]; reference {g['reference']}")
+    print(render_data("bias-fusion", data))
+    for g in data["groups"]:
+        for r in g["rows"]:
+            if r["bias_std_ratio"]:
+                v = r["bias_std_ratio"]
+                best = ", ".join(f"{k} {x:.2f}" for k, x in sorted(v.items(), key=lambda kv: kv[1])[:4])
+                lo, hi = min(v.values()), max(v.values())
+                print(f"{r['name']}: bias_std_ratio {lo:.2f}-{hi:.2f}; smallest: {best}")
 
 
 if __name__ == "__main__":
-    args = sys.argv[1:]
-    main([a for a in args if a != "--rows"], rows_only="--rows" in args)
+    main(sys.argv[1:])

@@ -71,3 +71,28 @@ def test_the_benchmark_tables_show_each_rows_numbers_and_its_budget_stops():
     steps = doctables.render_data("bench-nmpc-first-steps", data).splitlines()
     assert steps[0] == "| setting | start | spreading |"
     assert steps[2] == "| published | 2e-10 / 4e-09 | 0.001 / 0.0003 |"
+
+
+def test_the_bias_table_labels_its_rows_by_folder_name_and_shows_the_turns_only_where_they_differ():
+    def row(name, ratio):
+        return {
+            "name": name, "ratio": ratio, "rmse": 12.44, "straights": [2.13, 2.86], "turns": 4.56,
+            "inside": 0.5449, "pos_vel": [2.52, 0.71], "corrected": [69.2, 88.4],
+            "corrected_nees": [4.1, 3.2], "navigation": [255.4, 269.1], "fallbacks": 274,
+        }  # fmt: skip
+
+    ref = row("paper-6.2a-prediction-fixed-white", None)
+    data = {"groups": [{"rows": [ref, row("paper-6.2a-prediction-fixed-consider", (1.0104, 1.004, 1.0151))]}]}
+    table = doctables.render_data("bias-fusion", data).splitlines()
+    assert table[0].startswith("| scenario | offsets | filter | noise at | fused RMSE (m) | vs reference |")
+    assert table[2] == (
+        "| 6.2(a) | fixed | `white` | prediction | 12.4 | — | 2.1 / 2.9 | 4.6 | 0.54 | 2.5 / 0.7 "
+        "| 69 / 88 | 4 / 3 | 255 / 269 | 274 |"
+    )
+    assert "| 12.4 | +1 % [+0, +2] |" in table[3]
+    data["groups"].append({"rows": [row("paper-6.2b-prediction-drawn-consider-rate", None), row("x", None)]})
+    table = doctables.render_data("bias-fusion", data).splitlines()
+    assert "| noise at | turns | fused RMSE (m) |" in table[0] and len(table) == 6
+    assert table[2].startswith("| 6.2(a) | fixed | `white` | prediction | axis | 12.4 |")
+    assert table[4].startswith("| 6.2(b) | drawn | `consider` | prediction | rate | 12.4 |")
+    assert table[5].startswith("| x |   |   |   |   | 12.4 |")  # any other folder by its name
