@@ -919,6 +919,10 @@ def platform_angle_table(summary: dict) -> str:
     )
 
 
+#: how the NEES figure's title names a turn model other than the default CA/CT(|W|)
+TURN_TITLES = {"signed": ", signed turns", "rate": ", CV and CTR"}
+
+
 def figures(cfg: ClosedLoopScenario, summary: dict, results: list[dict], folder: Path) -> list[Path]:
     """Trajectories, line-of-sight separation, RMSE, controls, mode probabilities, solve times."""
     t, n_runs, run0 = cfg.time.times, len(results), results[0]
@@ -966,7 +970,8 @@ def figures(cfg: ClosedLoopScenario, summary: dict, results: list[dict], folder:
             cfg.target.turns,
             summary["transient_s"],
             f"{cfg.name} (filter.bias = {cfg.filter.bias}, noise at the {cfg.noise_point}"
-            + (", signed turns)" if getattr(cfg.filter, "turn", None) == "signed" else ")"),
+            + TURN_TITLES.get(getattr(cfg.filter, "turn", None), "")
+            + ")",
             n_runs,
         ),
     ]
