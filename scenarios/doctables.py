@@ -145,7 +145,7 @@ def bias_fusion(data) -> str:
     fallbacks; the turn model's column only where a row has other turns than CA/CT(|Omega|)."""
     rows = [r for g in data["groups"] for r in g["rows"]]
     labels = [_bias_label(r["name"]) for r in rows]
-    turns = any(lab[4] != "axis" for lab in labels)
+    turns = any(lab[4] not in ("axis", "") for lab in labels)  # "": a row shown by its name
     head = [
         "scenario", "offsets", "filter", "noise at", "turns", "fused RMSE (m)", "vs reference",
         "fused NEES, each straight", "in the turns", "straight steps in band", "pos / vel NEES, straight",

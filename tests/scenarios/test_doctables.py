@@ -82,7 +82,8 @@ def test_the_bias_table_labels_its_rows_by_folder_name_and_shows_the_turns_only_
         }  # fmt: skip
 
     ref = row("paper-6.2a-prediction-fixed-white", None)
-    data = {"groups": [{"rows": [ref, row("paper-6.2a-prediction-fixed-consider", (1.0104, 1.004, 1.0151))]}]}
+    rows = [ref, row("paper-6.2a-prediction-fixed-consider", (1.0104, 1.004, 1.0151)), row("x", None)]
+    data = {"groups": [{"rows": rows}]}
     table = doctables.render_data("bias-fusion", data).splitlines()
     assert table[0].startswith("| scenario | offsets | filter | noise at | fused RMSE (m) | vs reference |")
     assert table[2] == (
@@ -90,9 +91,10 @@ def test_the_bias_table_labels_its_rows_by_folder_name_and_shows_the_turns_only_
         "| 69 / 88 | 4 / 3 | 255 / 269 | 274 |"
     )
     assert "| 12.4 | +1 % [+0, +2] |" in table[3]
-    data["groups"].append({"rows": [row("paper-6.2b-prediction-drawn-consider-rate", None), row("x", None)]})
+    assert table[4].startswith("| x |   |   |   | 12.4 |")  # any other folder by its name
+    data["groups"].append({"rows": [row("paper-6.2b-prediction-drawn-consider-rate", None)]})
     table = doctables.render_data("bias-fusion", data).splitlines()
     assert "| noise at | turns | fused RMSE (m) |" in table[0] and len(table) == 6
     assert table[2].startswith("| 6.2(a) | fixed | `white` | prediction | axis | 12.4 |")
-    assert table[4].startswith("| 6.2(b) | drawn | `consider` | prediction | rate | 12.4 |")
-    assert table[5].startswith("| x |   |   |   |   | 12.4 |")  # any other folder by its name
+    assert table[4].startswith("| x |   |   |   |   | 12.4 |")
+    assert table[5].startswith("| 6.2(b) | drawn | `consider` | prediction | rate | 12.4 |")
