@@ -145,9 +145,7 @@ def test_rotation_to_quaternion_inverts_quaternion_to_rotation_up_to_sign():
 
 def test_attitude_from_rotation_inverts_frames_rotation():
     att = random_attitudes(np.random.default_rng(3))
-    np.testing.assert_allclose(
-        wrap_angle(frames.attitude_from_rotation(rotation(att)) - att), 0, atol=1e-12
-    )
+    np.testing.assert_allclose(wrap_angle(frames.attitude_from_rotation(rotation(att)) - att), 0, atol=1e-12)
 
 
 def test_attitude_quaternion_round_trip_and_agrees_with_frames_rotation():

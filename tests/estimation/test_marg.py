@@ -21,9 +21,6 @@ def test_earth_field_matches_wmm2025_at_the_documented_site():
     assert np.rad2deg(marg.EarthField().inclination) == pytest.approx(w.I, abs=0.01)
 
 
-
-
-
 def test_noise_per_sample_std_is_density_times_sqrt_half_rate():
     spec = marg.ImuSpec()
     assert spec.gyro_noise_std == pytest.approx(np.deg2rad(0.01) * np.sqrt(10.0))
