@@ -244,17 +244,19 @@ def trajectories_figure(path: Path, t, uav_xy, truth_xy, est_xy, platforms_xy, n
 
 
 def los_figure(path: Path, t, sep, pairs, title: str) -> Path:
-    """Angle between the UAVs' lines of sight to the target over time: run 0 (thin) and the mean."""
+    """Angle between the UAVs' lines of sight to the target over time: the mean over the runs and the
+    band from the smallest to the largest run (run 0 alone would hide under the mean where the runs
+    fly alike)."""
     fig, ax = plt.subplots(figsize=(10, 4), constrained_layout=True)
     for j, pair in enumerate(pairs):
         c = UAV_COLOURS[j % len(UAV_COLOURS)]
-        ax.plot(t, sep[0, :, j], color=c, lw=0.6, alpha=0.5)
+        ax.fill_between(t, sep[:, :, j].min(axis=0), sep[:, :, j].max(axis=0), color=c, alpha=0.2, lw=0)
         ax.plot(t, sep[:, :, j].mean(axis=0), color=c, lw=2, label=f"{pair} (mean of {len(sep)} runs)")
     for ref in (60, 90, 120):
         ax.axhline(ref, color="0.6", lw=0.7, ls="--")
     ax.set(xlabel="time (s)", ylabel="line-of-sight separation (deg)", ylim=(0, 180), xlim=(0, t[-1]))
     ax.set_yticks(range(0, 181, 30))
-    ax.set_title(f"{title}: angle between the UAVs' lines of sight to the target (thin: run 0)")
+    ax.set_title(f"{title}: angle between the UAVs' lines of sight to the target (shaded: the runs' range)")
     ax.legend(fontsize=8, loc="lower right")
     ax.grid(alpha=0.3)
     return save_figure(fig, path)
