@@ -77,6 +77,8 @@ def row(folder: Path, ref_ms):
         "navigation": [float(np.sqrt(d[f"navigation/{u}/pos2"][:, keep].mean())) for u in uavs],
         "fallbacks": int(d["planner/fallback"].sum()),
         "bias_std_ratio": s["consistency"].get("bias_std_ratio"),
+        "command": command(s),
+        "commit": commit(s),
     }
     return out, ms
 
@@ -90,15 +92,16 @@ def command(s) -> str:
     return " ".join([head, f"--runs {s['runs']}", *(f"--set '{o}'" for o in sets)])
 
 
+def commit(s) -> str:
+    """The short commit a folder was made at ("(modified)" with local changes)."""
+    git = s["provenance"]["git"]
+    return (git["commit"] or "unknown")[:7] + (" (modified)" if git["dirty"] else "")
+
+
 def measure(folders) -> dict:
-    """One group of rows, the first folder the reference, with each folder's command and commit."""
+    """One group of rows, the first folder the reference, each with its command and commit."""
     ref, ref_ms = row(Path(folders[0]), None)
     rows = [ref] + [row(Path(f), ref_ms)[0] for f in folders[1:]]
-    for r, f in zip(rows, folders, strict=True):
-        s = json.loads((Path(f) / "summary.json").read_text())
-        git = s["provenance"]["git"]
-        r["command"] = command(s)
-        r["commit"] = (git["commit"] or "unknown")[:7] + (" (modified)" if git["dirty"] else "")
     return {"reference": ref["name"], "band": ref["band"], "rows": rows}
 
 
