@@ -136,8 +136,24 @@ def _radians(v):
     return v  # a wrong type: the field's own check names it
 
 
+#: Largest magnitude a real-valued setting may have: larger is nothing physical in this toolkit
+#: (10^6 km, 10^9 m/s, a std of 10^9) and its squares and products overflow or swamp the others.
+MAX_MAGNITUDE = 1e9
+#: Smallest magnitude a non-zero real-valued setting may have: its inverse square still fits a double.
+MIN_MAGNITUDE = 1e-15
+
+
+def _magnitude_problem(v) -> str:
+    """Why a float (or each float of a tuple) is out of :data:`MAX_MAGNITUDE`/:data:`MIN_MAGNITUDE`."""
+    for x in v if isinstance(v, tuple) else (v,):
+        if isinstance(x, float) and (abs(x) > MAX_MAGNITUDE or 0 < abs(x) < MIN_MAGNITUDE):
+            return f"must have a magnitude between {MIN_MAGNITUDE:g} and {MAX_MAGNITUDE:g} (or be 0)"
+    return ""
+
+
 class Config(BaseModel):
-    """Base of every settings object: frozen, no unknown keys, strict finite numbers, ``_deg`` keys."""
+    """Base of every settings object: frozen, no unknown keys, strict finite numbers of magnitudes
+    from :data:`MIN_MAGNITUDE` to :data:`MAX_MAGNITUDE` (or 0), ``_deg`` keys."""
 
     model_config = ConfigDict(
         frozen=True, extra="forbid", strict=True, allow_inf_nan=False, use_attribute_docstrings=True
@@ -163,6 +179,16 @@ class Config(BaseModel):
                 out = dict(data) if out is None else out
                 out[name] = _radians(out.pop(key))
         return data if out is None else out
+
+    @model_validator(mode="after")
+    def _magnitudes(self):
+        for name in type(self).model_fields:
+            v = getattr(self, name)
+            why = _magnitude_problem(v)
+            if why:
+                shown = f"[{', '.join(f'{x:g}' for x in v)}]" if isinstance(v, tuple) else f"{v:g}"
+                raise ValueError(f"{name} = {shown}: {why}")
+        return self
 
     def replace(self, **changes):
         """A validated copy with some fields changed (like ``dataclasses.replace``)."""

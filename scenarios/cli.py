@@ -51,6 +51,13 @@ def _batch(text):
         raise argparse.ArgumentTypeError(f"--batch must be auto or an integer >= 1, got {text!r}") from None
 
 
+def _out_dir(text):
+    """``--out``: a folder path, not empty (``--out ''`` would write into the current folder)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("--out must be a folder path, got an empty string")
+    return Path(text)
+
+
 def _version() -> str:
     try:
         return metadata.version("cooptrack")
@@ -97,7 +104,7 @@ def _run_options(p, out_help):
         "auto: all missing runs in about 4 batches per worker, at most 32 runs each); results do not "
         "depend on it",
     )
-    p.add_argument("--out", type=Path, help=out_help)
+    p.add_argument("--out", type=_out_dir, help=out_help)
     _set_option(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar or progress messages")
 
@@ -215,7 +222,7 @@ def build_parser() -> argparse.ArgumentParser:
         "codegen", help="generate the scenario's planner as self-contained C (build it with `make -C DIR`)"
     )
     cg.add_argument("scenario", help="a shipped scenario name or a TOML file with a [planner] table")
-    cg.add_argument("--out", type=Path, required=True, help="folder of the generated sources")
+    cg.add_argument("--out", type=_out_dir, required=True, help="folder of the generated sources")
     cg.add_argument("--solver", choices=["sqp"], default="sqp", help="the generated solver (default sqp)")
     cg.add_argument("--name", default="ctp", help="C prefix of every symbol and file (default ctp)")
     _set_option(cg)
@@ -326,6 +333,7 @@ def _sweep(args) -> int:
 def _codegen(args) -> int:
     from nmpc import codegen
     from nmpc.solvers import SqpOptions
+    from scenarios.output import prepare_output
     from scenarios.scenario import load
 
     sc = load(args.scenario, args.overrides)
@@ -333,16 +341,29 @@ def _codegen(args) -> int:
     if planner is None:
         return _error(f"{sc.name} has no [planner] table to generate")
     options = planner.options if planner.solver == args.solver else SqpOptions()
+    prepare_output(args.out, runs=False)  # a folder that can be written, before any work
     try:
         out = codegen.generate(planner, args.out, args.name, options)
     except ValueError as e:
         return _error(str(e))
+    except OSError as e:
+        return _error(f"--out {args.out}: cannot write there ({e.strerror or e})")
     print(f"written: {out} ({', '.join(sorted(p.name for p in out.iterdir()))})")
     print(f"build:   make -C {out}   (a C compiler and libm; see {out / 'README.md'})")
     return 0
 
 
 def main(argv=None) -> int:
+    """The command line; every user error is one line (exit 2; a failed run 1), and Ctrl-C at any
+    moment, from parsing the arguments on, is the one "interrupted" line (exit 130)."""
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:
+        print("\ninterrupted: finished runs are saved; rerun the same command to resume", file=sys.stderr)
+        return 130
+
+
+def _main(argv) -> int:
     args = build_parser().parse_args(argv)
     from scenarios.config import ScenarioError
     from scenarios.executors import ExecutorError, WorkerDied
@@ -402,9 +423,6 @@ def main(argv=None) -> int:
         return _error(str(e))
     except (RunFailed, OutputError, WorkerDied) as e:
         return _error(f"{e}; finished runs are saved", code=1)
-    except KeyboardInterrupt:
-        print("\ninterrupted: finished runs are saved; rerun the same command to resume", file=sys.stderr)
-        return 130
     return 2
 
 

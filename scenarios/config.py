@@ -11,7 +11,9 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
 import re
+import stat
 import tomllib
 from pathlib import Path
 from typing import Annotated, get_args, get_origin
@@ -123,9 +125,15 @@ class ScenarioConfig(Config):
         if self.metrics.transient_s >= self.time.duration:
             raise ValueError(
                 f"metrics.transient_s = {self.metrics.transient_s:g} s: must be < time.duration "
-                f"({self.time.duration:g} s)"
+                f"({self.time.duration:g} s); a shortened run needs a shorter transient too, e.g. "
+                f"--set metrics.transient_s={_round(self.time.duration / 5):g}"
             )
         return self
+
+
+def _round(x: float) -> float:
+    """``x`` to one significant digit (a value to suggest)."""
+    return float(f"{x:.1g}")
 
 
 def unique_names(items, what: str):
@@ -136,12 +144,45 @@ def unique_names(items, what: str):
 
 
 # ---- reading ------------------------------------------------------------------------------------
+#: Largest scenario file read (bytes): the shipped ones are 2-5 kB.
+MAX_TOML_BYTES = 2**20
+#: Largest ``summary.json`` read (bytes): a closed-loop one is about 20 kB.
+MAX_SUMMARY_BYTES = 64 * 2**20
+
+
+def regular_file_problem(path: Path, limit: int) -> str:
+    """Why ``path`` may not be read (``""`` if it may): it must be a regular file (a symlink to
+    one is one) of at most ``limit`` bytes. A device, a FIFO or a folder is never opened: ``/dev/zero``
+    would be read without end, a FIFO would block."""
+    try:
+        st = os.stat(path)
+    except OSError as e:
+        return f"cannot read ({e.strerror or e})"
+    if not stat.S_ISREG(st.st_mode):
+        return "not a regular file"
+    if st.st_size > limit:
+        return f"{st.st_size} bytes, more than the {limit} such a file may have"
+    return ""
+
+
+def read_regular(path: Path, limit: int) -> bytes:
+    """The bytes of ``path``, a regular file of at most ``limit`` bytes, or a one-line ScenarioError."""
+    why = regular_file_problem(path, limit)
+    if not why:
+        try:
+            with open(path, "rb") as f:
+                data = f.read(limit + 1)
+            if len(data) <= limit:
+                return data
+            why = f"more than the {limit} bytes such a file may have"
+        except OSError as e:
+            why = f"cannot read ({e.strerror or e})"
+    raise ScenarioError(f"{path}: {why}")
+
+
 def read_toml(path: Path) -> dict:
     """The parsed TOML document of ``path`` (UTF-8 without BOM), or a one-line ScenarioError."""
-    try:
-        data = path.read_bytes()
-    except OSError as e:
-        raise ScenarioError(f"{path}: cannot read ({e.strerror or e})") from None
+    data = read_regular(path, MAX_TOML_BYTES)
     if data.startswith(b"\xef\xbb\xbf"):
         raise ScenarioError(f"{path}: starts with a byte-order mark (BOM); save it as UTF-8 without BOM")
     try:
@@ -151,9 +192,15 @@ def read_toml(path: Path) -> dict:
             f"{path}: not UTF-8 text (byte 0x{data[e.start]:02x} at offset {e.start}); save it as UTF-8"
         ) from None
     try:
-        return tomllib.loads(text)
+        doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ScenarioError(f"{path}: malformed TOML: {e}") from None
+    if not doc:
+        raise ScenarioError(
+            f"{path}: no keys (an empty file, or comments only); a scenario file has at least name, "
+            "experiment and a [time] table (`cooptrack config paper-6.2a` prints a whole one)"
+        )
+    return doc
 
 
 def parse_value(text: str):
@@ -265,6 +312,14 @@ def _show(v) -> str:
     return repr(v)
 
 
+#: Longest value quoted in a message (characters); a longer one is cut.
+MAX_SHOWN = 60
+
+
+def _short(text: str) -> str:
+    return text if len(text) <= MAX_SHOWN else text[:MAX_SHOWN] + " ..."
+
+
 def error_line(err: dict, model, raw: dict, labels: dict[str, str]) -> str:
     """One line for one pydantic error: the key path as written, the value given, what is allowed."""
     loc, kind, ctx = err["loc"], err["type"], err.get("ctx", {})
@@ -287,7 +342,7 @@ def error_line(err: dict, model, raw: dict, labels: dict[str, str]) -> str:
     key_path = re.sub(r"\[(\d+)\]", r".\1", path)
     source = labels.get(key_path)
     value = node if node is not None else err.get("input")
-    shown = f"{path} = {_show(value)}" + (f" (from {source})" if source else "")
+    shown = f"{path} = {_short(_show(value))}" + (f" (from {source})" if source else "")
 
     def limit(x):
         return _fmt(math.degrees(x) if in_degrees else x)
@@ -331,6 +386,12 @@ def error_line(err: dict, model, raw: dict, labels: dict[str, str]) -> str:
         "dict_type": "must be a table",
         "list_type": "must be a list",
     }
+    if kind == "list_type" and isinstance(value, dict):
+        table = key_path
+        return (
+            f"{path}: a table ([{table}]) where a list is expected; write each entry as [[{table}]] "
+            "(an array of tables)"
+        )
     if kind in simple:
         return f"{shown}: {simple[kind]}"
     message = str(ctx.get("error", err["msg"])) if kind == "value_error" else err["msg"]
@@ -349,17 +410,63 @@ def error_line(err: dict, model, raw: dict, labels: dict[str, str]) -> str:
 SCHEMA = 1
 
 
-def fingerprint(config: BaseModel) -> str:
-    """Hash of everything that determines a run's result: the schema version and the configuration's
-    values that differ from their defaults, without the run count, the name, the description and
-    the metrics (which only shape the summary)."""
+#: What a fingerprint leaves out: the run count, the name, the description and the metrics (which
+#: only shape the summary).
+UNFINGERPRINTED = ("monte_carlo.runs", "name", "description", "metrics")
+
+
+def fingerprinted(config: BaseModel) -> dict:
+    """What :func:`fingerprint` hashes: the configuration's values that differ from their defaults,
+    without :data:`UNFINGERPRINTED`."""
     cfg = non_default(config)
     cfg.get("monte_carlo", {}).pop("runs", None)
     for key in ("name", "description", "metrics"):
         cfg.pop(key, None)
+    return cfg
+
+
+def fingerprint(config: BaseModel) -> str:
+    """Hash of everything that determines a run's result: the schema version and
+    :func:`fingerprinted`."""
+    cfg = fingerprinted(config)
     return hashlib.sha256(json.dumps({"schema": SCHEMA, "config": cfg}, sort_keys=True).encode()).hexdigest()[
         :16
     ]
+
+
+def _flat(data, prefix="") -> dict:
+    if isinstance(data, dict):
+        out = {}
+        for k, v in data.items():
+            out.update(_flat(v, f"{prefix}.{k}" if prefix else str(k)))
+        return out
+    if isinstance(data, list) and any(isinstance(v, dict) for v in data):
+        out = {}
+        for i, v in enumerate(data):
+            out.update(_flat(v, f"{prefix}[{i}]"))
+        return out
+    return {prefix: data}
+
+
+def differences(theirs: dict, ours: dict, missing: str = "its default", most: int = 3, added=True) -> str:
+    """The keys whose values differ between two configurations (nested data), as ``key = A there,
+    B here``, at most ``most`` of them (and how many more), leaving out :data:`UNFINGERPRINTED`; a
+    key one side lacks shows ``missing``; with ``added`` false, keys only ``ours`` has (options
+    added since ``theirs`` was written) are left out. ``""`` if none differ."""
+    a, b = _flat(theirs), _flat(ours)
+    skip = tuple(UNFINGERPRINTED)
+    keys = [
+        k
+        for k in sorted(set(a) | (set(b) if added else set(a)))
+        if a.get(k, missing) != b.get(k, missing) and not any(k == s or k.startswith(s + ".") for s in skip)
+    ]
+    shown = [
+        f"{k} = {_short(json.dumps(a[k]) if k in a else missing)} there, "
+        f"{_short(json.dumps(b[k]) if k in b else missing)} here"
+        for k in keys[:most]
+    ]
+    more = f" and {len(keys) - most} more" if len(keys) > most else ""
+    return "; ".join(shown) + more
 
 
 #: Keys added before the fingerprint held only non-default values (:func:`legacy_fingerprint`), with

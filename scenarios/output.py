@@ -35,7 +35,9 @@ def atomic_write(path: Path, write) -> None:
 
 def prepare_output(out, runs: bool = True) -> Path:
     """Create ``out/runs`` (``out`` alone without ``runs``: a sweep's or a comparison's folder) and
-    check it can be written; a ScenarioError naming the path if not."""
+    check that every folder written later can be written now: ``out`` itself (the summary and the
+    tables), ``out/runs`` and ``out/figures`` if it exists; a ScenarioError naming the path if not,
+    before any work (not after every run is computed)."""
     out = Path(out)
     for p in (out, *out.parents):
         if p.exists() and not p.is_dir():
@@ -43,14 +45,18 @@ def prepare_output(out, runs: bool = True) -> Path:
             raise ScenarioError(f"--out {out}: {where}, not a folder")
         if p.exists():
             break
-    folder = out / "runs" if runs else out
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        probe = folder / f".probe.{os.getpid()}"
-        probe.write_bytes(b"")
-        probe.unlink()
-    except OSError as e:
-        raise ScenarioError(f"--out {out}: cannot write there ({e.strerror or e})") from None
+    folders = [out, out / "runs"] if runs else [out]
+    if (out / "figures").exists():
+        folders.append(out / "figures")
+    for folder in folders:
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            probe = folder / f".probe.{os.getpid()}"
+            probe.write_bytes(b"")
+            probe.unlink()
+        except OSError as e:
+            where = "" if folder == out else f" ({folder.relative_to(out)}/)"
+            raise ScenarioError(f"--out {out}: cannot write there{where} ({e.strerror or e})") from None
     for folder in (out, out / "runs", out / "figures"):
         for tmp in folder.glob(".*.tmp"):  # left by a writer that was killed
             if not _alive(tmp.name.rsplit(".", 2)[-2]):

@@ -35,7 +35,13 @@ import numpy as np
 from tqdm import tqdm
 
 from scenarios import provenance
-from scenarios.config import ScenarioError
+from scenarios.config import (
+    MAX_SUMMARY_BYTES,
+    ScenarioError,
+    differences,
+    read_regular,
+    regular_file_problem,
+)
 from scenarios.executors import SerialExecutor
 from scenarios.experiments.replay import folder_config
 from scenarios.output import atomic_write, make_folder, prepare_output
@@ -50,6 +56,10 @@ MAX_BATCH = 32
 
 class RunFailed(RuntimeError):
     """A run raised or returned malformed results; the message names the run and its seed."""
+
+
+#: What a task's header carries for the runner only, not saved in its file.
+NOT_SAVED = ("accepts", "resolved")
 
 
 def run_seed(base_seed: int, run: int) -> int:
@@ -72,7 +82,11 @@ def _save(path: Path, arrays: dict, meta: dict) -> None:
 
 
 def _load(path: Path, meta: dict, shapes: dict) -> tuple[dict | None, str, dict]:
-    """``(arrays, "", header)`` of a saved run, or ``(None, why it cannot be used, header)``."""
+    """``(arrays, "", header)`` of a saved run, or ``(None, why it cannot be used, header)``. Only a
+    regular file no larger than its arrays need is opened (a device or a FIFO in ``runs/`` never)."""
+    why = regular_file_problem(path, max_run_bytes(shapes))
+    if why:
+        return None, why, {}
     try:
         with zipfile.ZipFile(path) as zf:  # numpy reads members without checking their CRC
             if zf.testzip() is not None:
@@ -85,7 +99,8 @@ def _load(path: Path, meta: dict, shapes: dict) -> tuple[dict | None, str, dict]
     accepted = meta.get("accepts", (meta["fingerprint"],))
     if not isinstance(stored, dict) or stored.get("fingerprint") not in accepted:
         raise ScenarioError(
-            f"{path}: holds a run of a different scenario or seed; use another --out or remove the folder"
+            f"{path}: holds a run of a different configuration ({_what_differs(path, stored, meta)}); "
+            "use another --out or remove the folder"
         )
     if stored.get("run") != meta["run"] or stored.get("seed") != meta["seed"]:
         return (
@@ -95,6 +110,33 @@ def _load(path: Path, meta: dict, shapes: dict) -> tuple[dict | None, str, dict]
         )
     bad = _shape_problem(data, shapes)
     return (None, bad, stored) if bad else (data, "", stored)
+
+
+def _what_differs(path: Path, stored, meta: dict) -> str:
+    """What differs between a saved run's configuration and this one: from the run's header (files
+    saved since the header holds it), else from the folder's ``summary.json``."""
+    if isinstance(stored, dict) and isinstance(stored.get("config"), dict) and "config" in meta:
+        found = differences(stored["config"], meta["config"])
+        if found:
+            return found
+        return "the same settings, but made by a cooptrack whose defaults differ from this one's"
+    summary = path.parent.parent / "summary.json"
+    if "resolved" in meta and not regular_file_problem(summary, MAX_SUMMARY_BYTES):
+        try:
+            theirs = json.loads(read_regular(summary, MAX_SUMMARY_BYTES))["provenance"]["config"]
+        except (ScenarioError, ValueError, KeyError, TypeError):
+            theirs = None
+        if isinstance(theirs, dict):
+            found = differences(theirs, meta["resolved"], missing="absent", added=False)
+            if found:
+                return f"from its summary.json: {found}"
+    return "its file does not say which settings differ"
+
+
+def max_run_bytes(shapes: dict) -> int:
+    """The largest run file of arrays ``shapes`` read: twice their float64 size (a file holds them
+    uncompressed), plus 1 MiB for the header and the zip structure."""
+    return 2 * 8 * sum(math.prod(s) for s in shapes.values()) + 2**20
 
 
 def _shape_problem(data: dict, shapes: dict) -> str:
@@ -233,13 +275,17 @@ def _code() -> dict:
 
 
 def _meta(scenario: Scenario, r: int) -> dict:
-    """A run file's header: the scenario's fingerprint, the run and its seed; ``accepts`` (not
-    written) the fingerprints a saved file may carry (the legacy one of older folders too)."""
+    """A run file's header: the scenario's fingerprint, the run, its seed and the configuration the
+    fingerprint hashes (so that a mismatch can say what differs); not written: ``accepts``, the
+    fingerprints a saved file may carry (the legacy one of older folders too), and ``resolved``, the
+    whole configuration (to compare with an older folder's ``summary.json``)."""
     return {
         "fingerprint": scenario.fingerprint(),
         "run": r,
         "seed": run_seed(scenario.config.monte_carlo.seed, r),
+        "config": scenario.fingerprinted(),
         "accepts": scenario.fingerprints(),
+        "resolved": scenario.resolved_data(),
     }
 
 
@@ -331,7 +377,7 @@ def compute(
                 bad = _shape_problem(arrays, task.shapes)
                 if bad:
                     raise RunFailed(f"{task.label} returned wrong results: {bad}")
-                header = {k: v for k, v in task.meta.items() if k != "accepts"}
+                header = {k: v for k, v in task.meta.items() if k not in NOT_SAVED}
                 _save(task.path, arrays, {**header, "compute_s": share, "code": _code()})
                 done[i] = arrays if keep else None
                 bar.update()
@@ -534,13 +580,18 @@ def replot(out) -> list[Path]:
         config, source, fingerprint = folder_config(out)
     except ValueError as e:
         raise ScenarioError(str(e)) from None
-    summary = json.loads(path.read_text())
+    summary = json.loads(read_regular(path, MAX_SUMMARY_BYTES))
     try:
         scenario = from_data(config, source)
     except ScenarioError as e:
         raise ScenarioError(f"{path}: its configuration does not validate: {e}") from None
     if fingerprint not in scenario.fingerprints():
-        raise ScenarioError(f"{path}: its configuration no longer gives the scenario its runs were made for")
+        found = differences(config, scenario.resolved(), missing="absent")
+        raise ScenarioError(
+            f"{path}: its configuration, read by this cooptrack, no longer gives the fingerprint its runs "
+            f"were made with ({found or 'the same values; the fingerprint is of another schema'}); rerun "
+            "the scenario into a new folder"
+        )
     runs = scenario.config.monte_carlo.runs
     done = load_runs(scenario, out, runs, then="skipped")
     missing = [r for r in range(runs) if r not in done]

@@ -14,6 +14,7 @@ from scenarios.config import (
     ScenarioConfig,
     ScenarioError,
     apply_override,
+    fingerprinted,
     fingerprints,
     read_toml,
     validate,
@@ -64,6 +65,22 @@ class Scenario:
     @cached_property
     def _fingerprints(self) -> tuple[str, ...]:
         return fingerprints(self.config)
+
+    def fingerprinted(self) -> dict:
+        """What the fingerprint hashes (:func:`scenarios.config.fingerprinted`), computed once."""
+        return self._fingerprinted
+
+    @cached_property
+    def _fingerprinted(self) -> dict:
+        return fingerprinted(self.config)
+
+    def resolved_data(self) -> dict:
+        """:meth:`resolved`, computed once (do not modify it)."""
+        return self._resolved
+
+    @cached_property
+    def _resolved(self) -> dict:
+        return self.resolved()
 
 
 def shipped() -> dict[str, Path]:
@@ -118,6 +135,8 @@ def load(name_or_path: str, overrides=(), labels=None) -> Scenario:
     """
     files = shipped()
     path = files.get(name_or_path) or Path(name_or_path)
+    if path.exists() and not path.is_file():
+        raise ScenarioError(f"scenario {name_or_path!r}: not a regular file (a TOML file or a shipped name)")
     if not path.is_file():
         known = ", ".join(files)
         raise ScenarioError(f"scenario {name_or_path!r}: no such shipped scenario or file (shipped: {known})")

@@ -69,6 +69,12 @@ class _PlannerTable(PlannerConfig):
     @model_validator(mode="after")
     def _transcription(self):
         check_transcription(self.solver, self.transcription)
+        modes = getattr(solver_class(self.solver), "modes", None)
+        if modes is not None and self.mode not in modes:
+            raise ValueError(
+                f'mode = "{self.mode}": the {self.solver} solver plans in mode {" or ".join(modes)} only '
+                f'(set planner.mode = "{modes[0]}" or choose another solver)'
+            )
         return self
 
 

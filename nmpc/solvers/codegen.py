@@ -155,6 +155,8 @@ class CodegenSolver:
     transcriptions = ("condensed",)
     #: why it refuses the other transcription
     why_not = "it is the sqp solver generated as C"
+    #: the planner modes it solves (checked when a scenario is loaded)
+    modes = ("joint",)
 
     def __init__(self, problem: Problem, options: CodegenOptions | None = None):
         check_transcription(type(self), problem.config.transcription)

@@ -37,7 +37,7 @@ from estimation.imu import ImuAttitudeErrors
 from estimation.measurement import Observation, RangeBearing
 from scenarios import plots
 from scenarios.config import Name, ScenarioConfig, unique_names
-from scenarios.experiments.common import correction_tools, white_filter_only
+from scenarios.experiments.common import check_geometry, correction_tools, white_filter_only
 from scenarios.metrics import rmse, rmse_curve, rmse_end
 from scenarios.tables import markdown_table
 
@@ -101,6 +101,12 @@ class AttitudeScenario(ScenarioConfig):
     def _names(self):
         unique_names(self.uavs, "uavs")
         white_filter_only(self.filter, "attitude")
+        check_geometry(
+            [(f"uavs[{i}]", u.start, u.end) for i, u in enumerate(self.uavs)],
+            [(f"platforms[{i}]", p.start, p.end) for i, p in enumerate(self.platforms)],
+            ("target", self.target.start, self.target.end),
+            "at its closest over the run",
+        )
         return self
 
 

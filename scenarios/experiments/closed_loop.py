@@ -58,6 +58,7 @@ from scenarios.experiments.common import (
     ImmByDefault,
     Target,
     UavStart,
+    check_geometry,
     correction_tools,
     fill_planner,
     initial_states,
@@ -157,6 +158,14 @@ class ClosedLoopScenario(ScenarioConfig):
             self.planner, len(self.uavs), self.time.dt, s.range_random_std, s.angle_random_std[0]
         )
         object.__setattr__(self, "planner", planner)  # the derived defaults, filled in once
+        h, t0 = planner.uav.altitude, (*self.target.start, 0.0)
+        starts = [(f"uavs[{i}].start", (*u.start, h), (*u.start, h)) for i, u in enumerate(self.uavs)]
+        check_geometry(
+            starts,
+            [(f"platforms[{i}].position", p.position, p.position) for i, p in enumerate(self.platforms)],
+            ("target", t0, t0),
+            "at t = 0",
+        )
         if self.fusion == "local-information" and self.filter.bias != "white":
             raise ValueError(
                 f'fusion = "local-information": the paper\'s fusion takes white filters only, '

@@ -94,6 +94,46 @@ class UavStart(Config):
     """Initial speed (m/s), kept when flying straight."""
 
 
+#: Closest a UAV may be to a cooperative platform (m, 3-D): nearer, the RTK's metre of position
+#: error is more than 0.06 deg of the line of sight the attitude correction turns on (and at zero the
+#: line of sight is undefined).
+MIN_PLATFORM_RANGE = 1000.0
+#: Closest a UAV may be to the target, horizontally (m): nearer, the bearing to the target turns on
+#: metres of error (and straight over it is undefined).
+MIN_TARGET_RANGE = 1000.0
+
+
+def closest_approach(a0, a1, b0, b1) -> float:
+    """The smallest distance between two points moving in straight lines from ``a0``, ``b0`` to ``a1``,
+    ``b1`` over the same span (any dimension; a point that stays put has its end equal its start)."""
+    d0 = np.asarray(a0, float) - np.asarray(b0, float)
+    v = (np.asarray(a1, float) - np.asarray(a0, float)) - (np.asarray(b1, float) - np.asarray(b0, float))
+    vv = float(v @ v)
+    s = 0.0 if vv == 0.0 else min(1.0, max(0.0, -float(d0 @ v) / vv))
+    return float(np.linalg.norm(d0 + s * v))
+
+
+def check_geometry(uav_paths, platform_paths, target_path, when: str) -> None:
+    """ValueError naming the key if a UAV comes within :data:`MIN_PLATFORM_RANGE` of a platform or
+    :data:`MIN_TARGET_RANGE` of the target (horizontally). Paths are ``(key, start, end)``, 3-D for
+    the UAVs and platforms, the target's first two coordinates used; ``when``: over what span."""
+    for ukey, u0, u1 in uav_paths:
+        for pkey, p0, p1 in platform_paths:
+            d = closest_approach(u0, u1, p0, p1)
+            if d < MIN_PLATFORM_RANGE:
+                raise ValueError(
+                    f"{pkey} is {d:.4g} m from {ukey} {when}: a platform must be at least "
+                    f"{MIN_PLATFORM_RANGE:g} m from every UAV (its line of sight corrects the attitude)"
+                )
+        _, t0, t1 = target_path
+        d = closest_approach(u0[:2], u1[:2], t0[:2], t1[:2])
+        if d < MIN_TARGET_RANGE:
+            raise ValueError(
+                f"{ukey} is {d:.4g} m from the target horizontally {when}: a UAV must stay at least "
+                f"{MIN_TARGET_RANGE:g} m from it (over it, the bearing is undefined)"
+            )
+
+
 def initial_states(uavs, target: Target) -> np.ndarray:
     """``(n_uav, 5)`` UAV states ``[x, y, psi, v, omega]`` at t = 0 (no turn)."""
     tx, ty = target.start

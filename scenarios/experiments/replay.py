@@ -19,7 +19,13 @@ from pathlib import Path
 import numpy as np
 
 from nmpc.controller import BatchStep
-from scenarios.config import fingerprints
+from scenarios.config import (
+    MAX_SUMMARY_BYTES,
+    ScenarioError,
+    fingerprints,
+    read_regular,
+    regular_file_problem,
+)
 from scenarios.experiments.common import PLANNER_KEYS
 
 #: the keys a replay may set differently from the folder it replays (dotted: one key of a table)
@@ -40,9 +46,14 @@ def folder_config(folder: Path) -> tuple[dict, str, str]:
     """``(configuration, source, fingerprint)`` of a finished run folder, from its ``summary.json``;
     a ``ValueError`` in one line if there is none."""
     path = Path(folder) / "summary.json"
+    why = regular_file_problem(path, MAX_SUMMARY_BYTES).removeprefix("cannot read (").removesuffix(")")
+    if why:
+        raise ValueError(f"{path}: not the summary of a finished run folder ({why})")
     try:
-        p = json.loads(path.read_text())["provenance"]
+        p = json.loads(read_regular(path, MAX_SUMMARY_BYTES))["provenance"]
         return p["config"], str(p["source"]), str(p["fingerprint"])
+    except ScenarioError as e:
+        raise ValueError(f"{e} (not the summary of a finished run folder)") from None
     except (OSError, ValueError, KeyError, TypeError) as e:
         why = e.strerror if isinstance(e, OSError) else f"{type(e).__name__}: {e}"
         raise ValueError(f"{path}: not the summary of a finished run folder ({why})") from None
@@ -96,13 +107,22 @@ def check(cfg) -> None:
         )
 
 
+#: Largest run file a replay opens to read its header (bytes).
+MAX_RUN_FILE_BYTES = 4 * 2**30
+
+
 def recorded_runs(folder: Path, seeds) -> list[dict[str, np.ndarray]]:
     """The saved arrays of the folder's runs of ``seeds``, in that order (found by the seed in each
     run file's header); a ``ValueError`` naming the first seed the folder has no run of."""
     by_seed = {}
     for path in sorted((Path(folder) / "runs").glob("run-*.npz")):
-        with np.load(path) as z:
-            by_seed[int(json.loads(str(z["__meta__"]))["seed"])] = path
+        if regular_file_problem(path, MAX_RUN_FILE_BYTES):
+            continue  # a device, a FIFO, a folder: never opened
+        try:
+            with np.load(path) as z:
+                by_seed[int(json.loads(str(z["__meta__"]))["seed"])] = path
+        except (OSError, ValueError, EOFError, KeyError, TypeError):
+            continue  # unreadable: as if missing
     out = []
     for s in seeds:
         if s not in by_seed:

@@ -32,6 +32,7 @@ from scenarios.experiments.common import (
     ImmByDefault,
     Target,
     UavStart,
+    check_geometry,
     fill_planner,
     initial_states,
     planner_solver,
@@ -84,6 +85,9 @@ class TrackingScenario(ScenarioConfig):
     def _consistent(self):
         unique_names(self.uavs, "uavs")
         white_filter_only(self.filter, "tracking")
+        t0 = (*self.target.start, 0.0)
+        starts = [(f"uavs[{i}].start", (*u.start, 0.0), (*u.start, 0.0)) for i, u in enumerate(self.uavs)]
+        check_geometry(starts, [], ("target", t0, t0), "at t = 0")
         if self.planner is not None:
             s = self.uavs[0].sensor
             planner = fill_planner(self.planner, len(self.uavs), self.time.dt, s.sigma_r, s.sigma_theta)

@@ -61,14 +61,38 @@ def test_results_do_not_depend_on_the_executor(tmp_path):
     assert _numbers(one) == _numbers(two)
 
 
-def test_a_folder_of_another_scenario_is_refused(tmp_path):
+def test_a_folder_of_another_scenario_is_refused_naming_what_differs(tmp_path):
     run_scenario(load("paper-6.1a", TINY[:2] + ["monte_carlo.runs=1"]), tmp_path, progress=False)
-    with pytest.raises(ScenarioError, match="different scenario"):
+    other = load("paper-6.1a", TINY[:2] + ["monte_carlo.runs=1", "monte_carlo.seed=9", "correction.tol=1e-9"])
+    with pytest.raises(ScenarioError) as e:
+        run_scenario(other, tmp_path, progress=False)
+    assert "holds a run of a different configuration (" in str(e.value)
+    assert "correction.tol = its default there, 1e-09 here" in str(e.value)
+    assert "monte_carlo.seed = 2024 there, 9 here" in str(e.value)
+
+
+def test_an_older_folder_is_refused_naming_what_differs_from_its_summary(tmp_path):
+    """Run files saved before their header held the configuration: the folder's summary.json says
+    what differs, leaving out the options added since (they keep the earlier behaviour)."""
+    run_scenario(load("paper-6.1a", TINY[:2] + ["monte_carlo.runs=1"]), tmp_path, progress=False)
+    path = runner.run_file(tmp_path, 0)
+    with np.load(path) as z:
+        arrays = {k: z[k] for k in z.files if k != "__meta__"}
+        meta = json.loads(str(z["__meta__"]))
+    del meta["config"]  # as saved before
+    runner._save(path, arrays, meta)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    del summary["provenance"]["config"]["correction"]["gd_tol"]  # as if an option added since
+    (tmp_path / "summary.json").write_text(json.dumps(summary))
+    with pytest.raises(ScenarioError) as e:
         run_scenario(
-            load("paper-6.1a", TINY[:2] + ["monte_carlo.runs=1", "monte_carlo.seed=9"]),
+            load("paper-6.1a", TINY[:2] + ["monte_carlo.runs=1", "uavs.0.rtk_std=[2.0, 1, 1]"]),
             tmp_path,
             progress=False,
         )
+    assert "(from its summary.json: uavs[0].rtk_std = [1.0, 1.0, 1.0] there, [2.0, 1.0, 1.0] here)" in str(
+        e.value
+    )
 
 
 def test_the_transient_and_the_name_reuse_the_saved_runs(tmp_path):

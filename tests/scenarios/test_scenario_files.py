@@ -273,7 +273,7 @@ def test_run_writes_summary_table_figures_and_provenance(tmp_path, capsys):
 @settings(max_examples=40, deadline=None)
 @given(
     q=st.floats(1e-12, 1e3),
-    rate=st.floats(-5.0, 5.0).filter(lambda x: x != 0),
+    rate=st.floats(-5.0, 5.0).filter(lambda x: abs(x) >= 1e-12),  # MIN_MAGNITUDE, in degrees
     horizon=st.integers(1, 200),
     sigma_deg=st.floats(1e-3, 10.0),
 )
