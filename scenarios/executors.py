@@ -26,6 +26,7 @@ import contextlib
 import logging
 import multiprocessing as mp
 import os
+import queue
 import signal
 import sys
 import threading
@@ -33,6 +34,11 @@ import time
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
+
+from scenarios import progress
+
+#: Seconds between two looks at the workers' progress reports while waiting for results.
+POLL_S = 0.25
 
 
 class WorkerDied(RuntimeError):
@@ -106,12 +112,22 @@ class SerialExecutor(_Context):
 
     workers = 1
 
-    def map(self, fn: Callable, tasks: Iterable) -> Iterator:
-        with _Interrupts().active() as interrupts:
+    def reporter(self):
+        """How a task reports its progress (:mod:`scenarios.progress`): a direct call."""
+        return progress.Here()
+
+    def map(self, fn: Callable, tasks: Iterable, on_progress=None) -> Iterator:
+        with _Interrupts().active() as interrupts, progress.here(on_progress):
             for task in tasks:
                 result = fn(task)
                 interrupts.check()  # a result computed across a Ctrl-C is not trusted
                 yield result
+
+
+def _pool_worker(parent: int, queue) -> None:
+    """Process-pool worker initializer: end with ``parent``; report progress into ``queue``."""
+    _exit_with_parent(parent)
+    progress.set_pool_queue(queue)
 
 
 def _exit_with_parent(parent: int) -> None:
@@ -154,22 +170,39 @@ class ProcessExecutor(_Context):
         self.workers = int(workers)
         self._keep = False
         self._pool: ProcessPoolExecutor | None = None
+        self._queue = None
 
     def __enter__(self):
         self._keep = True
         return self
 
+    def reporter(self):
+        """How a task reports its progress (:mod:`scenarios.progress`): the pool's queue."""
+        return progress.PoolQueue()
+
     def _get_pool(self, n_tasks: int) -> ProcessPoolExecutor:
         if self._pool is None:
+            context = mp.get_context("spawn")
+            self._queue = context.Queue()
             self._pool = ProcessPoolExecutor(
                 max_workers=self.workers if self._keep else min(self.workers, n_tasks),
-                mp_context=mp.get_context("spawn"),
-                initializer=_exit_with_parent,
-                initargs=(os.getpid(),),
+                mp_context=context,
+                initializer=_pool_worker,
+                initargs=(os.getpid(), self._queue),
             )
         return self._pool
 
-    def map(self, fn: Callable, tasks: Iterable) -> Iterator:
+    def _drain(self, on_progress) -> None:
+        """Hand the workers' progress reports that have arrived to ``on_progress``."""
+        while self._queue is not None:
+            try:
+                key, fraction = self._queue.get_nowait()
+            except (queue.Empty, OSError, ValueError, EOFError):
+                return
+            if on_progress is not None:
+                on_progress(key, fraction)
+
+    def map(self, fn: Callable, tasks: Iterable, on_progress=None) -> Iterator:
         tasks = list(tasks)
         if not tasks:
             return
@@ -177,7 +210,8 @@ class ProcessExecutor(_Context):
         try:
             pending = {pool.submit(fn, t) for t in tasks}
             while pending:
-                finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+                finished, pending = wait(pending, timeout=POLL_S, return_when=FIRST_COMPLETED)
+                self._drain(on_progress)
                 for fut in finished:
                     try:
                         result = fut.result()
@@ -189,6 +223,9 @@ class ProcessExecutor(_Context):
         except BaseException:  # an error, Ctrl-C, or the consumer stopped early
             self._pool = None
             _stop(pool)
+            if self._queue is not None:
+                self._queue.close()
+                self._queue = None
             raise
         if not self._keep:
             self.close()
@@ -198,6 +235,9 @@ class ProcessExecutor(_Context):
         if self._pool is not None:
             self._pool.shutdown(wait=True)
             self._pool = None
+        if self._queue is not None:
+            self._queue.close()
+            self._queue = None
 
 
 def _exit_with_client_plugin(pid: int):

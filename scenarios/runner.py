@@ -45,6 +45,7 @@ from scenarios.config import (
 from scenarios.executors import SerialExecutor
 from scenarios.experiments.replay import folder_config
 from scenarios.output import atomic_write, make_folder, prepare_output
+from scenarios.progress import unit as progress_unit
 from scenarios.scenario import Scenario, from_data
 
 #: Largest total size of the runs' results held for the summary.
@@ -173,11 +174,13 @@ def _call(payload):
     seconds, error)``; ``labels`` name its tasks in an error. If a batch of several tasks raises, its
     tasks are computed again one by one (``alone``: each task's ``(fn, args)``), so that one failing
     run neither loses its batchmates nor hides which run it was: a failed task's arrays are ``None``
-    and ``error`` names the first failure."""
-    indices, fn, args, labels, alone = payload
+    and ``error`` names the first failure. ``reporter`` carries the unit's progress to the bar
+    (:mod:`scenarios.progress`; ``None``: no bar), under the key ``indices[0]``."""
+    indices, fn, args, labels, alone, reporter = payload
     t0 = time.perf_counter()
     try:
-        return indices, fn(*args), time.perf_counter() - t0, None
+        with progress_unit(reporter, indices[0]):
+            return indices, fn(*args), time.perf_counter() - t0, None
     except Exception as e:
         if len(indices) == 1:
             raise RunFailed(f"{labels[0]} failed: {_first_line(e)}") from e
@@ -360,10 +363,11 @@ def compute(
     if batch is None:
         batch = getattr(executor, "batch", None)
     slots = executor.slots() if todo and batch is None and hasattr(executor, "slots") else 1
-    work = _work(tasks, todo, batch_size(batch, len(todo), slots))
-    bar = tqdm(total=len(tasks), initial=len(done), desc=desc, unit="run", disable=not progress)
+    reporter = executor.reporter() if progress and hasattr(executor, "reporter") else None
+    work = [(*w, reporter) for w in _work(tasks, todo, batch_size(batch, len(todo), slots))]
+    bar = _Bar(len(tasks), len(done), desc, progress, {w[0][0]: len(w[0]) for w in work})
     try:
-        for indices, results, seconds, error in executor.map(_call, work):
+        for indices, results, seconds, error in _map(executor, work, bar.partial if reporter else None):
             if len(results) != len(indices):
                 raise RunFailed(
                     f"{_joined([tasks[i].label for i in indices])} returned {len(results)} results"
@@ -380,14 +384,56 @@ def compute(
                 header = {k: v for k, v in task.meta.items() if k not in NOT_SAVED}
                 _save(task.path, arrays, {**header, "compute_s": share, "code": _code()})
                 done[i] = arrays if keep else None
-                bar.update()
                 if on_done:
                     on_done(i, arrays, share, False)
+            bar.finished(indices[0], sum(r is not None for r in results))
             if error:
                 raise RunFailed(error)
     finally:
         bar.close()
     return done
+
+
+def _map(executor, work, on_progress):
+    """``executor.map`` of the units, with their progress to ``on_progress`` where it can carry it."""
+    if on_progress is None:
+        return executor.map(_call, work)
+    return executor.map(_call, work, on_progress=on_progress)
+
+
+class _Bar:
+    """The progress bar of :func:`compute`, in runs: the finished ones plus the finished share of
+    each unit in flight (``sizes``: the runs of each unit, by key), with rate and ETA."""
+
+    FORMAT = "{desc}: {percentage:3.0f}%|{bar}| {n:.2f}/{total_fmt} runs [{elapsed}<{remaining}, {rate_fmt}]"
+
+    def __init__(self, total: int, initial: int, desc: str, show: bool, sizes: dict):
+        self.sizes, self.inflight, self.complete = sizes, {}, float(initial)
+        self.total, self.n = total, float(initial)
+        self.tqdm = tqdm(
+            total=total, initial=initial, desc=desc, unit="run", disable=not show, bar_format=self.FORMAT
+        )
+
+    def _show(self) -> None:
+        n = min(self.total, self.complete + sum(self.inflight.values()))
+        if n > self.n:  # never back (a late report of a unit)
+            self.tqdm.update(n - self.n)
+            self.n = n
+
+    def partial(self, key, fraction: float) -> None:
+        """The unit ``key`` has done ``fraction`` of its steps."""
+        if key in self.sizes:
+            self.inflight[key] = max(self.inflight.get(key, 0.0), fraction * self.sizes[key])
+            self._show()
+
+    def finished(self, key, runs: int) -> None:
+        """The unit ``key`` is in, ``runs`` of its runs saved."""
+        self.inflight.pop(key, None)
+        self.complete += runs
+        self._show()
+
+    def close(self) -> None:
+        self.tqdm.close()
 
 
 @dataclass(frozen=True, eq=False)

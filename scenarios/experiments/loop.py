@@ -33,6 +33,7 @@ from estimation.measurement import Observation
 from nmpc import uav as uav_model
 from nmpc.controller import BatchController, BatchStep
 from nmpc.problem import Snapshot
+from scenarios.progress import advance
 
 #: the stages of one step, in order (the keys of :attr:`Step.seconds`)
 STAGES = ("sensing", "correction", "localisation", "local filters", "fused filter", "planner", "dynamics")
@@ -145,6 +146,7 @@ class ClosedLoop:
             after = t.lap("dynamics", self.dynamics.step(k, states, plan) if k < last else states)
             observer(Step(k, states, seen, measured, local, fused, plan, t.seconds))
             states = after
+            advance(k + 1, last + 1)  # the progress bar's share of this batch's runs
 
 
 def both(*observers) -> Callable[[Step], None]:
