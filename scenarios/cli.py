@@ -348,8 +348,14 @@ def _codegen(args) -> int:
         return _error(str(e))
     except OSError as e:
         return _error(f"--out {args.out}: cannot write there ({e.strerror or e})")
+    from scenarios.experiments.common import example_instances
+
+    example_instances(out / "instances.txt", sc.config, planner)
     print(f"written: {out} ({', '.join(sorted(p.name for p in out.iterdir()))})")
     print(f"build:   make -C {out}   (a C compiler and libm; see {out / 'README.md'})")
+    print(
+        f"run:     {out / 'example'} {out / 'instances.txt'}   (the planning instance at the scenario's start)"
+    )
     return 0
 
 

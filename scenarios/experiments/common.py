@@ -134,6 +134,32 @@ def check_geometry(uav_paths, platform_paths, target_path, when: str) -> None:
             )
 
 
+#: The example instance's target standard deviations per axis: position (m), velocity (m/s),
+#: acceleration (m/s^2).
+EXAMPLE_STD = (100.0, 5.0, 0.1)
+
+
+def example_instances(path, cfg, planner) -> None:
+    """``instances.txt`` beside a generated planner (``cooptrack codegen``): the planning instance
+    at the scenario's start, for its example program: the UAVs' initial states, the target's start
+    and velocity with the standard deviations :data:`EXAMPLE_STD` on every axis, no warm plan, and
+    with ``measurement_noise = "localisation"`` the planner's own range/bearing noise per UAV."""
+    from nmpc import codegen
+    from nmpc.problem import Snapshot
+
+    (x, y), (vx, vy) = cfg.target.start, cfg.target.velocity
+    sp, sv, sa = EXAMPLE_STD
+    states = initial_states(cfg.uavs, cfg.target)
+    meas = np.stack([planner.R] * len(cfg.uavs)) if planner.measurement_noise == "localisation" else None
+    snap = Snapshot(
+        states,
+        np.array([x, vx, 0.0, y, vy, 0.0]),
+        np.diag([sp**2, sv**2, sa**2] * 2),
+        measurement_cov=meas,
+    )
+    codegen.write_instances(path, planner, [snap])
+
+
 def initial_states(uavs, target: Target) -> np.ndarray:
     """``(n_uav, 5)`` UAV states ``[x, y, psi, v, omega]`` at t = 0 (no turn)."""
     tx, ty = target.start

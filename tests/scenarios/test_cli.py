@@ -1,10 +1,13 @@
 import json
 import os
 
+import numpy as np
 import pytest
 
 from scenarios.cli import build_parser, main
 from scenarios.experiments import attitude
+from scenarios.experiments.common import initial_states
+from scenarios.scenario import load
 
 
 @pytest.mark.figures
@@ -188,6 +191,15 @@ def test_codegen_writes_the_scenarios_planner_as_c(tmp_path, capsys):
     assert "#define UAVPLAN_HORIZON 3 " in data and "#define UAVPLAN_N_UAV 2 " in data
     assert "horizon = 3" in (out / "README.md").read_text()
     assert f"make -C {out}" in capsys.readouterr().out
+    # the example program's input, which docs/codegen.md runs: the instance at the scenario's start
+    lines = [x for x in (out / "instances.txt").read_text().splitlines() if not x.startswith("#")]
+    numbers = np.array(lines[0].split(), dtype=float)
+    cfg = load("tracking-6.2a").config
+    np.testing.assert_array_equal(numbers[:10], initial_states(cfg.uavs, cfg.target).ravel())
+    (x, y), (vx, vy) = cfg.target.start, cfg.target.velocity
+    np.testing.assert_array_equal(numbers[10:16], [x, vx, 0.0, y, vy, 0.0])
+    np.testing.assert_allclose(numbers[16:52], np.diag([1e4, 25.0, 0.01] * 2).ravel(), rtol=1e-15)
+    assert len(lines) == 1 and numbers[52] == 0.0 and len(numbers) == 53  # cold, fixed noise
     assert main(["codegen", "paper-6.1a", "--out", str(tmp_path / "x")]) == 2
     assert "paper-6.1a has no [planner] table" in capsys.readouterr().err
 
