@@ -353,9 +353,7 @@ def _codegen(args) -> int:
     example_instances(out / "instances.txt", sc.config, planner)
     print(f"written: {out} ({', '.join(sorted(p.name for p in out.iterdir()))})")
     print(f"build:   make -C {out}   (a C compiler and libm; see {out / 'README.md'})")
-    print(
-        f"run:     {out / 'example'} {out / 'instances.txt'}   (the planning instance at the scenario's start)"
-    )
+    print(f"run:     {out / 'example'} {out / 'instances.txt'}   (the planning instance at t = 0)")
     return 0
 
 

@@ -59,6 +59,7 @@ from scenarios.experiments.common import (
     Target,
     UavStart,
     check_geometry,
+    command_variation,
     correction_tools,
     fill_planner,
     initial_states,
@@ -737,6 +738,9 @@ def summarise(cfg: ClosedLoopScenario, results: list[dict]) -> dict:
             "solver": cfg.planner.solver,
             "replayed_from": cfg.replay,  # the planner's numbers are that folder's (not solved again)
             **planner_summary([planner_view(cfg, r) for r in results]),
+            "command_variation": command_variation(
+                _stack(results, "planner/controls"), cfg.planner.uav, t, tr
+            ),
         },
         "geometry": {"min_range_m": float(ranges.min())},
         "definitions": {
@@ -757,6 +761,10 @@ def summarise(cfg: ClosedLoopScenario, results: list[dict]) -> dict:
             "los_separation_deg": "angle between two UAVs' lines of sight to the target, per UAV pair",
             "min_range_m": "smallest horizontal UAV-target range over all runs, UAVs and steps",
             "cost_mean": "planner: mean over runs and solved steps of the cost J of the applied plan",
+            "command_variation": "planner: mean |u_k - u_(k-1)| of the applied speed and turn-rate "
+            "commands over runs, UAVs and steps with t >= transient_s, in units of each command's "
+            "range (2 dv_max, 2 omega_max): 0 for constant commands, 1 for a jump between the bounds "
+            "at every step",
             "violation_max": "planner: largest constraint violation of a solver's final iterate "
             "(before its plan is projected onto the input box)",
         },
@@ -891,7 +899,13 @@ def table(summary: dict) -> str:
         ("Recorded planner, not solved again in this replay " if p.get("replayed_from") else "Planner ")
         + f"({p['solver']}), {p['steps']} solves: median {p['solve_ms_median']:.2f} ms, "
         f"p95 {p['solve_ms_p95']:.2f} ms, {p['iterations_median']:g} iterations (median), "
-        f"{p['failures']} failures, {p['fallbacks']} fallbacks.",
+        f"{p['failures']} failures, {p['fallbacks']} fallbacks."
+        + (
+            f" Commands change by {cv['speed']:.3f} (speed) and {cv['turn_rate']:.3f} (turn rate) of "
+            f"their range per step (mean |Δu|, t >= {T:g} s)."
+            if (cv := p.get("command_variation"))
+            else ""
+        ),
     ]
     if "pairs" in g:
         seps = ", ".join(

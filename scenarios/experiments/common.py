@@ -216,6 +216,19 @@ def planner_summary(views: list[dict]) -> dict:
     }
 
 
+def command_variation(controls, uav, t, transient_s: float) -> dict[str, float]:
+    """How much the applied commands change from step to step: the mean of ``|u_k - u_(k-1)|`` over
+    runs, UAVs and the steps with ``t_k >= transient_s``, per command, in units of its range
+    (``2 dv_max`` for the speed, ``2 omega_max`` for the turn rate). ``controls (runs, K, n_uav, 2)``,
+    the command applied at ``t[:K]``. 0: constant commands; 1: a jump between the bounds every step."""
+    du = np.abs(np.diff(np.asarray(controls, dtype=float), axis=1))  # the change arriving at t[1:K]
+    keep = np.asarray(t)[1 : du.shape[1] + 1] >= transient_s
+    if not keep.any():
+        return {"speed": None, "turn_rate": None}
+    mean = du[:, keep].mean(axis=(0, 1, 2))
+    return {"speed": float(mean[0] / (2 * uav.dv_max)), "turn_rate": float(mean[1] / (2 * uav.omega_max))}
+
+
 def segments(cfg) -> list[tuple[str, float, float]]:
     """``[(label, start, end)]``: the straight stretches and the turn windows, in time order."""
     end = cfg.time.duration
