@@ -182,8 +182,41 @@ def bias_fusion(data) -> str:
     return markdown_table(head, body, align=False)
 
 
+def commands_study(data) -> str:
+    """``docs/data/commands_study.py --json``: per rate weight the fused RMSE and its paired change
+    before and after the lines of sight reach 90 deg, the NEES, the commands' variation per step,
+    the planner's fallbacks, solve times and iterations, and the UAVs' range after 90 deg."""
+    head = [
+        "rate_weight", "fused RMSE (m)", "change before 90°", "change after 90°", "fused NEES",
+        "speed change per step", "turn-rate change per step", "fallbacks", "solve median / p95 (ms)",
+        "iterations (median)", "range after 90° (km)",
+    ]  # fmt: skip
+
+    def change(c):
+        return "—" if c[1] == c[2] == 0.0 else "{:+.1f} % [{:+.1f}, {:+.1f}]".format(*c)
+
+    body = [
+        [
+            f"{r['rate_weight']:g}",
+            f"{r['rmse_pos_m']:.2f} [{r['rmse_ci'][0]:.2f}, {r['rmse_ci'][1]:.2f}]",
+            change(r["change_before_pct"]),
+            change(r["change_after_pct"]),
+            f"{r['nees']:.1f}",
+            f"{r['variation_speed']:.4f}",
+            f"{r['variation_turn']:.4f}",
+            f"{r['fallbacks']} of {r['steps']}",
+            f"{r['solve_ms_median']:.2f} / {r['solve_ms_p95']:.2f}",
+            f"{r['iterations_median']:g}",
+            f"{r['range_after_km']:.0f}",
+        ]
+        for r in data["rows"]
+    ]
+    return markdown_table(head, body, align=False)
+
+
 RENDERERS = {
     "bias-fusion": bias_fusion,
+    "commands-study": commands_study,
     "closed-loop-stages": closed_loop_stages,
     "compare-loop": compare_loop,
     "compare-snapshots": compare_snapshots,
