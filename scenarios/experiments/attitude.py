@@ -39,6 +39,7 @@ from scenarios import plots
 from scenarios.config import Name, ScenarioConfig, unique_names
 from scenarios.experiments.common import check_geometry, correction_tools, white_filter_only
 from scenarios.metrics import rmse, rmse_curve, rmse_end
+from scenarios.progress import advance
 from scenarios.tables import markdown_table
 
 
@@ -201,7 +202,7 @@ def run_once(cfg: AttitudeScenario, seed: int) -> dict[str, np.ndarray]:
     n_p = plats.shape[1]
     corrector, localiser = correction_tools(cfg.correction, n_p)
     out = {}
-    for u in cfg.uavs:
+    for i, u in enumerate(cfg.uavs):
         pos = _track(t, u.start, u.end)
         att = _attitude_truth(pos)
         pos_meas = sensors.rtk_position(pos, u.rtk_std, rng)
@@ -223,6 +224,7 @@ def run_once(cfg: AttitudeScenario, seed: int) -> dict[str, np.ndarray]:
             out[f"{key}/loc_pos2"] = d_loc[:, 0] ** 2 + d_loc[:, 1] ** 2
             out[f"{key}/loc_pos3d2"] = np.sum(d_loc**2, axis=1)
         out[f"{u.name}/attitude/nav_err"] = att_nav - att
+        advance(i + 1, len(cfg.uavs))  # the progress bar's share of this run (its UAVs are vectorised)
     return out
 
 
