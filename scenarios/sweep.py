@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy import stats
+from scipy import optimize, special, stats
 
 from scenarios import plots
 from scenarios.config import ScenarioError, parse_value
@@ -152,20 +152,86 @@ def flatten(summary, prefix: str = "") -> dict[str, float]:
 
 
 def interval(values, kind: str, p: float = 0.95) -> tuple[float, float]:
-    """The ``p`` interval of a Monte-Carlo number from its per-run values: ``"mean"``, the Student-t
-    interval of their mean; ``"rms"``, an RMSE: the same interval of the mean square (each run's RMSE
-    squared is its mean square; equal steps per run make their mean the pooled one), square-rooted.
-    NaN with fewer than two runs."""
+    """The ``p`` interval of a Monte-Carlo number from its per-run values, inside the number's range.
+
+    ``"mean"``: the mean over runs of a positive per-run value, itself a mean of chi-square
+    variables (a NEES averaged over a run's steps): the values are taken as gamma distributed (a
+    scaled chi-square; its degrees of freedom, 4 K for a consistent track over K independent steps,
+    are not known: the steps are correlated and the track's scale is what is measured) and the
+    interval is the profile-likelihood one of the gamma mean (:func:`_gamma_mean_interval`):
+    positive and as skewed as the values, so one diverged run widens it upwards only. Values below
+    zero (a signed quantity, with no range to respect) get the Student-t interval of the mean.
+    ``"rms"``, an RMSE: the same interval of the mean square (each run's RMSE squared is its mean
+    square; equal steps per run make their mean the pooled one), square-rooted. NaN with fewer
+    than two runs."""
+    if kind not in ("mean", "rms"):
+        raise ValueError(f"interval kind {kind!r}: expected 'mean' or 'rms'")
     v = np.asarray(values, dtype=float)
     v = v[np.isfinite(v)]
     if v.size < 2:
         return math.nan, math.nan
     x = v**2 if kind == "rms" else v
-    half = stats.t.ppf(0.5 + p / 2, x.size - 1) * x.std(ddof=1) / math.sqrt(x.size)
-    lo, hi = x.mean() - half, x.mean() + half
+    lo, hi = _t_interval(x, p) if (x < 0).any() else _gamma_mean_interval(x, p)
     if kind == "rms":
-        return math.sqrt(max(lo, 0.0)), math.sqrt(hi)
-    return float(lo), float(hi)
+        return math.sqrt(lo), math.sqrt(hi)
+    return lo, hi
+
+
+def _t_interval(x, p: float) -> tuple[float, float]:
+    half = stats.t.ppf(0.5 + p / 2, x.size - 1) * x.std(ddof=1) / math.sqrt(x.size)
+    return float(x.mean() - half), float(x.mean() + half)
+
+
+def _gamma_shape(c: float) -> float:
+    """The gamma shape k with ``log k - digamma(k) = c`` (c > 0); it lies in (1/(2c), 1/c)."""
+
+    def f(k):
+        g = 0.5 / k + 1 / (12 * k**2) - 1 / (120 * k**4) if k > 1e4 else math.log(k) - special.digamma(k)
+        return g - c
+
+    return optimize.brentq(f, 0.5 / c, 1.0 / c, xtol=1e-14 / c, rtol=1e-13)
+
+
+def _gamma_loglik(k: float, c: float) -> float:
+    """Per value and up to a constant, the gamma log-likelihood of shape ``k`` at a mean whose
+    ``c = log mean + m / mean - 1 - mean(log x)`` (m = mean(x)): ``k log k - lgamma(k) - k (c + 1)``
+    written through Stirling's remainder, which stays exact for large k."""
+    stirling = (
+        special.gammaln(k) - ((k - 0.5) * math.log(k) - k) if k < 1e4 else 1 / (12 * k) - 1 / (360 * k**3)
+    )
+    return 0.5 * math.log(k) - stirling - k * c
+
+
+def _gamma_mean_interval(x, p: float) -> tuple[float, float]:
+    """The ``p`` profile-likelihood interval of the mean of gamma-distributed ``x`` (shape unknown):
+    the means whose likelihood ratio statistic, maximised over the shape, stays below
+    ``n log(1 + t^2 / (n - 1))`` (t: the Student quantile), the threshold that gives the exact
+    t-interval for normal values and tends to chi-square(1)'s quantile as n grows; for chi-square
+    values of any degrees of freedom it covers p from two runs on (tests/scenarios/test_sweep.py).
+    A value at zero puts the lower end there; values spread by less than 1e-6 of their mean are
+    normal to all purposes (the t-interval)."""
+    n, m = x.size, float(x.mean())
+    if (x == 0).any():
+        return 0.0, _t_interval(x, p)[1]
+    mean_log_ratio = float(np.mean(np.log(x / m)))  # -c at the mean, >= 0 by Jensen
+    c_hat = -mean_log_ratio
+    if c_hat < 5e-13:  # the coefficient of variation below 1e-6
+        return _t_interval(x, p)
+    top = _gamma_loglik(_gamma_shape(c_hat), c_hat)
+    crit = n * math.log1p(stats.t.ppf(0.5 + p / 2, n - 1) ** 2 / (n - 1))
+
+    def excess(mu):
+        r = m / mu
+        c = c_hat + (r - 1) - math.log(r)
+        return 2 * n * (top - _gamma_loglik(_gamma_shape(c), c)) - crit
+
+    lo = m / 2
+    while excess(lo) < 0:
+        lo /= 2
+    hi = 2 * m
+    while excess(hi) < 0:
+        hi *= 2
+    return optimize.brentq(excess, lo, m, rtol=1e-12), optimize.brentq(excess, m, hi, rtol=1e-12)
 
 
 def point_row(point: SweepPoint, summary: dict, results: list[dict]) -> dict:

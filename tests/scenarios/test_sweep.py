@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from scipy import stats
+from scipy import optimize, stats
 
 from scenarios import cli
 from scenarios.config import ScenarioError
@@ -80,13 +80,87 @@ def test_a_summary_flattens_to_its_numbers_under_dotted_keys():
     assert flatten(summary) == {"metrics.rmse": 2.0, "pairs.0.sep": 90.0, "ok": 1.0}
 
 
-def test_the_95_percent_interval_is_students_t():
-    v = np.array([3.0, 4.0, 6.0, 7.0])
-    lo, hi = stats.t.interval(0.95, v.size - 1, loc=v.mean(), scale=stats.sem(v))
-    assert interval(v, "mean") == pytest.approx((lo, hi), rel=1e-12)
-    lo2, hi2 = stats.t.interval(0.95, v.size - 1, loc=np.mean(v**2), scale=stats.sem(v**2))
-    assert interval(v, "rms") == pytest.approx((math.sqrt(max(lo2, 0)), math.sqrt(hi2)), rel=1e-12)
+def _t(v):
+    v = np.asarray(v, dtype=float)
+    return stats.t.interval(0.95, v.size - 1, loc=v.mean(), scale=stats.sem(v))
+
+
+def test_a_nees_interval_stays_positive_where_the_t_interval_goes_below_zero():
+    v = np.array([2.0, 3.0, 2.5, 3.0, 200.0, 2.0])  # one diverged run among six
+    assert _t(v)[0] < 0  # the Student-t interval of the mean would say the NEES may be negative
+    lo, hi = interval(v, "mean")
+    assert 0 < lo < v.mean() < hi
+    assert hi > _t(v)[1]  # the one far run widens it upwards
+
+
+def test_the_nees_interval_is_the_gamma_profile_likelihood_one():
+    """At either end the gamma log-likelihood maximised over the shape (scipy's own gamma density)
+    lies below its maximum by the threshold n log(1 + t^2/(n - 1)) / 2."""
+    v = np.array([27.1, 27.7, 27.1, 27.2, 26.9, 27.6, 31.0, 25.2])
+    n = v.size
+    a_hat, _, scale_hat = stats.gamma.fit(v, floc=0)
+    top = stats.gamma.logpdf(v, a_hat, scale=scale_hat).sum()
+
+    def profile(mu):
+        res = optimize.minimize_scalar(
+            lambda lk: -stats.gamma.logpdf(v, math.exp(lk), scale=mu / math.exp(lk)).sum(),
+            bounds=(-5, 15),
+            method="bounded",
+            options={"xatol": 1e-10},
+        )
+        return -res.fun
+
+    crit = n * math.log1p(stats.t.ppf(0.975, n - 1) ** 2 / (n - 1))
+    lo, hi = interval(v, "mean")
+    for end in (lo, hi):
+        assert 2 * (top - profile(end)) == pytest.approx(crit, rel=1e-5)
+    assert lo < v.mean() < hi
+
+
+def test_with_many_runs_the_nees_interval_is_the_chi_square_one():
+    """Runs whose NEES is the mean of K independent chi-square(4) steps: over n runs the sum is a
+    chi-square of 4 K n degrees of freedom, whose interval of the mean is known in closed form."""
+    rng = np.random.default_rng(7)
+    n, k = 400, 50
+    v = rng.chisquare(4 * k, n) / k
+    dof = 4 * k * n
+    exact = (dof * v.mean() / stats.chi2.ppf(0.975, dof), dof * v.mean() / stats.chi2.ppf(0.025, dof))
+    lo, hi = interval(v, "mean")
+    width = exact[1] - exact[0]
+    assert lo == pytest.approx(exact[0], abs=0.1 * width)
+    assert hi == pytest.approx(exact[1], abs=0.1 * width)
+
+
+@pytest.mark.parametrize(
+    "draw, mean, runs",
+    [
+        (lambda rng, n: rng.chisquare(4 * 50, n) / 50, 4.0, 8),  # consistent, 50 independent steps
+        (lambda rng, n: 15 * rng.chisquare(4 * 20, n) / 20, 60.0, 4),  # inconsistent, correlated steps
+        (lambda rng, n: 15 * rng.chisquare(4 * 20, n) / 20, 60.0, 2),
+        (lambda rng, n: rng.gamma(0.5, 8.0, n), 4.0, 8),  # far apart runs
+    ],
+)
+def test_the_nees_interval_covers_the_mean_95_times_in_100(draw, mean, runs):
+    rng = np.random.default_rng(11)
+    hits = [lo <= mean <= hi for lo, hi in (interval(draw(rng, runs), "mean") for _ in range(1500))]
+    assert 0.93 <= np.mean(hits) <= 0.97
+
+
+def test_an_rmse_interval_is_the_root_of_the_mean_square_one_and_stays_above_zero():
+    r = np.array([10.0, 11.0, 9.0, 300.0])  # per-run RMSEs, one run far off
+    assert _t(r**2)[0] < 0  # the t-interval of the mean square would reach zero RMSE
+    lo, hi = interval(r, "rms")
+    assert (lo, hi) == pytest.approx(tuple(math.sqrt(x) for x in interval(r**2, "mean")), rel=1e-12)
+    assert 0 < lo < math.sqrt(np.mean(r**2)) < hi
+
+
+def test_a_signed_mean_gets_the_students_t_interval_and_too_few_runs_none():
+    v = np.array([-3.0, 4.0, 6.0, 7.0])
+    assert interval(v, "mean") == pytest.approx(_t(v), rel=1e-12)
     assert all(math.isnan(x) for x in interval([1.0], "mean"))
+    assert interval([3.0, 3.0, 3.0], "mean") == (3.0, 3.0)
+    with pytest.raises(ValueError, match="kind"):
+        interval(v, "median")
 
 
 @pytest.fixture(scope="module")
