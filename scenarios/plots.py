@@ -11,19 +11,130 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.colors import to_rgb  # noqa: E402
+from matplotlib.ticker import FuncFormatter, Locator, LogLocator, MaxNLocator, NullFormatter  # noqa: E402
 
 from scenarios.output import save_figure  # noqa: E402
 
 MODE_COLOURS = {"CV": "tab:blue", "CA": "tab:orange", "CT": "tab:green"}
+#: Background shadings: the target's turns and the start-up transient (left out of the numbers).
+TURN_SHADE = "#fbedd3"
+TRANSIENT_SHADE = "0.86"
+TURN_LABEL = "target turn"
+TRANSIENT_LABEL = "start-up transient (not in the numbers)"
+#: Bounds and reference lines: above the data, in a style no curve has.
+BOUND_STYLE = {"color": "tab:red", "lw": 1.1, "ls": (0, (5, 3)), "zorder": 4}
+REFERENCE_STYLE = {"color": "0.35", "lw": 0.8, "ls": (0, (5, 3)), "zorder": 4}
+#: Dash patterns of curves that may lie on one another (see :func:`_stacked`).
+DASHES = ("-", (0, (6, 2)), (0, (2, 1.5)), (0, (8, 2, 2, 2)), (0, (4, 1.5)), (0, (1, 1)), (0, (10, 3)))
+MARKERS = ("o", "s", "D", "^", "v", "P", "X")
+
+
+def _stacked(i: int, n: int, lw: float = 1.0, step: float = 0.7) -> dict:
+    """Line properties of the ``i``-th of ``n`` curves that may lie on one another (solvers that plan
+    alike, modes of equal probability, a fused track as good as a local one): the first widest and
+    lowest, each next one thinner, above it and in its own dash pattern, so that a curve covered by
+    later ones still shows on both sides of them and through their gaps."""
+    return {"lw": lw + step * (n - 1 - i), "ls": DASHES[i % len(DASHES)], "zorder": 2 + 0.01 * i}
+
+
+def _darker(colour, f: float = 0.45):
+    """``colour`` mixed with ``f`` black (a second curve of the same UAV, drawn over the first)."""
+    return tuple((1 - f) * c for c in to_rgb(colour))
+
+
+def _legend_outside(fig, ax=None, where="outside right upper", **kw):
+    """One legend of ``ax``'s (or the figure's first axes') curves beside the axes, where it covers
+    no data; ``where`` as ``fig.legend``'s ``loc`` under constrained layout."""
+    handles, labels = (ax or fig.axes[0]).get_legend_handles_labels()
+    return fig.legend(handles, labels, loc=where, fontsize=8, **kw)
+
+
+class _LogTicks(Locator):
+    """Labelled ticks of a log axis at 1-9, 1-2-3-5, 1-2-5 or 1-3 times the powers of ten, at the
+    powers or at every k-th power: the densest set whose labels stay apart at the axis's length
+    (labelling every minor tick, as ``%g`` minor formatters do, crowds the labels of an axis that
+    spans a decade or two into one another)."""
+
+    SUBS = ((1, 2, 3, 4, 5, 6, 7, 8, 9), (1, 2, 3, 5), (1, 2, 5), (1, 3), (1,))
+
+    def __call__(self):
+        return self.tick_values(*self.axis.get_view_interval())
+
+    def _fits(self, ticks, length_pt: float, lo: float, hi: float) -> bool:
+        """Whether the labels of ``ticks`` (inside the view) keep a label's size apart."""
+        if ticks.size < 2:
+            return True
+        gaps = np.diff(np.log10(ticks)) * length_pt / (hi - lo)
+        size = self._fontsize()
+        if self.axis.axis_name == "x":
+            need = max(0.62 * len(f"{v:g}") for v in ticks) * size + 0.8 * size
+        else:
+            need = 1.6 * size
+        return bool(gaps.min() >= need)
+
+    def _fontsize(self) -> float:
+        from matplotlib.font_manager import FontProperties
+
+        return FontProperties(
+            size=matplotlib.rcParams[f"{self.axis.axis_name}tick.labelsize"]
+        ).get_size_in_points()
+
+    def _length_pt(self) -> float:
+        ax = self.axis.axes
+        box = ax.get_position(original=False)
+        w, h = ax.get_figure(root=True).get_size_inches()
+        return 72.0 * (box.width * w if self.axis.axis_name == "x" else box.height * h)
+
+    def tick_values(self, vmin, vmax):
+        vmin, vmax = sorted((float(vmin), float(vmax)))
+        if not (math.isfinite(vmax) and vmax > 0):
+            return np.array([])
+        vmin = vmin if math.isfinite(vmin) and vmin > 0 else vmax / 10
+        lo, hi = math.log10(vmin), math.log10(max(vmax, vmin * (1 + 1e-9)))
+        length = self._length_pt()
+        decades = np.arange(math.floor(lo) - 1, math.ceil(hi) + 1)
+        for subs in self.SUBS:
+            ticks = np.array([s * 10.0**d for d in decades for s in subs])
+            inside = ticks[(ticks >= vmin * (1 - 1e-9)) & (ticks <= vmax * (1 + 1e-9))]
+            if not self._fits(inside, length, lo, hi):
+                continue
+            if inside.size >= 2 or subs != self.SUBS[0]:
+                return ticks
+            # narrower than the gap of any two of the finest set: nice linear values
+            return MaxNLocator(nbins=3, steps=[1, 2, 2.5, 5, 10]).tick_values(vmin, vmax)
+        need = (2.0 if self.axis.axis_name == "y" else 4.5) * self._fontsize()
+        stride = max(1, math.ceil(need * (hi - lo) / length))
+        first = math.floor(math.floor(lo) / stride) * stride
+        return 10.0 ** np.arange(first - stride, math.ceil(hi) + 2 * stride, stride)
+
+
+def _log_axis(axis) -> None:
+    """A log axis labelled in plain numbers (``%g``) at ticks whose labels never collide
+    (:class:`_LogTicks`), with unlabelled minor ticks; call after the axis is made logarithmic."""
+    axis.set_major_locator(_LogTicks())
+    axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    axis.set_minor_locator(LogLocator(base=10, subs="auto"))
+    axis.set_minor_formatter(NullFormatter())
+
+
+def _shade_transient(ax, start, transient_s, label: bool = True):
+    """Shade the start-up transient (named in the legend with ``label``)."""
+    named = {"label": TRANSIENT_LABEL} if label else {}
+    ax.axvspan(start, transient_s, color=TRANSIENT_SHADE, lw=0, zorder=0, **named)
 
 
 def _shade_turns(ax, turns, t_end):
-    """Shade the turn windows that fall inside [0, t_end] and label them."""
+    """Shade the turn windows that fall inside [0, t_end] and label them (the first one in the
+    legend)."""
     ax.set_xlim(0.0, t_end)
+    first = True
     for w in turns:
         if w.start >= t_end or w.end <= 0.0:
             continue
-        ax.axvspan(max(w.start, 0.0), min(w.end, t_end), color="0.9", zorder=0)
+        named = {"label": TURN_LABEL} if first else {}
+        ax.axvspan(max(w.start, 0.0), min(w.end, t_end), color=TURN_SHADE, lw=0, zorder=0, **named)
+        first = False
         label = "right turn" if w.rate < 0 else "left turn"
         ax.text(
             (max(w.start, 0.0) + min(w.end, t_end)) / 2,
@@ -37,6 +148,23 @@ def _shade_turns(ax, turns, t_end):
         )
 
 
+def _truth_and_estimate(ax, truth_xy, est_xy, est_label):
+    """The truth (thin black) over the estimate (a wide translucent red line): at the scene's scale
+    they coincide, and a thin estimate over a wide truth reads as the truth alone."""
+    ax.plot(truth_xy[:, 0] / 1e3, truth_xy[:, 1] / 1e3, "-", color="k", lw=0.9, zorder=3, label="truth")
+    ax.plot(
+        est_xy[:, 0] / 1e3,
+        est_xy[:, 1] / 1e3,
+        "-",
+        color="tab:red",
+        lw=4.0,
+        alpha=0.5,
+        solid_capstyle="butt",
+        zorder=2,
+        label=est_label,
+    )
+
+
 def tracking_figure(path: Path, run: dict, t, pos_rmse, vel_rmse, turns, runs: int) -> Path:
     """Truth vs. estimate of one run (x-y, km) and the Monte-Carlo RMSE over time.
 
@@ -44,17 +172,8 @@ def tracking_figure(path: Path, run: dict, t, pos_rmse, vel_rmse, turns, runs: i
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.6), constrained_layout=True)
     X, E = run["truth_xy"], run["est_xy"]
     ax = axes[0]
-    ax.plot(X[:, 0] / 1e3, X[:, 1] / 1e3, "k-", lw=2, label="truth")
-    ax.plot(
-        E[:, 0] / 1e3,
-        E[:, 1] / 1e3,
-        "-",
-        color="tab:red",
-        lw=0.8,
-        alpha=0.8,
-        label="IMM-CIF estimate",
-    )
-    ax.plot(X[0, 0] / 1e3, X[0, 1] / 1e3, "ko", ms=5)
+    _truth_and_estimate(ax, X, E, "IMM-CIF estimate")
+    ax.plot(X[0, 0] / 1e3, X[0, 1] / 1e3, "ko", ms=5, zorder=3)
     ax.annotate(
         "start",
         (X[0, 0] / 1e3, X[0, 1] / 1e3),
@@ -79,31 +198,31 @@ def tracking_figure(path: Path, run: dict, t, pos_rmse, vel_rmse, turns, runs: i
     ax.set_aspect("equal", adjustable="datalim")
     ax.legend(loc="upper left", fontsize=8)
     ax.grid(alpha=0.3)
-    ax = axes[1]
-    ax.semilogy(t, pos_rmse, color="tab:red")
-    _shade_turns(ax, turns, t[-1])
-    ax.set(
-        xlabel="time (s)",
-        ylabel="horizontal position RMSE (m)",
-        title=f"Position RMSE over {runs} runs",
-    )
-    ax.grid(alpha=0.3, which="both")
-    ax = axes[2]
-    ax.semilogy(t, vel_rmse, color="tab:purple")
-    _shade_turns(ax, turns, t[-1])
-    ax.set(xlabel="time (s)", ylabel="velocity RMSE (m/s)", title=f"Velocity RMSE over {runs} runs")
-    ax.grid(alpha=0.3, which="both")
+    for ax, rmse, colour, label, what in (
+        (axes[1], pos_rmse, "tab:red", "horizontal position RMSE (m)", "Position"),
+        (axes[2], vel_rmse, "tab:purple", "velocity RMSE (m/s)", "Velocity"),
+    ):
+        ax.semilogy(t, rmse, color=colour, zorder=2)
+        _shade_turns(ax, turns, t[-1])
+        _log_axis(ax.yaxis)
+        ax.set(xlabel="time (s)", ylabel=label, title=f"{what} RMSE over {runs} runs")
+        ax.grid(alpha=0.3, which="both")
     return save_figure(fig, path)
 
 
 def modes_figure(path: Path, t, mu_mean, mu_run, names, turns, runs: int) -> Path:
-    """Mode probabilities over time: Monte-Carlo mean (bold) and run 0 (thin)."""
-    fig, ax = plt.subplots(figsize=(10, 4), constrained_layout=True)
+    """Mode probabilities over time: Monte-Carlo mean (bold) and run 0 (thin). Modes of nearly
+    equal probability (CA and CT on a straight leg) lie on one another: each mean is drawn thinner
+    and in its own dash pattern above the previous one (:func:`_stacked`)."""
+    fig, ax = plt.subplots(figsize=(11, 4), constrained_layout=True)
     _shade_turns(ax, turns, t[-1])
     for j, name in enumerate(names):
-        c = MODE_COLOURS.get(name)
-        ax.plot(t, mu_run[:, j], color=c, lw=0.5, alpha=0.35)
-        ax.plot(t, mu_mean[:, j], color=c, lw=2, label=f"{name} (mean of {runs} runs)")
+        ax.plot(t, mu_run[:, j], color=MODE_COLOURS.get(name), lw=0.5, alpha=0.35, zorder=1.5)
+    for j, name in enumerate(names):
+        style = _stacked(j, len(names), lw=1.0, step=0.9)
+        ax.plot(
+            t, mu_mean[:, j], color=MODE_COLOURS.get(name), **style, label=f"{name} (mean of {runs} runs)"
+        )
     top = min(1.0, max(0.5, 1.15 * float(np.max(mu_run))))
     ax.set(
         xlabel="time (s)",
@@ -111,36 +230,46 @@ def modes_figure(path: Path, t, mu_mean, mu_run, names, turns, runs: int) -> Pat
         ylim=(0, top),
         title="IMM mode probabilities (bold: mean over runs, thin: run 0)",
     )
-    ax.legend(loc="lower right", fontsize=8, ncol=3)
     ax.grid(alpha=0.3)
+    _legend_outside(fig, ax)
     return save_figure(fig, path)
+
+
+#: Line properties of the local tracks and the fused one on the NEES and RMSE figures: the fused
+#: track widest and lowest, each UAV's corrected track over it and its navigation track (a darker
+#: shade, dashed) thinnest on top, so that tracks that agree still all show.
+TRACK_STYLES = {
+    "fused": {"color": "k", "lw": 2.8, "ls": "-", "zorder": 2},
+    "corrected": {"lw": 1.5, "ls": "-", "zorder": 2.1},
+    "navigation": {"lw": 0.8, "ls": (0, (4, 1.5)), "zorder": 2.2},
+}
+
+
+def _track_lines(ax, t, names, curve, what=""):
+    """The fused track's curve, then every UAV's corrected and navigation track's (``curve(m, name)``)."""
+    ax.plot(t, curve("fused", None), **TRACK_STYLES["fused"], label="fused")
+    for i, name in enumerate(names):
+        c = UAV_COLOURS[i % len(UAV_COLOURS)]
+        for m, colour in (("corrected", c), ("navigation", _darker(c))):
+            ax.plot(t, curve(m, name), color=colour, **TRACK_STYLES[m], label=f"{m}, {name}")
 
 
 def nees_figure(path: Path, t, nees: dict, names, band, turns, transient_s, title: str, runs: int) -> Path:
     """NEES (4 degrees of freedom) over time of every track, averaged over the runs, against the 95 %
-    band of the run count; the turn windows shaded."""
-    from matplotlib.ticker import LogLocator
-
+    band of the run count; the turn windows and the start-up transient shaded (differently)."""
     fig, ax = plt.subplots(figsize=(11, 4.6), constrained_layout=True)
     _shade_turns(ax, turns, t[-1])
-    ax.axvspan(0, transient_s, color="0.92", zorder=0)
-    ax.axhspan(*band, color="tab:green", alpha=0.18, zorder=0, label=f"95 % band for {runs} runs")
-    ax.axhline(4.0, color="tab:green", lw=0.8)
-    styles = {"navigation": "--", "corrected": "-"}
-    for i, name in enumerate(names):
-        c = UAV_COLOURS[i % len(UAV_COLOURS)]
-        for m, ls in styles.items():
-            ax.semilogy(t, nees[f"{m}/{name}"], ls, color=c, lw=0.9, label=f"{m}, {name}")
-    ax.semilogy(t, nees["fused"], color="k", lw=1.8, label="fused")
+    _shade_transient(ax, 0, transient_s)
+    ax.axhspan(*band, color="tab:green", alpha=0.18, lw=0, zorder=0.5, label=f"95 % band for {runs} runs")
+    ax.axhline(4.0, color="tab:green", lw=0.8, zorder=1)
+    _track_lines(ax, t, names, lambda m, name: nees["fused" if name is None else f"{m}/{name}"])
+    ax.set_yscale("log")
     ax.set_xlim(0, t[-1])
-    ax.yaxis.set_major_locator(LogLocator(base=10))
-    ax.yaxis.set_minor_locator(LogLocator(base=10, subs=(2, 5)))
-    ax.yaxis.set_major_formatter(plt.FuncFormatter(lambda v, _: f"{v:g}"))
-    ax.yaxis.set_minor_formatter(plt.FuncFormatter(lambda v, _: f"{v:g}"))
+    _log_axis(ax.yaxis)
     ax.set(xlabel="time (s)", ylabel="NEES of (x, vx, y, vy) (-)")
-    ax.set_title(f"{title}\nNEES averaged over {runs} runs (4 if consistent; grey: transient)", fontsize=10)
+    ax.set_title(f"{title}\nNEES averaged over {runs} runs (4 if consistent)", fontsize=10)
     ax.grid(alpha=0.3, which="both")
-    fig.legend(*ax.get_legend_handles_labels(), loc="outside right upper", fontsize=8)
+    _legend_outside(fig, ax)
     return save_figure(fig, path)
 
 
@@ -210,8 +339,9 @@ UAV_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown",
 
 def trajectories_figure(path: Path, t, uav_xy, truth_xy, est_xy, platforms_xy, names, title: str) -> Path:
     """One run: the UAV and target trajectories (km) with the platforms and the start points; the
-    target alone with the fused estimate; and the fused estimate's position error over time (the
-    estimate hides under the truth at the scale of the scene)."""
+    target alone with the fused estimate (a wide translucent line under the thin truth); and the
+    fused estimate's position error over time (the estimate lies on the truth at the scale of the
+    scene)."""
     fig = plt.figure(figsize=(15, 6.5), constrained_layout=True)
     grid = fig.add_gridspec(2, 2, width_ratios=(1.25, 1))
     ax = fig.add_subplot(grid[:, 0])
@@ -219,8 +349,8 @@ def trajectories_figure(path: Path, t, uav_xy, truth_xy, est_xy, platforms_xy, n
         c = UAV_COLOURS[i % len(UAV_COLOURS)]
         ax.plot(uav_xy[:, i, 0] / 1e3, uav_xy[:, i, 1] / 1e3, color=c, lw=1.2, label=f"{name}")
         ax.plot(uav_xy[0, i, 0] / 1e3, uav_xy[0, i, 1] / 1e3, "o", color=c, ms=6)
-    ax.plot(truth_xy[:, 0] / 1e3, truth_xy[:, 1] / 1e3, "k-", lw=2, label="target")
-    ax.plot(truth_xy[0, 0] / 1e3, truth_xy[0, 1] / 1e3, "ko", ms=6)
+    ax.plot(truth_xy[:, 0] / 1e3, truth_xy[:, 1] / 1e3, "k-", lw=2, zorder=3, label="target")
+    ax.plot(truth_xy[0, 0] / 1e3, truth_xy[0, 1] / 1e3, "ko", ms=6, zorder=3)
     ax.plot(platforms_xy[:, 0] / 1e3, platforms_xy[:, 1] / 1e3, "k^", ms=9, label="cooperative platform")
     ax.plot([], [], "o", color="0.4", label="start points")
     ax.set(xlabel="east x (km)", ylabel="north y (km)", title=f"{title}: UAVs and target")
@@ -228,8 +358,7 @@ def trajectories_figure(path: Path, t, uav_xy, truth_xy, est_xy, platforms_xy, n
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     zoom = fig.add_subplot(grid[0, 1])
-    zoom.plot(truth_xy[:, 0] / 1e3, truth_xy[:, 1] / 1e3, "k-", lw=2, label="truth")
-    zoom.plot(est_xy[:, 0] / 1e3, est_xy[:, 1] / 1e3, "-", color="tab:red", lw=0.8, label="fused estimate")
+    _truth_and_estimate(zoom, truth_xy, est_xy, "fused estimate")
     zoom.set(xlabel="east x (km)", ylabel="north y (km)", title="the target: truth and fused estimate")
     zoom.set_aspect("equal", adjustable="datalim")
     zoom.grid(alpha=0.3)
@@ -237,7 +366,7 @@ def trajectories_figure(path: Path, t, uav_xy, truth_xy, est_xy, platforms_xy, n
     err = fig.add_subplot(grid[1, 1])
     err.semilogy(t, np.hypot(*(est_xy - truth_xy).T), color="tab:red", lw=0.8)
     err.set(xlabel="time (s)", ylabel="position error (m)", title="fused estimate: horizontal position error")
-    err.yaxis.set_major_formatter(plt.FuncFormatter(lambda v, _: f"{v:g}"))
+    _log_axis(err.yaxis)
     err.set_xlim(0, t[-1])
     err.grid(alpha=0.3, which="both")
     return save_figure(fig, path)
@@ -246,40 +375,40 @@ def trajectories_figure(path: Path, t, uav_xy, truth_xy, est_xy, platforms_xy, n
 def los_figure(path: Path, t, sep, pairs, title: str) -> Path:
     """Angle between the UAVs' lines of sight to the target over time: the mean over the runs and the
     band from the smallest to the largest run (run 0 alone would hide under the mean where the runs
-    fly alike)."""
-    fig, ax = plt.subplots(figsize=(10, 4), constrained_layout=True)
+    fly alike); pairs that fly alike stacked (:func:`_stacked`), the reference angles over them."""
+    fig, ax = plt.subplots(figsize=(11, 4), constrained_layout=True)
     for j, pair in enumerate(pairs):
         c = UAV_COLOURS[j % len(UAV_COLOURS)]
         ax.fill_between(t, sep[:, :, j].min(axis=0), sep[:, :, j].max(axis=0), color=c, alpha=0.2, lw=0)
-        ax.plot(t, sep[:, :, j].mean(axis=0), color=c, lw=2, label=f"{pair} (mean of {len(sep)} runs)")
+        style = _stacked(j, len(pairs), lw=1.4, step=0.9)
+        ax.plot(t, sep[:, :, j].mean(axis=0), color=c, **style, label=f"{pair} (mean of {len(sep)} runs)")
     for ref in (60, 90, 120):
-        ax.axhline(ref, color="0.6", lw=0.7, ls="--")
+        ax.axhline(ref, **REFERENCE_STYLE)
     ax.set(xlabel="time (s)", ylabel="line-of-sight separation (deg)", ylim=(0, 180), xlim=(0, t[-1]))
     ax.set_yticks(range(0, 181, 30))
     ax.set_title(f"{title}: angle between the UAVs' lines of sight to the target (shaded: the runs' range)")
-    ax.legend(fontsize=8, loc="lower right")
     ax.grid(alpha=0.3)
+    _legend_outside(fig, ax)
     return save_figure(fig, path)
 
 
 def rmse_tracks_figure(path: Path, t, curves: dict, names, transient_s: float, title: str, runs: int) -> Path:
-    """Position and velocity RMSE over time of the navigation, corrected and fused tracks (log axes)."""
-    from matplotlib.ticker import LogLocator
-
+    """Position and velocity RMSE over time of the navigation, corrected and fused tracks (log axes);
+    tracks that agree drawn one over the other (:data:`TRACK_STYLES`)."""
     fig, axes = plt.subplots(1, 2, figsize=(14, 4.8), constrained_layout=True)
-    styles = {"navigation": "--", "corrected": "-"}
     for ax, what, unit in zip(axes, ("pos", "vel"), ("m", "m/s"), strict=True):
-        for i, name in enumerate(names):
-            c = UAV_COLOURS[i % len(UAV_COLOURS)]
-            for m, ls in styles.items():
-                ax.semilogy(t, curves[f"{m}/{name} {what} ({unit})"], ls, color=c, lw=1, label=f"{m}, {name}")
-        ax.semilogy(t, curves[f"fused {what} ({unit})"], color="k", lw=2, label="fused")
-        ax.axvspan(0, transient_s, color="0.92", zorder=0)
+        _track_lines(
+            ax,
+            t,
+            names,
+            lambda m, name, w=what, u=unit: curves[
+                f"fused {w} ({u})" if name is None else f"{m}/{name} {w} ({u})"
+            ],
+        )
+        _shade_transient(ax, 0, transient_s)
+        ax.set_yscale("log")
         ax.set_xlim(0, t[-1])
-        ax.yaxis.set_major_locator(LogLocator(base=10))
-        ax.yaxis.set_minor_locator(LogLocator(base=10, subs=(2, 5)))
-        ax.yaxis.set_minor_formatter(plt.FuncFormatter(lambda v, _: f"{v:g}"))
-        ax.yaxis.set_major_formatter(plt.FuncFormatter(lambda v, _: f"{v:g}"))
+        _log_axis(ax.yaxis)
         label = "horizontal position RMSE (m)" if what == "pos" else "velocity RMSE (m/s)"
         ax.set(xlabel="time (s)", ylabel=label)
         ax.grid(alpha=0.3, which="both")
@@ -287,49 +416,69 @@ def rmse_tracks_figure(path: Path, t, curves: dict, names, transient_s: float, t
     handles, labels = axes[0].get_legend_handles_labels()
     ncol = min(len(labels), 7)
     fig.legend(handles, labels, loc="outside lower center", ncol=ncol, fontsize=8, frameon=False)
-    fig.suptitle(f"{title}: RMSE over {runs} runs (grey: start-up transient)")
+    fig.suptitle(f"{title}: RMSE over {runs} runs")
     return save_figure(fig, path)
 
 
 def controls_figure(path: Path, t, controls, names, uav_cfg, title: str) -> Path:
-    """Speed and turn-rate commands of run 0 over time, with their bounds."""
-    fig, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True, constrained_layout=True)
+    """Speed and turn-rate commands of run 0 over time (held over each step), a row per UAV (the
+    UAVs' commands lie on one another where they fly alike, and at the bounds), with the bounds
+    drawn over the commands and the share of steps at a bound in each panel's title."""
+    n = len(names)
+    fig, axes = plt.subplots(
+        n, 2, figsize=(14, 1.3 + 2.1 * n), sharex=True, sharey="col", squeeze=False, constrained_layout=True
+    )
+    lower, upper, deg = uav_cfg.u_lower, uav_cfg.u_upper, 180 / np.pi
+    commands = (
+        ("speed", "u_v (m/s)", 1.0, lower[0], upper[0]),
+        ("turn rate", "u_ω (deg/s)", deg, deg * lower[1], deg * upper[1]),
+    )
     for i, name in enumerate(names):
         c = UAV_COLOURS[i % len(UAV_COLOURS)]
-        ls = "-" if i == 0 else (0, (4, 2 * i))  # dashed after the first: lines on a bound stay visible
-        axes[0].plot(t, controls[:, i, 0], color=c, lw=1.2, ls=ls, label=name)
-        axes[1].plot(t, np.degrees(controls[:, i, 1]), color=c, lw=1.2, ls=ls, label=name)
-    for ax, lo, hi in (
-        (axes[0], uav_cfg.u_lower[0], uav_cfg.u_upper[0]),
-        (axes[1], np.degrees(uav_cfg.u_lower[1]), np.degrees(uav_cfg.u_upper[1])),
-    ):
-        for b in (lo, hi):
-            ax.axhline(b, color="tab:red", lw=0.8, ls="--", zorder=0)
-        pad = 0.08 * (hi - lo)
-        ax.set_ylim(lo - pad, hi + pad)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, loc="upper right")
-    axes[0].set_ylabel("speed command u_v (m/s)")
-    axes[1].set_ylabel("turn-rate command u_ω (deg/s)")
-    axes[1].set_xlabel("time (s)")
-    axes[1].set_xlim(0, t[-1] if len(t) else 1)
-    fig.suptitle(f"{title}: the planner's commands, run 0 (dashed: bounds)")
+        for j, (what, unit, scale, lo, hi) in enumerate(commands):
+            ax = axes[i, j]
+            u = scale * controls[:, i, j]
+            ax.plot(t, u, color=c, lw=0.7, drawstyle="steps-post", zorder=2, label=name)
+            for b in (lo, hi):
+                ax.axhline(b, **BOUND_STYLE, label="bounds")
+            pad = 0.08 * (hi - lo)
+            ax.set_ylim(lo - pad, hi + pad)
+            tol = 1e-3 * (hi - lo)
+            at = np.mean(np.isclose(u, lo, atol=tol) | np.isclose(u, hi, atol=tol)) if len(u) else 0.0
+            ax.set_title(f"{name}: {what}, at a bound in {100 * at:.0f} % of steps", fontsize=9)
+            ax.set_ylabel(f"{what} command {unit}")
+            ax.grid(alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("time (s)")
+    axes[-1, 0].set_xlim(0, t[-1] if len(t) else 1)
+    handles = [axes[i, 0].get_lines()[0] for i in range(n)] + [axes[0, 0].get_lines()[1]]
+    fig.legend(handles, [*names, "bounds"], loc="outside lower center", ncol=n + 1, fontsize=8, frameon=False)
+    fig.suptitle(f"{title}: the planner's commands, run 0")
     return save_figure(fig, path)
 
 
 def solve_time_figure(path: Path, t, solve_ms, solver: str, title: str) -> Path:
-    """The planner's solve time per step: run 0, and the median and 95th percentile over runs."""
-    fig, ax = plt.subplots(figsize=(10, 4), constrained_layout=True)
-    ax.plot(t, solve_ms[0], color="0.6", lw=0.5, label="run 0")
-    ax.plot(t, np.median(solve_ms, axis=0), color="tab:blue", lw=1.2, label=f"median of {len(solve_ms)} runs")
-    ax.plot(t, np.percentile(solve_ms, 95, axis=0), color="tab:red", lw=1.0, label="95th percentile")
+    """The planner's solve time per step: run 0 (thin, on top), and the median and 95th percentile
+    over runs."""
+    fig, ax = plt.subplots(figsize=(11, 4), constrained_layout=True)
+    ax.plot(
+        t,
+        np.median(solve_ms, axis=0),
+        color="tab:blue",
+        lw=1.4,
+        zorder=2,
+        label=f"median of {len(solve_ms)} runs",
+    )
+    ax.plot(
+        t, np.percentile(solve_ms, 95, axis=0), color="tab:red", lw=1.0, zorder=2.1, label="95th percentile"
+    )
+    ax.plot(t, solve_ms[0], color="0.35", lw=0.5, zorder=2.2, label="run 0")
     ax.set_yscale("log")
-    ax.yaxis.set_major_formatter(plt.FuncFormatter(lambda v, _: f"{v:g}"))
-    ax.yaxis.set_minor_formatter(plt.FuncFormatter(lambda v, _: f"{v:g}"))
+    _log_axis(ax.yaxis)
     ax.set(xlabel="time (s)", ylabel=f"{solver} solve time (ms)", xlim=(0, t[-1] if len(t) else 1))
     ax.set_title(f"{title}: planner solve time per step")
-    ax.legend(fontsize=8)
     ax.grid(alpha=0.3, which="both")
+    _legend_outside(fig, ax)
     return save_figure(fig, path)
 
 
