@@ -488,7 +488,9 @@ def _is_number(v) -> bool:
 
 def sweep_figure(path: Path, rows, key: str, others, metrics, headline: dict, title: str) -> Path:
     """Each of ``metrics`` (a panel each, labelled by ``headline``) against the swept ``key``, one line
-    per combination of the ``others``' values, with the rows' 95 % intervals as error bars."""
+    per combination of the ``others``' values, with the rows' 95 % intervals (the table's) as error
+    bars; the lines set a little apart along ``key`` and stacked (:func:`_stacked`), so that lines
+    of equal values all show."""
     xs = list(dict.fromkeys(json_key(r[key]) for r in rows))
     numeric = all(_is_number(r[key]) for r in rows)
     groups: dict[tuple, list[dict]] = {}
@@ -497,20 +499,32 @@ def sweep_figure(path: Path, rows, key: str, others, metrics, headline: dict, ti
     n = max(len(metrics), 1)
     cols = min(n, 2)
     nrows = math.ceil(n / cols)
-    fig, axes = plt.subplots(nrows, cols, figsize=(5.2 * cols, 3.6 * nrows), squeeze=False)
+    fig, axes = plt.subplots(
+        nrows, cols, figsize=(5.2 * cols, 3.6 * nrows + 0.4), squeeze=False, layout="constrained"
+    )
+    span = (max(r[key] for r in rows) - min(r[key] for r in rows) if numeric else len(xs) - 1) or 1.0
     for ax, m in zip(axes.flat, metrics, strict=False):
-        for g, members in groups.items():
+        for gi, (g, members) in enumerate(groups.items()):
             members = sorted(members, key=lambda r: r[key] if numeric else xs.index(json_key(r[key])))
-            x = [r[key] if numeric else xs.index(json_key(r[key])) for r in members]
+            shift = 0.015 * span * (gi - (len(groups) - 1) / 2)
+            x = (
+                np.array([r[key] if numeric else xs.index(json_key(r[key])) for r in members], dtype=float)
+                + shift
+            )
             y = np.array([np.nan if r.get(m) is None else r[m] for r in members], dtype=float)
             lo = np.array([_number(r.get(f"{m} ci95 low")) for r in members])
             hi = np.array([_number(r.get(f"{m} ci95 high")) for r in members])
             label = ", ".join(f"{o} = {v}" for o, v in zip(others, g, strict=True)) or None
+            c = SOLVER_COLOURS[gi % len(SOLVER_COLOURS)]
+            style = _stacked(gi, len(groups), lw=1.2, step=0.9)
+            ms = 4 + 2.5 * (len(groups) - 1 - gi) ** 0.5 if len(groups) > 1 else 5
+            marker = MARKERS[gi % len(MARKERS)]
+            ax.plot(x, y, color=c, marker=marker, ms=ms, **style, **({"label": label} if label else {}))
             if np.isfinite(lo).any():
                 err = np.vstack([np.clip(y - lo, 0, None), np.clip(hi - y, 0, None)])
-                ax.errorbar(x, y, yerr=np.nan_to_num(err), marker="o", capsize=3, label=label)
-            else:
-                ax.plot(x, y, marker="o", label=label)
+                ax.errorbar(
+                    x, y, yerr=np.nan_to_num(err), fmt="none", ecolor=c, capsize=3, zorder=style["zorder"]
+                )
         ax.set_xlabel(key)
         ax.set_ylabel(headline[m][0])
         if not numeric:
@@ -518,12 +532,15 @@ def sweep_figure(path: Path, rows, key: str, others, metrics, headline: dict, ti
         elif len(xs) <= 12:
             ax.set_xticks(sorted({r[key] for r in rows}))
         ax.grid(alpha=0.3)
-        if len(groups) > 1:
-            ax.legend(fontsize=7)
     for ax in list(axes.flat)[len(metrics) :]:
         ax.set_visible(False)
-    fig.suptitle(f"{title}: sweep of {key}" + (" (bars: 95 % interval over runs)" if metrics else ""))
-    fig.tight_layout()
+    if len(groups) > 1 and metrics:
+        handles, labels = axes.flat[0].get_legend_handles_labels()
+        fig.legend(
+            handles, labels, loc="outside lower center", ncol=min(len(labels), 4), fontsize=8, frameon=False
+        )
+    note = "\n(bars: 95 % interval over runs)" if metrics else ""  # on its own line: one panel is narrow
+    fig.suptitle(f"{title}: sweep of {key}{note}", fontsize=11)
     return save_figure(fig, path)
 
 
@@ -539,40 +556,41 @@ def json_key(v) -> str:
 SOLVER_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink")
 
 
-def _ms_axis(axis):
-    axis.set_major_formatter(plt.FuncFormatter(lambda v, _: f"{v:g}"))
-
-
 def compare_rmse_figure(path: Path, t, errors: dict, transient_s: float, title: str) -> Path:
-    """Fused position and velocity RMSE over the runs against time, one line per solver;
+    """Fused position and velocity RMSE over the runs against time, one line per solver, stacked
+    (:func:`_stacked`: solvers that plan alike give the same curves);
     ``errors[solver] = (pos2 (runs, K1), vel2 (runs, K1))``."""
-    fig, axes = plt.subplots(2, 1, figsize=(10, 6.5), sharex=True, constrained_layout=True)
+    fig, axes = plt.subplots(2, 1, figsize=(11, 6.5), sharex=True, constrained_layout=True)
     for i, (solver, (pos2, vel2)) in enumerate(errors.items()):
         c = SOLVER_COLOURS[i % len(SOLVER_COLOURS)]
-        axes[0].semilogy(t, np.sqrt(pos2.mean(axis=0)), color=c, lw=1.0, label=f"{solver} ({len(pos2)} runs)")
-        axes[1].semilogy(t, np.sqrt(vel2.mean(axis=0)), color=c, lw=1.0, label=solver)
+        style = _stacked(i, len(errors), lw=0.8, step=0.7)
+        axes[0].plot(t, np.sqrt(pos2.mean(axis=0)), color=c, **style, label=f"{solver} ({len(pos2)} runs)")
+        axes[1].plot(t, np.sqrt(vel2.mean(axis=0)), color=c, **style, label=solver)
     for ax, label in zip(axes, ("fused position RMSE (m)", "fused velocity RMSE (m/s)"), strict=True):
         ax.axvline(transient_s, color="0.5", lw=0.8, ls=":")
         ax.set_ylabel(label)
-        _ms_axis(ax.yaxis)
+        ax.set_yscale("log")
+        _log_axis(ax.yaxis)
         ax.grid(alpha=0.3, which="both")
-    axes[0].legend(fontsize=8)
+    _legend_outside(fig, axes[0])
     axes[0].set_title(f"{title} (dotted: end of the transient)")
     axes[1].set(xlabel="time (s)", xlim=(0, t[-1]))
     return save_figure(fig, path)
 
 
 def solve_time_ecdf_figure(path: Path, solve_ms: dict, title: str) -> Path:
-    """The distribution of the solve times of each solver (share of solves faster than a time)."""
+    """The distribution of the solve times of each solver (share of solves faster than a time),
+    stacked (:func:`_stacked`), each median marked in its own shape."""
     fig, ax = plt.subplots(figsize=(10, 4.5), constrained_layout=True)
     for i, (solver, ms) in enumerate(solve_ms.items()):
         c = SOLVER_COLOURS[i % len(SOLVER_COLOURS)]
         x = np.sort(np.asarray(ms, dtype=float))
         y = np.arange(1, x.size + 1) / x.size
-        ax.step(x, y, where="post", color=c, lw=1.2, label=f"{solver}: median {np.median(x):.3g} ms")
-        ax.plot(np.median(x), 0.5, "o", color=c, ms=5)
+        style = _stacked(i, len(solve_ms), lw=1.0, step=0.7)
+        ax.step(x, y, where="post", color=c, **style, label=f"{solver}: median {np.median(x):.3g} ms")
+        ax.plot(np.median(x), 0.5, MARKERS[i % len(MARKERS)], color=c, ms=5, mec="k", mew=0.5, zorder=3)
     ax.set_xscale("log")
-    _ms_axis(ax.xaxis)
+    _log_axis(ax.xaxis)
     ax.set(xlabel="solve time (ms)", ylabel="share of solves at most this long", ylim=(0, 1.02))
     ax.set_title(title)
     ax.grid(alpha=0.3, which="both")
@@ -623,19 +641,20 @@ def snapshot_cost_figure(path: Path, solve_ms: dict, above: dict, title: str) ->
         ok = np.isfinite(gap)
         y = np.maximum(gap[ok], floor)
         ax.scatter(ms[ok], y, s=4, color=c, alpha=0.25, lw=0)
-        ax.scatter(
+        ax.scatter(  # each solver's shape, smaller for each next: medians on one another all show
             np.median(ms),
             max(float(np.median(gap[ok])), floor) if ok.any() else floor,
-            s=90,
+            s=110 * 0.8**i,
+            marker=MARKERS[i % len(MARKERS)],
             color=c,
             edgecolor="k",
-            zorder=3,
+            zorder=3 + 0.01 * i,
             label=f"{solver} (median)",
         )
     ax.axhline(floor, color="0.5", lw=0.8, ls=":")
     ax.set_xscale("log")
     ax.set_yscale("log")
-    _ms_axis(ax.xaxis)
+    _log_axis(ax.xaxis)
     ax.set(xlabel="solve time (ms)", ylabel="cost J above the best solver's at the same state")
     ax.set_title(f"{title}\n(dotted line: at the best, or less than {floor:.0e} above it)", fontsize=10)
     ax.grid(alpha=0.3, which="both")
@@ -646,7 +665,8 @@ def snapshot_cost_figure(path: Path, solve_ms: dict, above: dict, title: str) ->
 def anytime_figure(path: Path, curves: list[dict], axis: str, title: str) -> Path:
     """Anytime curves (:func:`scenarios.anytime.summarise`): per window of the loop, the cost above
     the best known cost against the wall-time or iteration budget, each solver's median with its
-    10th-90th percentile band; a gap below the floor is drawn on it."""
+    10th-90th percentile band; a gap below the floor is drawn on it (solvers there stacked,
+    :func:`_stacked`)."""
     rows = [r for r in curves if r["axis"] == axis]
     windows = list(dict.fromkeys(r["window"] for r in rows))
     solvers = list(dict.fromkeys(r["solver"] for r in rows))
@@ -668,7 +688,7 @@ def anytime_figure(path: Path, curves: list[dict], axis: str, title: str) -> Pat
             if axis == "iterations":
                 x = np.maximum(x, 0.5)  # iteration 0 (the start) drawn at 0.5 on the log axis
             c = SOLVER_COLOURS[i % len(SOLVER_COLOURS)]
-            ax.plot(x, med, color=c, lw=1.5, label=s)
+            ax.plot(x, med, color=c, **_stacked(i, len(solvers), lw=1.0, step=0.6), label=s)
             ax.fill_between(x, lo, hi, color=c, alpha=0.15, lw=0)
         ax.axhline(floor, color="0.5", lw=0.8, ls=":")
         ax.set_xscale("log")
@@ -689,7 +709,8 @@ def anytime_figure(path: Path, curves: list[dict], axis: str, title: str) -> Pat
 
 def profile_figure(path: Path, profiles: list[dict], title: str) -> Path:
     """Dolan-More performance profiles: per tolerance, the share of states each solver reaches within
-    it in at most alpha times the fastest solver's time, against alpha."""
+    it in at most alpha times the fastest solver's time, against alpha (solvers that tie stacked,
+    :func:`_stacked`)."""
     tols = list(dict.fromkeys(r["tolerance"] for r in profiles))
     solvers = list(dict.fromkeys(r["solver"] for r in profiles))
     fig, axes = plt.subplots(1, len(tols), figsize=(5.5 * len(tols), 4), sharey=True, constrained_layout=True)
@@ -697,8 +718,14 @@ def profile_figure(path: Path, profiles: list[dict], title: str) -> Path:
     for ax, tol in zip(axes, tols, strict=True):
         for i, s in enumerate(solvers):
             sel = [r for r in profiles if r["tolerance"] == tol and r["solver"] == s]
-            ax.step([r["alpha"] for r in sel], [100 * r["share"] for r in sel], where="post",
-                    color=SOLVER_COLOURS[i % len(SOLVER_COLOURS)], lw=1.5, label=s)  # fmt: skip
+            ax.step(
+                [r["alpha"] for r in sel],
+                [100 * r["share"] for r in sel],
+                where="post",
+                color=SOLVER_COLOURS[i % len(SOLVER_COLOURS)],
+                **_stacked(i, len(solvers), lw=1.0, step=0.6),
+                label=s,
+            )
         ax.set_xscale("log")
         ax.set_ylim(-2, 102)
         ax.set(

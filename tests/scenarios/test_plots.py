@@ -18,6 +18,7 @@ from matplotlib.colors import to_rgba  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 
 from scenarios import plots  # noqa: E402
+from scenarios.sweep import interval  # noqa: E402
 
 T = np.arange(0.0, 1500.0, 0.5)
 TURNS = [
@@ -356,3 +357,115 @@ def test_every_pair_and_the_reference_angles_show_on_the_line_of_sight_figure(ke
     assert ref, "no 90 deg reference line"
     assert visible_share(ref[0], [ln for ln in ax.get_lines() if ln is not ref[0]]) > 0.5
     assert_legends_cover_no_line(fig)
+
+
+# ---- compare figures ---------------------------------------------------------------------------------
+SOLVERS = ("ipopt", "sqp", "codegen")
+
+
+def test_every_solver_shows_where_the_solvers_track_alike(kept):
+    rng = np.random.default_rng(3)
+    wobble = np.apply_along_axis(
+        np.convolve, 1, rng.standard_normal((2, T.size + 19)), np.ones(20) / 4, "valid"
+    )
+    pos2 = (10 + wobble) ** 2  # errors that wander over some tens of steps, as a track's do
+    errors = {s: (pos2, pos2 / 400) for s in SOLVERS}  # the same runs under every solver
+    plots.compare_rmse_figure(Path("c.png"), T, errors, 100.0, "test")
+    (fig,) = kept
+    for ax in fig.axes:
+        labels = [label for label in named_lines(ax) if label.split()[0] in SOLVERS]
+        assert len(labels) == len(SOLVERS)
+        assert_every_curve_visible(ax, labels)
+    assert_legends_cover_no_line(fig)
+
+
+def test_every_solver_shows_on_the_solve_time_distribution_when_they_are_alike(kept):
+    ms = np.exp(np.random.default_rng(4).normal(2, 0.5, 800))
+    plots.solve_time_ecdf_figure(Path("e.png"), dict.fromkeys(SOLVERS, ms), "test")
+    ax = kept[0].axes[0]
+    assert_every_curve_visible(ax, [label for label in named_lines(ax) if label.split(":")[0] in SOLVERS])
+
+
+def test_every_solver_shows_on_the_performance_profiles_when_they_tie(kept):
+    alphas = np.geomspace(1, 1e4, 30)
+    profiles = [
+        {
+            "tolerance": tol,
+            "solver": s,
+            "alpha": a,
+            "share": 1.0 if tol > 1e-4 else min(1.0, a / 10),
+            "states": 400,
+        }
+        for tol in (1e-6, 1e-3)
+        for s in SOLVERS
+        for a in alphas
+    ]
+    plots.profile_figure(Path("p.png"), profiles, "test")
+    (fig,) = kept
+    for ax in fig.axes:
+        assert_every_curve_visible(ax, [s for s in SOLVERS], share=0.2)
+
+
+def test_every_solver_shows_on_the_anytime_curves_when_they_tie(kept):
+    curves = [
+        {
+            "axis": "time_s",
+            "window": w,
+            "solver": s,
+            "x": x,
+            "gap_median": g,
+            "gap_p10": g,
+            "gap_p90": g,
+            "states": 200,
+        }
+        for w in ("start", "spreading")
+        for s in SOLVERS
+        for x, g in zip(np.geomspace(1e-4, 10, 20), np.geomspace(1e-4, 1e-12, 20), strict=True)
+    ]
+    plots.anytime_figure(Path("a.png"), curves, "time_s", "test")
+    for ax in kept[0].axes:
+        assert_every_curve_visible(ax, list(SOLVERS), share=0.2)
+
+
+# ---- the sweep figure --------------------------------------------------------------------------------
+def _sweep_rows(nees_per_run):
+    """Rows of a 3 x 2 sweep: the NEES of each point from its runs' values, with its interval."""
+    rows = []
+    for h, w in itertools.product((5, 7, 9), (0.2, 0.35)):
+        v = np.asarray(nees_per_run) * (1 + h / 50)
+        lo, hi = interval(v, "mean")
+        rows.append(
+            {
+                "planner.horizon": h,
+                "omega": w,
+                "nees": float(v.mean()),
+                "nees ci95 low": lo,
+                "nees ci95 high": hi,
+            }
+        )
+    return rows
+
+
+def test_the_sweep_error_bars_are_the_rows_intervals_and_stay_positive(kept):
+    rows = _sweep_rows([2.0, 3.0, 2.5, 3.0, 200.0, 2.0])  # one run far off, as a diverged track
+    headline = {"nees": ("fused NEES (4 if consistent)", "mean")}
+    plots.sweep_figure(Path("s.png"), rows, "planner.horizon", ["omega"], ["nees"], headline, "test")
+    ax = kept[0].axes[0]
+    ends = sorted(
+        (round(float(y), 9) for c in ax.collections for seg in c.get_segments() for _, y in seg),
+    )
+    want = sorted(round(float(r[k]), 9) for r in rows for k in ("nees ci95 low", "nees ci95 high"))
+    assert ends == pytest.approx(want)
+    assert min(ends) > 0
+    fig = kept[0]
+    fig.canvas.draw()
+    title = fig._suptitle.get_window_extent(fig.canvas.get_renderer())
+    assert fig.bbox.x0 <= title.x0 and title.x1 <= fig.bbox.x1, "the title is cut off"
+
+
+def test_every_line_of_a_sweep_shows_where_the_lines_are_equal(kept):
+    rows = _sweep_rows([4.0, 4.5, 5.0, 3.5])  # the NEES does not depend on omega
+    headline = {"nees": ("fused NEES (4 if consistent)", "mean")}
+    plots.sweep_figure(Path("s.png"), rows, "planner.horizon", ["omega"], ["nees"], headline, "test")
+    ax = kept[0].axes[0]
+    assert_every_curve_visible(ax, ["omega = 0.2", "omega = 0.35"])
