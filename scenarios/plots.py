@@ -83,7 +83,7 @@ class _LogTicks(Locator):
     def _length_pt(self) -> float:
         ax = self.axis.axes
         box = ax.get_position(original=False)
-        w, h = ax.get_figure(root=True).get_size_inches()
+        w, h = ax.figure.get_size_inches()
         return 72.0 * (box.width * w if self.axis.axis_name == "x" else box.height * h)
 
     def tick_values(self, vmin, vmax):

@@ -59,7 +59,7 @@ def visible_share(artist, rivals, full=None) -> float:
     """The share of ``artist``'s pixels that show in its figure: those that change when it is hidden,
     against those it changes with the ``rivals`` (the curves that could cover it) hidden; ``full``:
     the figure's picture with everything shown, if drawn already."""
-    fig = artist.get_figure(root=True)
+    fig = artist.figure
     full = _pixels(fig) if full is None else full
     artist.set_visible(False)
     without = _pixels(fig)
@@ -83,7 +83,7 @@ def named_lines(ax) -> dict[str, Line2D]:
 def assert_every_curve_visible(ax, labels, share=0.25):
     lines = named_lines(ax)
     assert set(labels) <= set(lines), f"curves {set(labels) - set(lines)} missing from {sorted(lines)}"
-    full = _pixels(ax.get_figure(root=True))
+    full = _pixels(ax.figure)
     for label in labels:
         rivals = [ln for ln in ax.get_lines() if ln is not lines[label]]
         got = visible_share(lines[label], rivals, full)
@@ -119,7 +119,7 @@ def assert_legends_cover_no_line(fig):
 
 def tick_label_boxes(axis):
     """The window extents of the tick labels drawn on ``axis`` (major and minor, inside the view)."""
-    fig = axis.get_figure(root=True)
+    fig = axis.axes.figure
     fig.canvas.draw()
     r = fig.canvas.get_renderer()
     lo, hi = sorted(axis.get_view_interval())
