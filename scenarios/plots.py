@@ -12,7 +12,14 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.colors import to_rgb  # noqa: E402
-from matplotlib.ticker import FuncFormatter, Locator, LogLocator, MaxNLocator, NullFormatter  # noqa: E402
+from matplotlib.ticker import (  # noqa: E402
+    FuncFormatter,
+    Locator,
+    LogLocator,
+    MaxNLocator,
+    NullFormatter,
+    NullLocator,
+)
 
 from scenarios.output import save_figure  # noqa: E402
 
@@ -502,15 +509,17 @@ def sweep_figure(path: Path, rows, key: str, others, metrics, headline: dict, ti
     fig, axes = plt.subplots(
         nrows, cols, figsize=(5.2 * cols, 3.6 * nrows + 0.4), squeeze=False, layout="constrained"
     )
-    span = (max(r[key] for r in rows) - min(r[key] for r in rows) if numeric else len(xs) - 1) or 1.0
+    scale = _sweep_scale([r[key] for r in rows]) if numeric else ("linear", None)
+    if scale[0] == "linear":
+        span = (max(r[key] for r in rows) - min(r[key] for r in rows) if numeric else len(xs) - 1) or 1.0
+    else:  # values over decades: lines set apart by a share of a decade, not of the span
+        span = math.log10(max(abs(r[key]) for r in rows) / scale[1]) or 1.0
     for ax, m in zip(axes.flat, metrics, strict=False):
         for gi, (g, members) in enumerate(groups.items()):
             members = sorted(members, key=lambda r: r[key] if numeric else xs.index(json_key(r[key])))
             shift = 0.015 * span * (gi - (len(groups) - 1) / 2)
-            x = (
-                np.array([r[key] if numeric else xs.index(json_key(r[key])) for r in members], dtype=float)
-                + shift
-            )
+            x = np.array([r[key] if numeric else xs.index(json_key(r[key])) for r in members], dtype=float)
+            x = x + shift if scale[0] == "linear" else x * 10**shift
             y = np.array([np.nan if r.get(m) is None else r[m] for r in members], dtype=float)
             lo = np.array([_number(r.get(f"{m} ci95 low")) for r in members])
             hi = np.array([_number(r.get(f"{m} ci95 high")) for r in members])
@@ -525,12 +534,18 @@ def sweep_figure(path: Path, rows, key: str, others, metrics, headline: dict, ti
                 ax.errorbar(
                     x, y, yerr=np.nan_to_num(err), fmt="none", ecolor=c, capsize=3, zorder=style["zorder"]
                 )
-        ax.set_xlabel(key)
+        ax.set_xlabel(key + ("" if scale[0] == "linear" else f" ({scale[0]} scale)"))
         ax.set_ylabel(headline[m][0])
+        if scale[0] == "symlog":
+            ax.set_xscale("symlog", linthresh=scale[1], linscale=0.5)
+        elif scale[0] == "log":
+            ax.set_xscale("log")
         if not numeric:
             ax.set_xticks(range(len(xs)), xs)
         elif len(xs) <= 12:
-            ax.set_xticks(sorted({r[key] for r in rows}))
+            values = sorted({r[key] for r in rows})
+            ax.set_xticks(values, [f"{v:g}" for v in values])
+            ax.xaxis.set_minor_locator(NullLocator())
         ax.grid(alpha=0.3)
     for ax in list(axes.flat)[len(metrics) :]:
         ax.set_visible(False)
@@ -542,6 +557,21 @@ def sweep_figure(path: Path, rows, key: str, others, metrics, headline: dict, ti
     note = "\n(bars: 95 % interval over runs)" if metrics else ""  # on its own line: one panel is narrow
     fig.suptitle(f"{title}: sweep of {key}{note}", fontsize=11)
     return save_figure(fig, path)
+
+
+#: Swept values whose largest is this many times their smallest non-zero magnitude or more are
+#: drawn on a log axis (symlog when a value is 0 or negative: linear within the smallest magnitude).
+LOG_SPAN = 100.0
+
+
+def _sweep_scale(values) -> tuple[str, float | None]:
+    """``("linear", None)``, ``("log", smallest)`` or ``("symlog", smallest non-zero magnitude)``
+    for the swept numeric ``values``."""
+    v = np.abs(np.asarray(values, dtype=float))
+    nonzero = v[v > 0]
+    if nonzero.size < 2 or nonzero.max() / nonzero.min() < LOG_SPAN:
+        return "linear", None
+    return ("log" if np.all(np.asarray(values, dtype=float) > 0) else "symlog"), float(nonzero.min())
 
 
 def _number(v) -> float:

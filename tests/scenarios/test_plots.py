@@ -469,3 +469,19 @@ def test_every_line_of_a_sweep_shows_where_the_lines_are_equal(kept):
     plots.sweep_figure(Path("s.png"), rows, "planner.horizon", ["omega"], ["nees"], headline, "test")
     ax = kept[0].axes[0]
     assert_every_curve_visible(ax, ["omega = 0.2", "omega = 0.35"])
+
+
+def test_a_sweep_over_decades_is_drawn_on_a_log_axis_with_every_value_labelled(kept):
+    """0, 1e-4, ..., 0.1 on a linear axis put four labels on top of each other at 0."""
+    values = [0.0, 1e-4, 1e-3, 1e-2, 1e-1]
+    rows = [
+        {"w": v, "nees": 4.0 + i, "nees ci95 low": 3.5 + i, "nees ci95 high": 4.5 + i}
+        for i, v in enumerate(values)
+    ]
+    plots.sweep_figure(Path("s.png"), rows, "w", [], ["nees"], {"nees": ("NEES", "mean")}, "test")
+    ax = kept[-1].axes[0]
+    assert ax.get_xscale() == "symlog"
+    assert [t for t, _ in tick_label_boxes(ax.xaxis)] == ["0", "0.0001", "0.001", "0.01", "0.1"]
+    assert_tick_labels_apart(ax.xaxis, at_least=5)
+    assert plots._sweep_scale([1e-3, 1e-1]) == ("log", 1e-3)
+    assert plots._sweep_scale([5, 9, 13, 17]) == ("linear", None)
