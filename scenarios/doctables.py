@@ -184,10 +184,12 @@ def bias_fusion(data) -> str:
 
 def commands_study(data) -> str:
     """``docs/data/commands_study.py --json``: per rate weight the fused RMSE and its paired change
-    before and after the lines of sight reach 90 deg, the NEES, the commands' variation per step,
-    the planner's fallbacks, solve times and iterations, and the UAVs' range after 90 deg."""
+    before and after the lines of sight reach 90 deg, the velocity RMSE, the NEES, the commands'
+    variation per step, the planner's fallbacks, solve times and iterations, and the UAVs' range
+    after 90 deg."""
     head = [
-        "rate_weight", "fused RMSE (m)", "change before 90°", "change after 90°", "fused NEES",
+        "rate_weight", "fused RMSE (m)", "change before 90°", "change after 90°", "velocity RMSE (m/s)",
+        "fused NEES",
         "speed change per step", "turn-rate change per step", "fallbacks", "solve median / p95 (ms)",
         "iterations (median)", "range after 90° (km)",
     ]  # fmt: skip
@@ -201,6 +203,7 @@ def commands_study(data) -> str:
             f"{r['rmse_pos_m']:.2f} [{r['rmse_ci'][0]:.2f}, {r['rmse_ci'][1]:.2f}]",
             change(r["change_before_pct"]),
             change(r["change_after_pct"]),
+            f"{r['rmse_vel_mps']:.3f} [{r['rmse_vel_ci'][0]:.3f}, {r['rmse_vel_ci'][1]:.3f}]",
             f"{r['nees']:.1f}",
             f"{r['variation_speed']:.4f}",
             f"{r['variation_turn']:.4f}",

@@ -84,6 +84,11 @@ def study(folder: Path) -> dict:
                     row["metrics.fused.rmse_pos_m ci95 low"],
                     row["metrics.fused.rmse_pos_m ci95 high"],
                 ],
+                "rmse_vel_mps": row["metrics.fused.rmse_vel_mps"],
+                "rmse_vel_ci": [
+                    row["metrics.fused.rmse_vel_mps ci95 low"],
+                    row["metrics.fused.rmse_vel_mps ci95 high"],
+                ],
                 "change_before_pct": _paired(runs[0], rs, before, rng),
                 "change_after_pct": _paired(runs[0], rs, after, rng),
                 "nees": s["nees"]["fused_mean"],

@@ -104,6 +104,7 @@ def test_the_commands_table_shows_each_weights_numbers_and_no_change_for_the_ref
     def row(weight, before, after):
         return {
             "rate_weight": weight, "rmse_pos_m": 11.1949, "rmse_ci": [10.93, 11.454],
+            "rmse_vel_mps": 0.4579, "rmse_vel_ci": [0.4528, 0.4631],
             "change_before_pct": before, "change_after_pct": after, "nees": 18.63,
             "variation_speed": 0.00041, "variation_turn": 0.00136, "fallbacks": 0, "steps": 60000,
             "solve_ms_median": 0.8812, "solve_ms_p95": 5.349, "iterations_median": 2.0,
@@ -118,8 +119,9 @@ def test_the_commands_table_shows_each_weights_numbers_and_no_change_for_the_ref
     }
     table = doctables.render_data("commands-study", data).splitlines()
     assert table[0].startswith("| rate_weight | fused RMSE (m) | change before 90° | change after 90° |")
-    assert table[2].startswith("| 0 | 11.19 [10.93, 11.45] | — | — | 18.6 |")
+    assert table[2].startswith("| 0 | 11.19 [10.93, 11.45] | — | — | 0.458 [0.453, 0.463] | 18.6 |")
     assert table[3] == (
-        "| 0.01 | 11.19 [10.93, 11.45] | +0.0 % [-0.0, +0.0] | -24.8 % [-26.5, -23.1] | 18.6 | 0.0004 "
+        "| 0.01 | 11.19 [10.93, 11.45] | +0.0 % [-0.0, +0.0] | -24.8 % [-26.5, -23.1] "
+        "| 0.458 [0.453, 0.463] | 18.6 | 0.0004 "
         "| 0.0014 | 0 of 60000 | 0.88 / 5.35 | 2 | 127 |"
     )
