@@ -17,7 +17,8 @@ runner (:mod:`scenarios.runner`) knows nothing else about it:
 * ``table(summary) -> str``: Markdown for ``table.md`` and the terminal;
 * ``figures(config, summary, results, folder) -> [paths]``: PNG figures;
 * ``HEADLINE``: ``{flattened summary key: (label with unit, "rms" | "mean" | None)}``, the numbers a
-  sweep plots and gives 95 % intervals over runs for;
+  sweep plots and gives 95 % intervals over runs for: ``"rms"`` an RMSE, ``"mean"`` the mean over
+  runs of a per-run value, positive like a NEES (:func:`scenarios.sweep.interval`), ``None`` none;
 * with a planner, ``planner_view(config, result) -> {name: array}``: one run as a solver comparison
   reads it (the fused track's ``pos2``/``vel2``, ``uav_xy``, ``truth_xy`` and the planner's per-step
   ``solve_ms``, ``iterations``, ``failed``, ``fallback``, ``cost``, ``violation``); ``run_once`` then
