@@ -448,17 +448,28 @@ def _flat(data, prefix="") -> dict:
     return {prefix: data}
 
 
-def differences(theirs: dict, ours: dict, missing: str = "its default", most: int = 3, added=True) -> str:
+def differences(
+    theirs: dict, ours: dict, missing: str = "its default", most: int = 3, added=True, unchanged=()
+) -> str:
     """The keys whose values differ between two configurations (nested data), as ``key = A there,
     B here``, at most ``most`` of them (and how many more), leaving out :data:`UNFINGERPRINTED`; a
     key one side lacks shows ``missing``; with ``added`` false, keys only ``ours`` has (options
-    added since ``theirs`` was written) are left out. ``""`` if none differ."""
+    added since ``theirs`` was written) are left out; ``unchanged``: keys ``ours`` has alone that
+    are known to behave as before they existed (as :data:`ADDED`: ``{key: value}``), left out
+    when at that value. ``""`` if none differ."""
     a, b = _flat(theirs), _flat(ours)
     skip = tuple(UNFINGERPRINTED)
+    unchanged = dict(unchanged)
+
+    def same_as_before(k):
+        return k not in a and k in unchanged and b.get(k) == unchanged[k]
+
     keys = [
         k
         for k in sorted(set(a) | (set(b) if added else set(a)))
-        if a.get(k, missing) != b.get(k, missing) and not any(k == s or k.startswith(s + ".") for s in skip)
+        if a.get(k, missing) != b.get(k, missing)
+        and not any(k == s or k.startswith(s + ".") for s in skip)
+        and not same_as_before(k)
     ]
     shown = [
         f"{k} = {_short(json.dumps(a[k]) if k in a else missing)} there, "

@@ -36,6 +36,7 @@ from tqdm import tqdm
 
 from scenarios import provenance
 from scenarios.config import (
+    ADDED,
     MAX_SUMMARY_BYTES,
     ScenarioError,
     differences,
@@ -131,6 +132,9 @@ def _what_differs(path: Path, stored, meta: dict) -> str:
             found = differences(theirs, meta["resolved"], missing="absent", added=False)
             if found:
                 return f"from its summary.json: {found}"
+            found = differences(theirs, meta["resolved"], missing="absent", unchanged=ADDED)
+            if found:  # the same values, but options added since, one of which behaves otherwise
+                return f"from its summary.json, options added since it was made: {found}"
     return "its file does not say which settings differ"
 
 

@@ -163,3 +163,28 @@ def test_markdown_table_aligns_columns():
     lines = text.splitlines()
     assert lines[0] == "| a         | long header |" and set(lines[1]) <= {"|", "-"}
     assert len({len(line) for line in lines}) == 1
+
+
+def test_an_older_folder_names_the_options_added_since_when_its_values_agree(tmp_path):
+    """A folder whose summary.json agrees on every key it has: the difference is an option added
+    since that behaves otherwise; the ones known to behave as before (ADDED) are left out."""
+    sc = load("tracking-6.2a", ["time.duration=4", "metrics.transient_s=1", "monte_carlo.runs=1"])
+    run_scenario(sc, tmp_path, progress=False)
+    path = runner.run_file(tmp_path, 0)
+    with np.load(path) as z:
+        arrays = {k: z[k] for k in z.files if k != "__meta__"}
+        meta = json.loads(str(z["__meta__"]))
+    del meta["config"]
+    meta["fingerprint"] = "0" * 16  # made by an older cooptrack
+    runner._save(path, arrays, meta)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    config = summary["provenance"]["config"]
+    del config["filter"]["q_rate"]  # added since, at its earlier behaviour (ADDED): not named
+    del config["planner"]["criterion"]  # added since (as if), behaving otherwise: named
+    (tmp_path / "summary.json").write_text(json.dumps(summary))
+    with pytest.raises(ScenarioError) as e:
+        run_scenario(sc, tmp_path, progress=False)
+    assert str(e.value).endswith(
+        '(from its summary.json, options added since it was made: planner.criterion = absent there, "D" '
+        "here); use another --out or remove the folder"
+    )
