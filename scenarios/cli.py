@@ -333,6 +333,7 @@ def _sweep(args) -> int:
 def _codegen(args) -> int:
     from nmpc import codegen
     from nmpc.solvers import SqpOptions
+    from scenarios.experiments.common import example_instances
     from scenarios.output import prepare_output
     from scenarios.scenario import load
 
@@ -348,8 +349,6 @@ def _codegen(args) -> int:
         return _error(str(e))
     except OSError as e:
         return _error(f"--out {args.out}: cannot write there ({e.strerror or e})")
-    from scenarios.experiments.common import example_instances
-
     example_instances(out / "instances.txt", sc.config, planner)
     print(f"written: {out} ({', '.join(sorted(p.name for p in out.iterdir()))})")
     print(f"build:   make -C {out}   (a C compiler and libm; see {out / 'README.md'})")
