@@ -18,6 +18,8 @@ cached solvers carry no state from one run to the next.
 * A worker that dies (killed, out of memory) is a :class:`WorkerDied` error, not a traceback. Dask
   first gives a lost worker's task to another worker (three times), so a sweep survives a lost
   machine; only the task that keeps killing its workers is an error.
+* **Local workers** are at most :data:`MAX_WORKERS_PER_CPU` per CPU this process may use: a run keeps
+  one core busy, so more gain nothing, and a mistyped count must not spawn thousands of processes.
 """
 
 from __future__ import annotations
@@ -42,6 +44,37 @@ class WorkerDied(RuntimeError):
 class ExecutorError(RuntimeError):
     """An executor cannot be used as asked (a missing extra, an unreachable scheduler, workers that
     run other code); the message names the option."""
+
+
+#: Most worker processes of this machine per CPU this process may use (``--workers``): a run keeps one
+#: core busy, so a pool or local cluster larger than the CPUs only shares them out; 4 per CPU leaves
+#: room to oversubscribe and still refuses a count that would spawn thousands of processes.
+MAX_WORKERS_PER_CPU = 4
+
+
+def cpus() -> int:
+    """The CPUs this process may run on (its affinity where the system tells it)."""
+    try:
+        return len(os.sched_getaffinity(0)) or 1
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def max_workers() -> int:
+    """The most local worker processes ``--workers`` may ask for on this machine."""
+    return MAX_WORKERS_PER_CPU * cpus()
+
+
+def _worker_count(workers) -> int:
+    if int(workers) != workers or workers < 1:
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    limit = max_workers()
+    if workers > limit:
+        raise ExecutorError(
+            f"--workers {workers}: must be 1 to {limit} on this machine ({MAX_WORKERS_PER_CPU} worker "
+            f"processes per CPU, {cpus()} CPUs); a run keeps a core busy, so more workers gain nothing"
+        )
+    return int(workers)
 
 
 class _Context:
@@ -149,9 +182,7 @@ class ProcessExecutor(_Context):
     batch to the next); otherwise once per :meth:`map`."""
 
     def __init__(self, workers: int):
-        if int(workers) != workers or workers < 1:
-            raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
-        self.workers = int(workers)
+        self.workers = _worker_count(workers)
         self._keep = False
         self._pool: ProcessPoolExecutor | None = None
 
@@ -230,10 +261,8 @@ class DaskExecutor(_Context):
             raise ExecutorError(
                 "--executor dask needs dask.distributed: pip install 'cooptrack[dask]'"
             ) from None
-        if workers is not None and (int(workers) != workers or workers < 1):
-            raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
         self.scheduler = scheduler
-        self.workers = int(workers or 1)
+        self.workers = 1 if workers is None else _worker_count(workers)
         self.timeout = timeout
         self._client = self._cluster = None
 
