@@ -28,6 +28,8 @@ import contextlib
 import logging
 import multiprocessing as mp
 import os
+import re
+import shlex
 import signal
 import sys
 import threading
@@ -244,6 +246,42 @@ def _exit_with_client_plugin(pid: int):
     return ExitWithClient()
 
 
+#: The protocols of a scheduler's address: distributed's comms that reach another process.
+SCHEMES = ("tcp", "tls", "ws", "wss")
+_HOST = r"(?:\[[0-9A-Za-z:.%]+\]|[A-Za-z0-9][A-Za-z0-9._-]*)"
+_DASK_ADDRESS = (
+    "a Dask scheduler's address is tcp://HOST:PORT (8786 by default), as `dask scheduler` prints it"
+)
+
+
+def _option(scheduler: str) -> str:
+    return f"--scheduler {shlex.quote(scheduler)}"
+
+
+def scheduler_address(scheduler: str) -> str:
+    """The address ``--scheduler`` names, in full (``tcp://`` if it gives no protocol), or an
+    :class:`ExecutorError` saying what is wrong with it."""
+    option = _option(scheduler)
+    scheme, sep, location = scheduler.partition("://")
+    if not sep:
+        scheme, location = "tcp", scheduler
+    if scheme.lower() in ("http", "https"):
+        host = re.match(rf"{_HOST}", location)
+        guess = f" (tcp://{host[0]}:8786?)" if host else ""
+        raise ExecutorError(f"{option}: a web address (the dashboard's?); {_DASK_ADDRESS}{guess}")
+    if scheme.lower() not in SCHEMES:
+        raise ExecutorError(
+            f"{option}: not a protocol of a Dask scheduler ({', '.join(f'{s}://' for s in SCHEMES)}); "
+            f"{_DASK_ADDRESS}"
+        )
+    if re.fullmatch(_HOST, location):
+        raise ExecutorError(f"{option}: no port; {_DASK_ADDRESS}")
+    match = re.fullmatch(rf"{_HOST}:([0-9]{{1,5}})", location)
+    if not match or not 0 < int(match[1]) < 65536:
+        raise ExecutorError(f"{option}: not HOST:PORT; {_DASK_ADDRESS}")
+    return f"{scheme.lower()}://{location}"
+
+
 #: What must match between the client and every worker for results to be the same.
 MATCHING = ("cooptrack", "casadi", "numpy", "scipy", "python")
 
@@ -262,6 +300,7 @@ class DaskExecutor(_Context):
                 "--executor dask needs dask.distributed: pip install 'cooptrack[dask]'"
             ) from None
         self.scheduler = scheduler
+        self._address = None if scheduler is None else scheduler_address(scheduler)
         self.workers = 1 if workers is None else _worker_count(workers)
         self.timeout = timeout
         self._client = self._cluster = None
@@ -283,7 +322,7 @@ class DaskExecutor(_Context):
             self._client.register_plugin(_exit_with_client_plugin(os.getpid()))
         else:
             try:
-                self._client = distributed.Client(self.scheduler, timeout=self.timeout)
+                self._client = distributed.Client(self._address, timeout=self.timeout)
             except (OSError, TimeoutError) as e:
                 raise ExecutorError(f"--scheduler {self.scheduler}: cannot connect ({e})") from None
             self._check_workers()
