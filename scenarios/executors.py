@@ -20,10 +20,17 @@ cached solvers carry no state from one run to the next.
   machine; only the task that keeps killing its workers is an error.
 * **Local workers** are at most :data:`MAX_WORKERS_PER_CPU` per CPU this process may use: a run keeps
   one core busy, so more gain nothing, and a mistyped count must not spawn thousands of processes.
+* **A scheduler address** is checked before anything runs (``tcp://HOST:PORT``, ``tls://``, ``ws://``,
+  ``wss://``, or ``HOST:PORT``); then the peer is asked who it is in Dask's own protocol, within the
+  executor's ``timeout``. Nothing listening, something else answering (a web server, garbage),
+  nothing answering, or a worker and not a scheduler: each is one :class:`ExecutorError` line. Every
+  later call that could block on the cluster (joining it, listing or checking its workers, cancelling,
+  closing) is bounded too.
 """
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import logging
 import multiprocessing as mp
@@ -31,6 +38,7 @@ import os
 import re
 import shlex
 import signal
+import socket
 import sys
 import threading
 import time
@@ -284,13 +292,86 @@ def scheduler_address(scheduler: str) -> str:
 
 #: What must match between the client and every worker for results to be the same.
 MATCHING = ("cooptrack", "casadi", "numpy", "scipy", "python")
+#: Longest wait for a scheduler's first worker to join, and for its workers to answer (a worker
+#: imports CasADi before it answers).
+WORKERS_S = 60.0
+
+
+class _TimedOut(Exception):
+    """A :func:`_bounded` call that did not return in time."""
+
+
+def _bounded(fn: Callable, seconds: float):
+    """``fn()``, in a daemon thread waited for at most ``seconds`` (then :class:`_TimedOut`; the thread
+    is left to finish or to die with the process). The wait is interruptible: Ctrl-C raises at once.
+
+    The thread blocks SIGINT, and so do the threads it starts and the processes those spawn (a signal
+    mask is inherited): Ctrl-C goes to this process's main thread only."""
+    outcome: dict = {}
+    done = threading.Event()
+
+    def run():
+        if hasattr(signal, "pthread_sigmask"):
+            signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        try:
+            outcome["result"] = fn()
+        except BaseException as e:  # handed to the waiting thread
+            outcome["error"] = e
+        finally:
+            done.set()
+
+    threading.Thread(target=run, daemon=True, name="cooptrack-dask-call").start()
+    if not done.wait(seconds):
+        raise _TimedOut
+    if "error" in outcome:
+        raise outcome["error"]
+    return outcome["result"]
+
+
+async def _identity(address: str, timeout: float, connection_args: dict) -> object:
+    """What the Dask server at ``address`` says it is (its ``identity``), asked as
+    :class:`distributed.core.rpc` asks: Dask's handshake, then ``{"op": "identity"}``."""
+    from distributed.comm import connect
+
+    comm = await connect(address, timeout=timeout, **connection_args)
+    try:
+        await comm.write({"op": "identity", "reply": True, "close": True})
+        return await comm.read()
+    finally:
+        comm.abort()
+
+
+def _unreachable(address: str, timeout: float) -> str:
+    """Why a TCP connection to ``address`` fails, in a few words (Dask's connect only says it timed
+    out, having retried)."""
+    host, _, port = address.partition("://")[2].rpartition(":")
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout).close()
+    except ConnectionRefusedError:
+        return "connection refused: nothing listens on that port"
+    except socket.gaierror as e:
+        return f"unknown host {host}: {e.strerror}"
+    except TimeoutError:
+        return f"no answer within {timeout:g} s: the host is down or a firewall drops the connection"
+    except OSError as e:
+        return e.strerror or _one_line(e)
+    return f"no connection within {timeout:g} s"
+
+
+def _one_line(e: BaseException) -> str:
+    text = " ".join(str(e).split())
+    return f"{type(e).__name__}: {text[:200]}" if text else type(e).__name__
 
 
 class DaskExecutor(_Context):
     """Run the tasks on a ``dask.distributed`` cluster: the one at ``scheduler`` (``tcp://host:8786``),
     or, without an address, a local cluster of ``workers`` processes of one thread each, started at the
     first batch and closed with the executor. Results are yielded as they arrive; every worker must
-    run the same cooptrack, CasADi, numpy, scipy and Python as this process (checked on connecting)."""
+    run the same cooptrack, CasADi, numpy, scipy and Python as this process (checked on connecting).
+
+    ``timeout`` bounds each step of connecting to a scheduler: the connection (``timeout`` s), Dask's
+    handshake and the scheduler's first answer (``timeout`` s more); waiting for workers takes up to
+    :data:`WORKERS_S`."""
 
     def __init__(self, workers: int | None = None, scheduler: str | None = None, timeout: float = 10.0):
         try:
@@ -321,33 +402,97 @@ class DaskExecutor(_Context):
             self._client = distributed.Client(self._cluster)
             self._client.register_plugin(_exit_with_client_plugin(os.getpid()))
         else:
-            try:
-                self._client = distributed.Client(self._address, timeout=self.timeout)
-            except (OSError, TimeoutError) as e:
-                raise ExecutorError(f"--scheduler {self.scheduler}: cannot connect ({e})") from None
+            self._check_scheduler()
+            self._client = self._ask(
+                "accept this client",
+                lambda: distributed.Client(self._address, timeout=self.timeout),
+                3 * self.timeout,
+            )
             self._check_workers()
         return self._client
+
+    def _check_scheduler(self) -> None:
+        """An :class:`ExecutorError` unless a Dask scheduler answers at the address within the
+        timeout (what else listens there, if anything, is said)."""
+        from distributed.comm import CommClosedError
+        from distributed.security import Security
+
+        option, t = _option(self.scheduler), self.timeout
+        args = Security().get_connection_args("client")
+        if self._address.startswith("tls://") and args.get("ssl_context") is None:
+            raise ExecutorError(
+                f"{option}: a TLS address, and Dask's configuration gives this client no certificate "
+                "(distributed.comm.tls.ca-file and distributed.comm.tls.client.cert)"
+            )
+        try:  # the outer bound: a host name whose look-up hangs
+            reply = _bounded(
+                lambda: asyncio.run(asyncio.wait_for(_identity(self._address, t, args), 2 * t)), 2 * t + 5
+            )
+        except _TimedOut:
+            raise ExecutorError(f"{option}: cannot connect (no answer within {2 * t + 5:g} s)") from None
+        except TimeoutError:  # connected (connect() gives up after t s), then no handshake
+            raise ExecutorError(
+                f"{option}: something accepted the connection but sent no Dask handshake within "
+                f"{2 * t:g} s: not a Dask scheduler; {_DASK_ADDRESS}"
+            ) from None
+        except Exception as e:
+            if type(e) is OSError:  # connect()'s own "Timed out trying to connect" (it retries)
+                raise ExecutorError(
+                    f"{option}: cannot connect ({_unreachable(self._address, t)}); is `dask scheduler` "
+                    "running there?"
+                ) from None
+            if isinstance(e, OSError):  # after connecting: Dask's CommClosedError, an SSL error
+                why = "" if isinstance(e, CommClosedError) else f" ({_one_line(e)})"
+                raise ExecutorError(
+                    f"{option}: the peer closed the connection during Dask's handshake{why}: not a Dask "
+                    f"scheduler, or one that wants another protocol (tls://?); {_DASK_ADDRESS}"
+                ) from None
+            # garbage read as a frame length (MemoryError), or as msgpack: anything at all
+            raise ExecutorError(
+                f"{option}: the peer does not speak the Dask protocol ({_one_line(e)}): not a Dask "
+                f"scheduler; {_DASK_ADDRESS}"
+            ) from None
+        kind = reply.get("type") if isinstance(reply, dict) else None
+        if kind != "Scheduler":
+            what = f"a Dask {kind.lower()}" if kind in ("Worker", "Nanny") else "a Dask server"
+            raise ExecutorError(f"{option}: {what} answers there, not a scheduler; {_DASK_ADDRESS}")
+
+    def _ask(self, what: str, fn: Callable, seconds: float | None = None, late: str | None = None):
+        """``fn()`` on the connected cluster, bounded by ``seconds`` (default twice the timeout): an
+        :class:`ExecutorError` saying it did not ``what`` in time (or ``late``), or the error it gave."""
+        option, seconds = _option(self.scheduler), seconds or 2 * self.timeout
+        try:
+            return _bounded(fn, seconds)
+        except (_TimedOut, TimeoutError):
+            raise ExecutorError(
+                late or f"{option}: the scheduler did not {what} within {seconds:g} s"
+            ) from None
+        except OSError as e:  # the connection was lost
+            raise ExecutorError(f"{option}: the scheduler did not {what} ({_one_line(e)})") from None
 
     def _check_workers(self) -> None:
         from scenarios import provenance
 
-        client = self._client
-        if not client.scheduler_info().get("workers"):
-            try:
-                client.wait_for_workers(1, timeout=60)
-            except TimeoutError:
-                raise ExecutorError(
-                    f"--scheduler {self.scheduler}: no worker joined within 60 s (start some with "
-                    f"`dask worker {self.scheduler} --nthreads 1`)"
-                ) from None
+        client, option = self._client, _option(self.scheduler)
+        if not self._ask("list its workers", client.scheduler_info).get("workers"):
+            self._ask(
+                "say when a worker joined",
+                lambda: client.wait_for_workers(1, timeout=WORKERS_S),
+                WORKERS_S + self.timeout,
+                late=f"{option}: no worker joined within {WORKERS_S:g} s (start some with "
+                f"`dask worker {self._address} --nthreads 1`)",
+            )
         ours = provenance.versions()
-        for address, theirs in client.run(provenance.versions).items():
+        theirs = self._ask("hear from its workers", lambda: client.run(provenance.versions), WORKERS_S)
+        for address, versions in theirs.items():
             differ = [
-                f"{k} {theirs.get(k)} (here {ours.get(k)})" for k in MATCHING if theirs.get(k) != ours.get(k)
+                f"{k} {versions.get(k)} (here {ours.get(k)})"
+                for k in MATCHING
+                if versions.get(k) != ours.get(k)
             ]
             if differ:
                 raise ExecutorError(
-                    f"--scheduler {self.scheduler}: worker {address} runs {', '.join(differ)}; install "
+                    f"{option}: worker {address} runs {', '.join(differ)}; install "
                     "the same versions on every worker"
                 )
 
@@ -369,22 +514,31 @@ class DaskExecutor(_Context):
                     ) from None
                 yield result
         except BaseException:  # an error, Ctrl-C, or the consumer stopped early
-            client.cancel(futures)
+            with contextlib.suppress(Exception):
+                _bounded(lambda: client.cancel(futures), self.timeout)
             raise
 
     def slots(self) -> int:
         """The local cluster's workers, or the threads of the scheduler's workers (connecting)."""
         if self.scheduler is None:
             return self.workers
-        workers = self._connect().scheduler_info().get("workers", {})
+        client = self._connect()
+        workers = self._ask("list its workers", client.scheduler_info).get("workers", {})
         return max(1, sum(int(w.get("nthreads", 1)) for w in workers.values()))
 
     def close(self) -> None:
-        if self._client is not None:
-            self._client.close()
-        if self._cluster is not None:
-            self._cluster.close()
+        client, cluster = self._client, self._cluster
         self._client = self._cluster = None
+
+        def close():
+            for thing in (client, cluster):
+                if thing is not None:
+                    with contextlib.suppress(Exception):
+                        thing.close(timeout=self.timeout)
+
+        if client is not None or cluster is not None:
+            with contextlib.suppress(_TimedOut):  # what is left ends with this process
+                _bounded(close, 3 * self.timeout)
 
 
 EXECUTORS = ("serial", "process", "dask")

@@ -1,6 +1,13 @@
 """The faults of ``--executor dask`` and ``--workers`` a new user meets: each ends in one line naming
 the option, within a bounded time, never a traceback, a hang or thousands of processes."""
 
+import contextlib
+import http.server
+import logging
+import socket
+import threading
+import time
+
 import pytest
 
 from scenarios import executors
@@ -56,3 +63,120 @@ def test_a_scheduler_address_is_completed_with_its_protocol():
     assert executors.scheduler_address("10.0.0.7:8786") == "tcp://10.0.0.7:8786"
     assert executors.scheduler_address("TLS://[::1]:8786") == "tls://[::1]:8786"
     assert executors.scheduler_address("ws://sched.example.org:8786") == "ws://sched.example.org:8786"
+
+
+# ---- a scheduler address where something else listens ---------------------------------------------
+HANG_BOUND_S = 15  # generous: with timeout=1 each fault ends in about 2 s
+
+
+@contextlib.contextmanager
+def _listener(on_accept):
+    """A TCP server on an ephemeral port of 127.0.0.1 that hands each connection to ``on_accept``."""
+    server = socket.create_server(("127.0.0.1", 0))
+    accepted = []
+
+    def serve():
+        while True:
+            try:
+                conn, _ = server.accept()
+            except OSError:  # closed
+                return
+            accepted.append(conn)
+            on_accept(conn)
+
+    threading.Thread(target=serve, daemon=True).start()
+    try:
+        yield f"tcp://127.0.0.1:{server.getsockname()[1]}"
+    finally:
+        with contextlib.suppress(OSError):
+            server.shutdown(socket.SHUT_RDWR)  # wakes accept()
+        server.close()
+        for conn in accepted:
+            conn.close()
+
+
+@contextlib.contextmanager
+def _http_server():
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), http.server.SimpleHTTPRequestHandler)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    try:
+        yield f"tcp://127.0.0.1:{server.server_address[1]}"
+    finally:
+        server.shutdown()
+        server.server_close()
+
+
+def _fails_within_the_bound(address, message):
+    t0 = time.monotonic()
+    with (
+        DaskExecutor(scheduler=address, timeout=1) as ex,
+        pytest.raises(ExecutorError, match=message) as e,
+    ):
+        list(ex.map(abs, [1]))
+    assert time.monotonic() - t0 < HANG_BOUND_S
+    assert str(e.value).startswith(f"--scheduler {address}: ") and "\n" not in str(e.value)
+
+
+@pytest.mark.parametrize(
+    "peer, message",
+    [
+        # 0xff * 8 read as a frame length is 16 EiB: distributed tried to allocate it
+        (lambda c: c.sendall(b"\xff" * 8), "does not speak the Dask protocol"),
+        (lambda c: None, "accepted the connection but sent no Dask handshake within 2 s"),
+        (lambda c: c.close(), "closed the connection during Dask's handshake"),
+    ],
+    ids=["garbage", "silent", "closes"],
+)
+def test_a_peer_that_is_not_a_dask_scheduler_is_one_line_within_a_bound(peer, message):
+    pytest.importorskip("distributed")
+    with _listener(peer) as address:
+        _fails_within_the_bound(address, message)
+
+
+def test_a_web_server_at_the_scheduler_address_is_one_line_within_a_bound():
+    pytest.importorskip("distributed")
+    with _http_server() as address:
+        _fails_within_the_bound(address, "not a Dask scheduler")
+
+
+def test_nothing_listening_at_the_scheduler_address_says_so():
+    pytest.importorskip("distributed")
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))  # a free port, not listened on
+        address = f"tcp://127.0.0.1:{s.getsockname()[1]}"
+    _fails_within_the_bound(address, "cannot connect \\(connection refused: nothing listens on that port\\)")
+
+
+@pytest.fixture
+def in_process_cluster():
+    """A scheduler on 127.0.0.1 with one worker, both in this process (started in about a second)."""
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(
+        n_workers=1,
+        processes=False,
+        protocol="tcp",
+        threads_per_worker=1,
+        dashboard_address=":0",
+        silence_logs=logging.ERROR,
+    ) as cluster:
+        yield cluster
+
+
+def test_a_dask_scheduler_passes_the_checks_and_runs_the_tasks(in_process_cluster):
+    with DaskExecutor(scheduler=in_process_cluster.scheduler_address, timeout=2) as ex:
+        assert ex.slots() == 1
+        assert sorted(ex.map(abs, [-1, 2, -3])) == [1, 2, 3]
+
+
+def test_a_worker_address_given_for_the_scheduler_is_named_as_such(in_process_cluster):
+    (worker,) = in_process_cluster.scheduler.workers
+    _fails_within_the_bound(worker, "a Dask worker answers there, not a scheduler")
+
+
+def test_a_scheduler_without_workers_is_one_line_after_the_wait(monkeypatch):
+    distributed = pytest.importorskip("distributed")
+    monkeypatch.setattr(executors, "WORKERS_S", 1.0)
+    with distributed.LocalCluster(
+        n_workers=0, processes=False, protocol="tcp", dashboard_address=":0", silence_logs=logging.ERROR
+    ) as cluster:
+        _fails_within_the_bound(cluster.scheduler_address, "no worker joined within 1 s")
