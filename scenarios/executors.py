@@ -341,9 +341,9 @@ async def _identity(address: str, timeout: float, connection_args: dict) -> obje
         comm.abort()
 
 
-def _unreachable(address: str, timeout: float) -> str:
+def _unreachable(address: str, timeout: float) -> str | None:
     """Why a TCP connection to ``address`` fails, in a few words (Dask's connect only says it timed
-    out, having retried)."""
+    out, having retried), or ``None`` if one can be made."""
     host, _, port = address.partition("://")[2].rpartition(":")
     try:
         socket.create_connection((host.strip("[]"), int(port)), timeout=timeout).close()
@@ -355,7 +355,7 @@ def _unreachable(address: str, timeout: float) -> str:
         return f"no answer within {timeout:g} s: the host is down or a firewall drops the connection"
     except OSError as e:
         return e.strerror or _one_line(e)
-    return f"no connection within {timeout:g} s"
+    return None
 
 
 def _one_line(e: BaseException) -> str:
@@ -436,13 +436,18 @@ class DaskExecutor(_Context):
                 f"{2 * t:g} s: not a Dask scheduler; {_DASK_ADDRESS}"
             ) from None
         except Exception as e:
-            if type(e) is OSError:  # connect()'s own "Timed out trying to connect" (it retries)
+            why = None
+            if type(e) is OSError:
+                try:
+                    why = _bounded(lambda: _unreachable(self._address, t), t + 5)
+                except _TimedOut:  # the host name's look-up
+                    why = f"no answer within {t + 5:g} s"
+            if why:  # connect()'s own "Timed out trying to connect" (it retries), and TCP fails too
                 raise ExecutorError(
-                    f"{option}: cannot connect ({_unreachable(self._address, t)}); is `dask scheduler` "
-                    "running there?"
+                    f"{option}: cannot connect ({why}); is `dask scheduler` running there?"
                 ) from None
             if isinstance(e, OSError):  # after connecting: Dask's CommClosedError, an SSL error
-                why = "" if isinstance(e, CommClosedError) else f" ({_one_line(e)})"
+                why = "" if isinstance(e, CommClosedError) or type(e) is OSError else f" ({_one_line(e)})"
                 raise ExecutorError(
                     f"{option}: the peer closed the connection during Dask's handshake{why}: not a Dask "
                     f"scheduler, or one that wants another protocol (tls://?); {_DASK_ADDRESS}"
