@@ -13,6 +13,9 @@ cached solvers carry no state from one run to the next.
   runs, a SIGINT handler records the interrupt and raises it again shortly after, until it surfaces
   in Python; a task that saw one is never returned. The process pool is stopped at once (pending
   tasks cancelled, workers terminated); runs in flight are lost, finished ones are already saved.
+  A local Dask cluster's worker processes start with SIGINT blocked (a Ctrl-C in a terminal reaches
+  every process of its foreground job): the client cancels the tasks and stops them within a second,
+  and the cluster logs nothing (a task's error or a lost worker reaches the client anyway).
 * **Orphans.** A worker exits as soon as its parent dies (``kill -9`` of the parent leaves no
   orphans: ``PR_SET_PDEATHSIG`` on Linux, and a watchdog thread everywhere).
 * A worker that dies (killed, out of memory) is a :class:`WorkerDied` error, not a traceback. Dask
@@ -242,7 +245,8 @@ class ProcessExecutor(_Context):
 
 
 def _exit_with_client_plugin(pid: int):
-    """A worker plugin for a local cluster: its worker processes end when the client process is gone."""
+    """A worker plugin for a local cluster: its worker processes end when the client process is gone,
+    and ignore Ctrl-C (the client stops them)."""
     import distributed
 
     class ExitWithClient(distributed.WorkerPlugin):
@@ -250,6 +254,8 @@ def _exit_with_client_plugin(pid: int):
 
         def setup(self, worker):
             _exit_with_parent(pid)
+            if threading.current_thread() is threading.main_thread():  # Ctrl-C is the client's
+                signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     return ExitWithClient()
 
@@ -292,6 +298,11 @@ def scheduler_address(scheduler: str) -> str:
 
 #: What must match between the client and every worker for results to be the same.
 MATCHING = ("cooptrack", "casadi", "numpy", "scipy", "python")
+#: Longest a local cluster may take to start (about 10 s for two workers on a busy 2-core machine).
+START_S = 120.0
+#: How long a local worker busy with a run is given to stop, when its cluster closes, before it is
+#: killed.
+QUICK_STOP_S = 0.5
 #: Longest wait for a scheduler's first worker to join, and for its workers to answer (a worker
 #: imports CasADi before it answers).
 WORKERS_S = 60.0
@@ -301,31 +312,69 @@ class _TimedOut(Exception):
     """A :func:`_bounded` call that did not return in time."""
 
 
-def _bounded(fn: Callable, seconds: float):
-    """``fn()``, in a daemon thread waited for at most ``seconds`` (then :class:`_TimedOut`; the thread
-    is left to finish or to die with the process). The wait is interruptible: Ctrl-C raises at once.
+def _bounded(fn: Callable, seconds: float, late: Callable | None = None):
+    """``fn()``, in a daemon thread waited for at most ``seconds`` (then :class:`_TimedOut`). The wait
+    is interruptible: Ctrl-C raises at once. If the wait ends first (timed out or interrupted), what
+    ``fn`` returns is handed to ``late`` (to close it) instead of being lost; the thread is otherwise
+    left to finish, or to die with the process.
 
     The thread blocks SIGINT, and so do the threads it starts and the processes those spawn (a signal
     mask is inherited): Ctrl-C goes to this process's main thread only."""
     outcome: dict = {}
+    lock = threading.Lock()
     done = threading.Event()
 
     def run():
         if hasattr(signal, "pthread_sigmask"):
             signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        result = error = None
         try:
-            outcome["result"] = fn()
+            result = fn()
         except BaseException as e:  # handed to the waiting thread
-            outcome["error"] = e
-        finally:
+            error = e
+        with lock:
+            outcome.update(result=result, error=error)
             done.set()
+            abandoned = outcome.get("abandoned", False)
+        if abandoned and error is None and late is not None:
+            late(result)
 
     threading.Thread(target=run, daemon=True, name="cooptrack-dask-call").start()
-    if not done.wait(seconds):
+    interrupted = True
+    try:
+        done.wait(seconds)
+        interrupted = False
+    finally:
+        with lock:
+            finished = done.is_set()
+            outcome["abandoned"] = not finished
+        if interrupted and finished and outcome["error"] is None and late is not None:
+            threading.Thread(target=late, args=(outcome["result"],), daemon=True).start()
+    if not finished:
         raise _TimedOut
-    if "error" in outcome:
+    if outcome["error"] is not None:
         raise outcome["error"]
     return outcome["result"]
+
+
+async def _stop_nannies(nannies) -> None:
+    await asyncio.gather(*(nanny.close(timeout=QUICK_STOP_S) for nanny in nannies))
+
+
+def _close_quietly(*things, timeout: float = 10.0) -> None:
+    """Close Dask clients and clusters, in this order, whatever state they are in. A local cluster's
+    workers are stopped at once (Dask gives a busy worker 4 s to finish first): its runs in flight
+    are lost either way."""
+    from distributed import SpecCluster
+
+    for thing in things:
+        if isinstance(thing, SpecCluster):  # a LocalCluster: its nannies
+            with contextlib.suppress(Exception):
+                thing.sync(_stop_nannies, list(thing.workers.values()), callback_timeout=timeout)
+    for thing in things:
+        if thing is not None:
+            with contextlib.suppress(Exception):
+                thing.close(timeout=timeout)
 
 
 async def _identity(address: str, timeout: float, connection_args: dict) -> object:
@@ -392,24 +441,49 @@ class DaskExecutor(_Context):
         if self._client is not None:
             return self._client
         if self.scheduler is None:
-            self._cluster = distributed.LocalCluster(
-                n_workers=self.workers,
-                threads_per_worker=1,
-                processes=True,
-                dashboard_address=":0",
-                silence_logs=logging.ERROR,
-            )
-            self._client = distributed.Client(self._cluster)
-            self._client.register_plugin(_exit_with_client_plugin(os.getpid()))
+            try:  # in a thread blocking SIGINT: the worker processes it spawns inherit the block
+                self._cluster, self._client = _bounded(
+                    self._start_local, START_S, late=lambda started: _close_quietly(*reversed(started))
+                )
+            except _TimedOut:
+                raise ExecutorError(
+                    f"--executor dask: a local cluster of {self.workers} workers did not start within "
+                    f"{START_S:g} s"
+                ) from None
         else:
             self._check_scheduler()
             self._client = self._ask(
                 "accept this client",
                 lambda: distributed.Client(self._address, timeout=self.timeout),
                 3 * self.timeout,
+                late=_close_quietly,
             )
             self._check_workers()
         return self._client
+
+    def _start_local(self):
+        """The local cluster and its client. Called in a :func:`_bounded` thread, which blocks SIGINT;
+        the worker processes spawned from the threads it starts inherit the block, so Ctrl-C reaches
+        the client only, which stops them."""
+        import distributed
+
+        if hasattr(signal, "pthread_sigmask"):
+            from multiprocessing import resource_tracker
+
+            resource_tracker.ensure_running()  # starting it unblocks SIGINT in its caller: do it first
+            signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        cluster = distributed.LocalCluster(
+            n_workers=self.workers,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=":0",
+            # its logs (here and in the workers) are noise: what matters reaches the client as a
+            # task's error or a lost worker, and stopping the cluster (Ctrl-C) logs errors
+            silence_logs=logging.CRITICAL,
+        )
+        client = distributed.Client(cluster)
+        client.register_plugin(_exit_with_client_plugin(os.getpid()))
+        return cluster, client
 
     def _check_scheduler(self) -> None:
         """An :class:`ExecutorError` unless a Dask scheduler answers at the address within the
@@ -462,15 +536,16 @@ class DaskExecutor(_Context):
             what = f"a Dask {kind.lower()}" if kind in ("Worker", "Nanny") else "a Dask server"
             raise ExecutorError(f"{option}: {what} answers there, not a scheduler; {_DASK_ADDRESS}")
 
-    def _ask(self, what: str, fn: Callable, seconds: float | None = None, late: str | None = None):
+    def _ask(self, what: str, fn: Callable, seconds: float | None = None, message=None, late=None):
         """``fn()`` on the connected cluster, bounded by ``seconds`` (default twice the timeout): an
-        :class:`ExecutorError` saying it did not ``what`` in time (or ``late``), or the error it gave."""
+        :class:`ExecutorError` saying it did not ``what`` in time (or ``message``), or the error it
+        gave. ``late``: as for :func:`_bounded`."""
         option, seconds = _option(self.scheduler), seconds or 2 * self.timeout
         try:
-            return _bounded(fn, seconds)
+            return _bounded(fn, seconds, late)
         except (_TimedOut, TimeoutError):
             raise ExecutorError(
-                late or f"{option}: the scheduler did not {what} within {seconds:g} s"
+                message or f"{option}: the scheduler did not {what} within {seconds:g} s"
             ) from None
         except OSError as e:  # the connection was lost
             raise ExecutorError(f"{option}: the scheduler did not {what} ({_one_line(e)})") from None
@@ -484,7 +559,7 @@ class DaskExecutor(_Context):
                 "say when a worker joined",
                 lambda: client.wait_for_workers(1, timeout=WORKERS_S),
                 WORKERS_S + self.timeout,
-                late=f"{option}: no worker joined within {WORKERS_S:g} s (start some with "
+                message=f"{option}: no worker joined within {WORKERS_S:g} s (start some with "
                 f"`dask worker {self._address} --nthreads 1`)",
             )
         ours = provenance.versions()
@@ -534,16 +609,9 @@ class DaskExecutor(_Context):
     def close(self) -> None:
         client, cluster = self._client, self._cluster
         self._client = self._cluster = None
-
-        def close():
-            for thing in (client, cluster):
-                if thing is not None:
-                    with contextlib.suppress(Exception):
-                        thing.close(timeout=self.timeout)
-
         if client is not None or cluster is not None:
             with contextlib.suppress(_TimedOut):  # what is left ends with this process
-                _bounded(close, 3 * self.timeout)
+                _bounded(lambda: _close_quietly(client, cluster, timeout=self.timeout), 3 * self.timeout)
 
 
 EXECUTORS = ("serial", "process", "dask")

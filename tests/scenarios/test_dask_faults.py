@@ -4,15 +4,22 @@ the option, within a bounded time, never a traceback, a hang or thousands of pro
 import contextlib
 import http.server
 import logging
+import os
+import select
+import signal
 import socket
+import subprocess
+import sys
 import threading
 import time
+from pathlib import Path
 
 import pytest
 
 from scenarios import executors
 from scenarios.cli import main
 from scenarios.executors import DaskExecutor, ExecutorError, ProcessExecutor, make_executor
+from tests.scenarios.test_faults import ROOT, _foreground_sigint
 
 
 @pytest.mark.parametrize("kind", ["process", "dask"])
@@ -180,3 +187,90 @@ def test_a_scheduler_without_workers_is_one_line_after_the_wait(monkeypatch):
         n_workers=0, processes=False, protocol="tcp", dashboard_address=":0", silence_logs=logging.ERROR
     ) as cluster:
         _fails_within_the_bound(cluster.scheduler_address, "no worker joined within 1 s")
+
+
+# ---- Ctrl-C under a local cluster -------------------------------------------------------------------
+def _group(pgid):
+    """Live (not zombie) processes of the process group ``pgid``, with their command lines (Linux /proc)."""
+    out = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+            if int(fields[2]) == pgid and fields[0] != "Z":
+                out[int(stat.parent.name)] = (stat.parent / "cmdline").read_bytes()
+        except OSError:
+            continue
+    return out
+
+
+def _workers(pgid):
+    return [p for p, cmd in _group(pgid).items() if b"spawn_main" in cmd]
+
+
+@pytest.mark.slow  # 5-15 s each: a local cluster starts, then stops
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+@pytest.mark.parametrize("when", ["starting", "busy", "idle"])
+def test_ctrl_c_under_a_local_dask_cluster_prints_only_the_interrupted_line(tmp_path, when):
+    """Ctrl-C reaches every process of the terminal's foreground group: the cluster's worker processes
+    must leave it to the client, print nothing, and end with it; whether they are starting, running
+    runs, or one is idle (its run saved, the other worker on the last run: a worker in that state
+    printed tracebacks)."""
+    pytest.importorskip("distributed")
+    out = tmp_path / "o"
+    runs, duration = ("3", "40") if when == "idle" else ("4", "400")
+    cmd = [
+        sys.executable,
+        "-m",
+        "scenarios.cli",
+        "run",
+        "tracking-6.2a",
+        "--executor",
+        "dask",
+        "--workers",
+        "2",
+        "--runs",
+        runs,
+        "--set",
+        f"time.duration={duration}",
+        "--set",
+        "metrics.transient_s=2",
+        "--out",
+        str(out),
+    ]
+    p = subprocess.Popen(
+        cmd,
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+        preexec_fn=_foreground_sigint,
+    )
+    err = b""
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline and b"run/s" not in err:  # the first progress output
+            if select.select([p.stderr], [], [], 1)[0]:
+                err += os.read(p.stderr.fileno(), 65536)
+        assert b"run/s" in err, err
+        if when in ("starting", "busy"):  # the worker processes exist (starting up)
+            while time.time() < deadline and len(_workers(p.pid)) < 2:
+                time.sleep(0.05)
+            assert len(_workers(p.pid)) == 2, "the workers did not start"
+        if when == "busy":  # and compute
+            time.sleep(4)
+        if when == "idle":
+            while time.time() < deadline and len(list((out / "runs").glob("run-*.npz"))) < 2:
+                time.sleep(0.05)
+        os.killpg(p.pid, signal.SIGINT)  # what Ctrl-C in a terminal does
+        _, rest = p.communicate(timeout=60)
+        err += rest
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+    text = err.decode(errors="replace")
+    assert p.returncode == 130 and "interrupted: finished runs are saved" in text
+    assert "Traceback" not in text and "distributed." not in text, text
+    deadline = time.time() + 15
+    while time.time() < deadline and _group(p.pid):
+        time.sleep(0.2)
+    assert not _group(p.pid), "processes of the run outlived it"
