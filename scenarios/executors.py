@@ -13,21 +13,36 @@ cached solvers carry no state from one run to the next.
   runs, a SIGINT handler records the interrupt and raises it again shortly after, until it surfaces
   in Python; a task that saw one is never returned. The process pool is stopped at once (pending
   tasks cancelled, workers terminated); runs in flight are lost, finished ones are already saved.
+  A local Dask cluster's worker processes start with SIGINT blocked (a Ctrl-C in a terminal reaches
+  every process of its foreground job): the client cancels the tasks and stops them within a second,
+  and the cluster logs nothing (a task's error or a lost worker reaches the client anyway).
 * **Orphans.** A worker exits as soon as its parent dies (``kill -9`` of the parent leaves no
   orphans: ``PR_SET_PDEATHSIG`` on Linux, and a watchdog thread everywhere).
 * A worker that dies (killed, out of memory) is a :class:`WorkerDied` error, not a traceback. Dask
   first gives a lost worker's task to another worker (three times), so a sweep survives a lost
   machine; only the task that keeps killing its workers is an error.
+* **Local workers** are at most :data:`MAX_WORKERS_PER_CPU` per CPU this process may use: a run keeps
+  one core busy, so more gain nothing, and a mistyped count must not spawn thousands of processes.
+* **A scheduler address** is checked before anything runs (``tcp://HOST:PORT``, ``tls://``, ``ws://``,
+  ``wss://``, or ``HOST:PORT``); then the peer is asked who it is in Dask's own protocol, within the
+  executor's ``timeout``. Nothing listening, something else answering (a web server, garbage),
+  nothing answering, or a worker and not a scheduler: each is one :class:`ExecutorError` line. Every
+  later call that could block on the cluster (joining it, listing or checking its workers, cancelling,
+  closing) is bounded too.
 """
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import logging
 import multiprocessing as mp
 import os
 import queue
+import re
+import shlex
 import signal
+import socket
 import sys
 import threading
 import time
@@ -48,6 +63,37 @@ class WorkerDied(RuntimeError):
 class ExecutorError(RuntimeError):
     """An executor cannot be used as asked (a missing extra, an unreachable scheduler, workers that
     run other code); the message names the option."""
+
+
+#: Most worker processes of this machine per CPU this process may use (``--workers``): a run keeps one
+#: core busy, so a pool or local cluster larger than the CPUs only shares them out; 4 per CPU leaves
+#: room to oversubscribe and still refuses a count that would spawn thousands of processes.
+MAX_WORKERS_PER_CPU = 4
+
+
+def cpus() -> int:
+    """The CPUs this process may run on (its affinity where the system tells it)."""
+    try:
+        return len(os.sched_getaffinity(0)) or 1
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def max_workers() -> int:
+    """The most local worker processes ``--workers`` may ask for on this machine."""
+    return MAX_WORKERS_PER_CPU * cpus()
+
+
+def _worker_count(workers) -> int:
+    if int(workers) != workers or workers < 1:
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    limit = max_workers()
+    if workers > limit:
+        raise ExecutorError(
+            f"--workers {workers}: must be 1 to {limit} on this machine ({MAX_WORKERS_PER_CPU} worker "
+            f"processes per CPU, {cpus()} CPUs); a run keeps a core busy, so more workers gain nothing"
+        )
+    return int(workers)
 
 
 class _Context:
@@ -124,10 +170,10 @@ class SerialExecutor(_Context):
                 yield result
 
 
-def _pool_worker(parent: int, queue) -> None:
-    """Process-pool worker initializer: end with ``parent``; report progress into ``queue``."""
+def _pool_worker(parent: int, reports) -> None:
+    """Process-pool worker initializer: end with ``parent``; report progress into ``reports``."""
     _exit_with_parent(parent)
-    progress.set_pool_queue(queue)
+    progress.set_pool_queue(reports)
 
 
 def _exit_with_parent(parent: int) -> None:
@@ -165,9 +211,7 @@ class ProcessExecutor(_Context):
     batch to the next); otherwise once per :meth:`map`."""
 
     def __init__(self, workers: int):
-        if int(workers) != workers or workers < 1:
-            raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
-        self.workers = int(workers)
+        self.workers = _worker_count(workers)
         self._keep = False
         self._pool: ProcessPoolExecutor | None = None
         self._queue = None
@@ -240,8 +284,20 @@ class ProcessExecutor(_Context):
             self._queue = None
 
 
+def _drain_events(reports: queue.SimpleQueue, on_progress) -> None:
+    """Hand the Dask workers' progress events that have arrived to ``on_progress``."""
+    while True:
+        try:
+            event = reports.get_nowait()
+        except queue.Empty:
+            return
+        if on_progress is not None and isinstance(event, dict):
+            on_progress(event.get("key"), float(event.get("fraction", 0.0)))
+
+
 def _exit_with_client_plugin(pid: int):
-    """A worker plugin for a local cluster: its worker processes end when the client process is gone."""
+    """A worker plugin for a local cluster: its worker processes end when the client process is gone,
+    and ignore Ctrl-C (the client stops them)."""
     import distributed
 
     class ExitWithClient(distributed.WorkerPlugin):
@@ -249,19 +305,173 @@ def _exit_with_client_plugin(pid: int):
 
         def setup(self, worker):
             _exit_with_parent(pid)
+            if threading.current_thread() is threading.main_thread():  # Ctrl-C is the client's
+                signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     return ExitWithClient()
 
 
+#: The protocols of a scheduler's address: distributed's comms that reach another process.
+SCHEMES = ("tcp", "tls", "ws", "wss")
+_HOST = r"(?:\[[0-9A-Za-z:.%]+\]|[A-Za-z0-9][A-Za-z0-9._-]*)"
+_DASK_ADDRESS = (
+    "a Dask scheduler's address is tcp://HOST:PORT (8786 by default), as `dask scheduler` prints it"
+)
+
+
+def _option(scheduler: str) -> str:
+    return f"--scheduler {shlex.quote(scheduler)}"
+
+
+def scheduler_address(scheduler: str) -> str:
+    """The address ``--scheduler`` names, in full (``tcp://`` if it gives no protocol), or an
+    :class:`ExecutorError` saying what is wrong with it."""
+    option = _option(scheduler)
+    scheme, sep, location = scheduler.partition("://")
+    if not sep:
+        scheme, location = "tcp", scheduler
+    if scheme.lower() in ("http", "https"):
+        host = re.match(rf"{_HOST}", location)
+        guess = f" (tcp://{host[0]}:8786?)" if host else ""
+        raise ExecutorError(f"{option}: a web address (the dashboard's?); {_DASK_ADDRESS}{guess}")
+    if scheme.lower() not in SCHEMES:
+        raise ExecutorError(
+            f"{option}: not a protocol of a Dask scheduler ({', '.join(f'{s}://' for s in SCHEMES)}); "
+            f"{_DASK_ADDRESS}"
+        )
+    if re.fullmatch(_HOST, location):
+        raise ExecutorError(f"{option}: no port; {_DASK_ADDRESS}")
+    match = re.fullmatch(rf"{_HOST}:([0-9]{{1,5}})", location)
+    if not match or not 0 < int(match[1]) < 65536:
+        raise ExecutorError(f"{option}: not HOST:PORT; {_DASK_ADDRESS}")
+    return f"{scheme.lower()}://{location}"
+
+
 #: What must match between the client and every worker for results to be the same.
 MATCHING = ("cooptrack", "casadi", "numpy", "scipy", "python")
+#: Longest a local cluster may take to start (about 10 s for two workers on a busy 2-core machine).
+START_S = 120.0
+#: How long a local worker busy with a run is given to stop, when its cluster closes, before it is
+#: killed.
+QUICK_STOP_S = 0.5
+#: Longest wait for a scheduler's first worker to join, and for its workers to answer (a worker
+#: imports CasADi before it answers).
+WORKERS_S = 60.0
+
+
+class _TimedOut(Exception):
+    """A :func:`_bounded` call that did not return in time."""
+
+
+def _bounded(fn: Callable, seconds: float, late: Callable | None = None):
+    """``fn()``, in a daemon thread waited for at most ``seconds`` (then :class:`_TimedOut`). The wait
+    is interruptible: Ctrl-C raises at once. If the wait ends first (timed out or interrupted), what
+    ``fn`` returns is handed to ``late`` (to close it) instead of being lost; the thread is otherwise
+    left to finish, or to die with the process.
+
+    The thread blocks SIGINT, and so do the threads it starts and the processes those spawn (a signal
+    mask is inherited): Ctrl-C goes to this process's main thread only."""
+    outcome: dict = {}
+    lock = threading.Lock()
+    done = threading.Event()
+
+    def run():
+        if hasattr(signal, "pthread_sigmask"):
+            signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        result = error = None
+        try:
+            result = fn()
+        except BaseException as e:  # handed to the waiting thread
+            error = e
+        with lock:
+            outcome.update(result=result, error=error)
+            done.set()
+            abandoned = outcome.get("abandoned", False)
+        if abandoned and error is None and late is not None:
+            late(result)
+
+    threading.Thread(target=run, daemon=True, name="cooptrack-dask-call").start()
+    interrupted = True
+    try:
+        done.wait(seconds)
+        interrupted = False
+    finally:
+        with lock:
+            finished = done.is_set()
+            outcome["abandoned"] = not finished
+        if interrupted and finished and outcome["error"] is None and late is not None:
+            threading.Thread(target=late, args=(outcome["result"],), daemon=True).start()
+    if not finished:
+        raise _TimedOut
+    if outcome["error"] is not None:
+        raise outcome["error"]
+    return outcome["result"]
+
+
+async def _stop_nannies(nannies) -> None:
+    await asyncio.gather(*(nanny.close(timeout=QUICK_STOP_S) for nanny in nannies))
+
+
+def _close_quietly(*things, timeout: float = 10.0) -> None:
+    """Close Dask clients and clusters, in this order, whatever state they are in. A local cluster's
+    workers are stopped at once (Dask gives a busy worker 4 s to finish first): its runs in flight
+    are lost either way."""
+    from distributed import SpecCluster
+
+    for thing in things:
+        if isinstance(thing, SpecCluster):  # a LocalCluster: its nannies
+            with contextlib.suppress(Exception):
+                thing.sync(_stop_nannies, list(thing.workers.values()), callback_timeout=timeout)
+    for thing in things:
+        if thing is not None:
+            with contextlib.suppress(Exception):
+                thing.close(timeout=timeout)
+
+
+async def _identity(address: str, timeout: float, connection_args: dict) -> object:
+    """What the Dask server at ``address`` says it is (its ``identity``), asked as
+    :class:`distributed.core.rpc` asks: Dask's handshake, then ``{"op": "identity"}``."""
+    from distributed.comm import connect
+
+    comm = await connect(address, timeout=timeout, **connection_args)
+    try:
+        await comm.write({"op": "identity", "reply": True, "close": True})
+        return await comm.read()
+    finally:
+        comm.abort()
+
+
+def _unreachable(address: str, timeout: float) -> str | None:
+    """Why a TCP connection to ``address`` fails, in a few words (Dask's connect only says it timed
+    out, having retried), or ``None`` if one can be made."""
+    host, _, port = address.partition("://")[2].rpartition(":")
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout).close()
+    except ConnectionRefusedError:
+        return "connection refused: nothing listens on that port"
+    except socket.gaierror as e:
+        return f"unknown host {host}: {e.strerror}"
+    except TimeoutError:
+        return f"no answer within {timeout:g} s: the host is down or a firewall drops the connection"
+    except OSError as e:
+        return e.strerror or _one_line(e)
+    return None
+
+
+def _one_line(e: BaseException) -> str:
+    text = " ".join(str(e).split())
+    return f"{type(e).__name__}: {text[:200]}" if text else type(e).__name__
 
 
 class DaskExecutor(_Context):
     """Run the tasks on a ``dask.distributed`` cluster: the one at ``scheduler`` (``tcp://host:8786``),
     or, without an address, a local cluster of ``workers`` processes of one thread each, started at the
     first batch and closed with the executor. Results are yielded as they arrive; every worker must
-    run the same cooptrack, CasADi, numpy, scipy and Python as this process (checked on connecting)."""
+    run the same cooptrack, CasADi, numpy, scipy and Python as this process (checked on connecting).
+
+    ``timeout`` bounds each step of connecting to a scheduler: the connection (``timeout`` s), Dask's
+    handshake and the scheduler's first answer (``timeout`` s more); waiting for workers takes up to
+    :data:`WORKERS_S`."""
 
     def __init__(self, workers: int | None = None, scheduler: str | None = None, timeout: float = 10.0):
         try:
@@ -270,10 +480,10 @@ class DaskExecutor(_Context):
             raise ExecutorError(
                 "--executor dask needs dask.distributed: pip install 'cooptrack[dask]'"
             ) from None
-        if workers is not None and (int(workers) != workers or workers < 1):
-            raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
         self.scheduler = scheduler
-        self.workers = int(workers or 1)
+        self._topic = f"cooptrack-progress-{os.getpid()}-{id(self):x}"
+        self._address = None if scheduler is None else scheduler_address(scheduler)
+        self.workers = 1 if workers is None else _worker_count(workers)
         self.timeout = timeout
         self._client = self._cluster = None
 
@@ -283,80 +493,195 @@ class DaskExecutor(_Context):
         if self._client is not None:
             return self._client
         if self.scheduler is None:
-            self._cluster = distributed.LocalCluster(
-                n_workers=self.workers,
-                threads_per_worker=1,
-                processes=True,
-                dashboard_address=":0",
-                silence_logs=logging.ERROR,
-            )
-            self._client = distributed.Client(self._cluster)
-            self._client.register_plugin(_exit_with_client_plugin(os.getpid()))
+            try:  # in a thread blocking SIGINT: the worker processes it spawns inherit the block
+                self._cluster, self._client = _bounded(
+                    self._start_local, START_S, late=lambda started: _close_quietly(*reversed(started))
+                )
+            except _TimedOut:
+                raise ExecutorError(
+                    f"--executor dask: a local cluster of {self.workers} workers did not start within "
+                    f"{START_S:g} s"
+                ) from None
         else:
-            try:
-                self._client = distributed.Client(self.scheduler, timeout=self.timeout)
-            except (OSError, TimeoutError) as e:
-                raise ExecutorError(f"--scheduler {self.scheduler}: cannot connect ({e})") from None
+            self._check_scheduler()
+            self._client = self._ask(
+                "accept this client",
+                lambda: distributed.Client(self._address, timeout=self.timeout),
+                3 * self.timeout,
+                late=_close_quietly,
+            )
             self._check_workers()
         return self._client
+
+    def _start_local(self):
+        """The local cluster and its client. Called in a :func:`_bounded` thread, which blocks SIGINT;
+        the worker processes spawned from the threads it starts inherit the block, so Ctrl-C reaches
+        the client only, which stops them."""
+        import distributed
+
+        if hasattr(signal, "pthread_sigmask"):
+            from multiprocessing import resource_tracker
+
+            resource_tracker.ensure_running()  # starting it unblocks SIGINT in its caller: do it first
+            signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        cluster = distributed.LocalCluster(
+            n_workers=self.workers,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=":0",
+            # its logs (here and in the workers) are noise: what matters reaches the client as a
+            # task's error or a lost worker, and stopping the cluster (Ctrl-C) logs errors
+            silence_logs=logging.CRITICAL,
+        )
+        client = distributed.Client(cluster)
+        client.register_plugin(_exit_with_client_plugin(os.getpid()))
+        return cluster, client
+
+    def _check_scheduler(self) -> None:
+        """An :class:`ExecutorError` unless a Dask scheduler answers at the address within the
+        timeout (what else listens there, if anything, is said)."""
+        from distributed.comm import CommClosedError
+        from distributed.security import Security
+
+        option, t = _option(self.scheduler), self.timeout
+        args = Security().get_connection_args("client")
+        if self._address.startswith("tls://") and args.get("ssl_context") is None:
+            raise ExecutorError(
+                f"{option}: a TLS address, and Dask's configuration gives this client no certificate "
+                "(distributed.comm.tls.ca-file and distributed.comm.tls.client.cert)"
+            )
+        try:  # the outer bound: a host name whose look-up hangs
+            reply = _bounded(
+                lambda: asyncio.run(asyncio.wait_for(_identity(self._address, t, args), 2 * t)), 2 * t + 5
+            )
+        except _TimedOut:
+            raise ExecutorError(f"{option}: cannot connect (no answer within {2 * t + 5:g} s)") from None
+        except TimeoutError:  # connected (connect() gives up after t s), then no handshake
+            raise ExecutorError(
+                f"{option}: something accepted the connection but sent no Dask handshake within "
+                f"{2 * t:g} s: not a Dask scheduler; {_DASK_ADDRESS}"
+            ) from None
+        except Exception as e:
+            why = None
+            if type(e) is OSError:
+                try:
+                    why = _bounded(lambda: _unreachable(self._address, t), t + 5)
+                except _TimedOut:  # the host name's look-up
+                    why = f"no answer within {t + 5:g} s"
+            if why:  # connect()'s own "Timed out trying to connect" (it retries), and TCP fails too
+                raise ExecutorError(
+                    f"{option}: cannot connect ({why}); is `dask scheduler` running there?"
+                ) from None
+            if isinstance(e, OSError):  # after connecting: Dask's CommClosedError, an SSL error
+                why = "" if isinstance(e, CommClosedError) or type(e) is OSError else f" ({_one_line(e)})"
+                raise ExecutorError(
+                    f"{option}: the peer closed the connection during Dask's handshake{why}: not a Dask "
+                    f"scheduler, or one that wants another protocol (tls://?); {_DASK_ADDRESS}"
+                ) from None
+            # garbage read as a frame length (MemoryError), or as msgpack: anything at all
+            raise ExecutorError(
+                f"{option}: the peer does not speak the Dask protocol ({_one_line(e)}): not a Dask "
+                f"scheduler; {_DASK_ADDRESS}"
+            ) from None
+        kind = reply.get("type") if isinstance(reply, dict) else None
+        if kind != "Scheduler":
+            what = f"a Dask {kind.lower()}" if kind in ("Worker", "Nanny") else "a Dask server"
+            raise ExecutorError(f"{option}: {what} answers there, not a scheduler; {_DASK_ADDRESS}")
+
+    def _ask(self, what: str, fn: Callable, seconds: float | None = None, message=None, late=None):
+        """``fn()`` on the connected cluster, bounded by ``seconds`` (default twice the timeout): an
+        :class:`ExecutorError` saying it did not ``what`` in time (or ``message``), or the error it
+        gave. ``late``: as for :func:`_bounded`."""
+        option, seconds = _option(self.scheduler), seconds or 2 * self.timeout
+        try:
+            return _bounded(fn, seconds, late)
+        except (_TimedOut, TimeoutError):
+            raise ExecutorError(
+                message or f"{option}: the scheduler did not {what} within {seconds:g} s"
+            ) from None
+        except OSError as e:  # the connection was lost
+            raise ExecutorError(f"{option}: the scheduler did not {what} ({_one_line(e)})") from None
 
     def _check_workers(self) -> None:
         from scenarios import provenance
 
-        client = self._client
-        if not client.scheduler_info().get("workers"):
-            try:
-                client.wait_for_workers(1, timeout=60)
-            except TimeoutError:
-                raise ExecutorError(
-                    f"--scheduler {self.scheduler}: no worker joined within 60 s (start some with "
-                    f"`dask worker {self.scheduler} --nthreads 1`)"
-                ) from None
+        client, option = self._client, _option(self.scheduler)
+        if not self._ask("list its workers", client.scheduler_info).get("workers"):
+            self._ask(
+                "say when a worker joined",
+                lambda: client.wait_for_workers(1, timeout=WORKERS_S),
+                WORKERS_S + self.timeout,
+                message=f"{option}: no worker joined within {WORKERS_S:g} s (start some with "
+                f"`dask worker {self._address} --nthreads 1`)",
+            )
         ours = provenance.versions()
-        for address, theirs in client.run(provenance.versions).items():
+        theirs = self._ask("hear from its workers", lambda: client.run(provenance.versions), WORKERS_S)
+        for address, versions in theirs.items():
             differ = [
-                f"{k} {theirs.get(k)} (here {ours.get(k)})" for k in MATCHING if theirs.get(k) != ours.get(k)
+                f"{k} {versions.get(k)} (here {ours.get(k)})"
+                for k in MATCHING
+                if versions.get(k) != ours.get(k)
             ]
             if differ:
                 raise ExecutorError(
-                    f"--scheduler {self.scheduler}: worker {address} runs {', '.join(differ)}; install "
+                    f"{option}: worker {address} runs {', '.join(differ)}; install "
                     "the same versions on every worker"
                 )
 
-    def map(self, fn: Callable, tasks: Iterable) -> Iterator:
+    def reporter(self):
+        """How a task reports its progress (:mod:`scenarios.progress`): events on this executor's
+        own topic, which :meth:`map` subscribes to."""
+        return progress.DaskTopic(self._topic)
+
+    def map(self, fn: Callable, tasks: Iterable, on_progress=None) -> Iterator:
         import distributed
 
         tasks = list(tasks)
         if not tasks:
             return
         client = self._connect()
+        reports: queue.SimpleQueue = queue.SimpleQueue()
+        if on_progress is not None:  # the handler runs on the client's thread: hand over, no more
+            client.subscribe_topic(self._topic, lambda event: reports.put(event[1]))
         futures = [client.submit(fn, t, pure=False) for t in tasks]
+        pending = distributed.as_completed(futures)
         try:
-            for fut in distributed.as_completed(futures):
-                try:
-                    result = fut.result()
-                except distributed.KilledWorker:
-                    raise WorkerDied(
-                        "a task killed every Dask worker it was given to (killed, or out of memory?)"
-                    ) from None
-                yield result
+            while not pending.is_empty():
+                done = pending.next_batch(block=False) if pending.has_ready() else []
+                if not done:
+                    time.sleep(POLL_S)
+                _drain_events(reports, on_progress)
+                for fut in done:
+                    try:
+                        result = fut.result()
+                    except distributed.KilledWorker:
+                        raise WorkerDied(
+                            "a task killed every Dask worker it was given to (killed, or out of memory?)"
+                        ) from None
+                    yield result
         except BaseException:  # an error, Ctrl-C, or the consumer stopped early
-            client.cancel(futures)
+            with contextlib.suppress(Exception):
+                _bounded(lambda: client.cancel(futures), self.timeout)
             raise
+        finally:
+            if on_progress is not None:
+                with contextlib.suppress(Exception):
+                    client.unsubscribe_topic(self._topic)
 
     def slots(self) -> int:
         """The local cluster's workers, or the threads of the scheduler's workers (connecting)."""
         if self.scheduler is None:
             return self.workers
-        workers = self._connect().scheduler_info().get("workers", {})
+        client = self._connect()
+        workers = self._ask("list its workers", client.scheduler_info).get("workers", {})
         return max(1, sum(int(w.get("nthreads", 1)) for w in workers.values()))
 
     def close(self) -> None:
-        if self._client is not None:
-            self._client.close()
-        if self._cluster is not None:
-            self._cluster.close()
+        client, cluster = self._client, self._cluster
         self._client = self._cluster = None
+        if client is not None or cluster is not None:
+            with contextlib.suppress(_TimedOut):  # what is left ends with this process
+                _bounded(lambda: _close_quietly(client, cluster, timeout=self.timeout), 3 * self.timeout)
 
 
 EXECUTORS = ("serial", "process", "dask")

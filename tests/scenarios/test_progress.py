@@ -80,3 +80,14 @@ def test_progress_does_not_change_a_run(tmp_path, reports):
 
 def test_advance_outside_a_unit_does_nothing():
     progress.advance(1, 2)  # a library call, no bar: nothing happens
+
+
+@pytest.mark.slow  # a local Dask cluster: about 10 s
+def test_dask_workers_report_their_batch_as_events(tmp_path, reports):
+    from scenarios.executors import DaskExecutor
+
+    sc = load("tracking-6.2a", TINY)
+    with DaskExecutor(2) as dask:
+        dask.batch = 2
+        run_scenario(sc, tmp_path, dask, progress=True)
+    assert reports and {k for k, _ in reports} == {0} and reports[-1] == (0, 1.0)
