@@ -115,7 +115,10 @@ def test_an_experiment_added_as_the_guide_says_runs_and_survives_a_new_defaulted
     # another value of the option is another scenario: refused, naming the folder
     capsys.readouterr()
     assert main(["run", str(scenario), "--quiet", "--out", str(out), "--set", "toy.gain=2.0"]) == 2
-    assert "holds a run of a different scenario" in capsys.readouterr().err
+    assert (
+        "holds a run of a different configuration (toy.gain = its default there, 2.0 here)"
+        in capsys.readouterr().err
+    )
 
 
 def test_the_fingerprint_holds_the_non_default_values_and_the_tags():
