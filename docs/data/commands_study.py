@@ -2,6 +2,8 @@
 
     python docs/data/commands_study.py SWEEP_FOLDER --json docs/data/commands-6.2a.json \
         --figure docs/img/commands-6.2a.png
+    python docs/data/commands_study.py - --json - --tradeoff docs/img/commands-tradeoff.png \
+        docs/data/commands-6.2a.json docs/data/commands-6.2b.json docs/data/commands-6.2c.json
 
 SWEEP_FOLDER is a finished ``cooptrack sweep SCENARIO --grid planner.rate_weight=...`` of a
 closed-loop scenario. Each row is one point: the fused position RMSE after the transient (and the
@@ -109,19 +111,20 @@ def study(folder: Path) -> dict:
         here = ""
     return {
         "scenario": sweep["sweep"]["source"],
+        "name": s0["scenario"],
         "overrides": [o for o in sweep["sweep"]["overrides"] if not o.startswith("planner.rate_weight")],
         "transient_s": transient,
         "t90_s": t90,
         "runs_code": sorted({c for r in out for c in r["code"]}),
         "summarised_at": here,
-        "command": "cooptrack sweep paper-6.2a --grid planner.rate_weight="
+        "command": f"cooptrack sweep {s0['scenario']} --grid planner.rate_weight="
         + ",".join(p.split("=", 1)[1] for p in points)
         + f" --runs {out[0]['runs']} --workers 2 --set planner.solver=codegen",
         "rows": out,
     }
 
 
-def figure(folder: Path, data: dict, path: Path, shown=("0", "1e-2")) -> None:
+def figure(folder: Path, data: dict, path: Path, shown=("0", "1e-4")) -> None:
     """Run 0's turn-rate commands of the first UAV at two rate weights, and the fused RMSE over the
     runs (a 20 s moving average) at every rate weight, against time."""
     import matplotlib
@@ -157,10 +160,59 @@ def figure(folder: Path, data: dict, path: Path, shown=("0", "1e-2")) -> None:
     bottom.set_xlim(data["transient_s"], None)
     bottom.set_ylabel("fused position RMSE (m, 20 s average)")
     bottom.set_xlabel("time (s)")
-    bottom.set_title(f"fused RMSE over {data['rows'][0]['runs']} runs")
+    bottom.set_title(f"fused RMSE over {data['rows'][0]['runs']} runs (the same at every weight before 90°)")
     bottom.legend(loc="upper right", fontsize=8, ncol=2)
-    fig.suptitle("paper-6.2a, generated planner: the rate weight against the commands' chatter")
+    fig.suptitle(f"{data['name']}, generated planner: the rate weight against the commands' chatter")
     fig.savefig(path, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+
+
+def tradeoff_figure(studies: list[dict], path: Path) -> None:
+    """Against the rate weight, per scenario: the turn-rate command's change per step, the fused
+    position's paired change after 90 deg and the fused velocity RMSE's change (both against
+    ``rate_weight = 0``)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4.2), layout="constrained")
+    # stacked: the first scenario widest and lowest, each next thinner on top with its own dashes
+    styles = (
+        {"marker": "o", "ms": 9, "lw": 3.5, "ls": "-", "alpha": 0.55, "zorder": 2},
+        {"marker": "s", "ms": 6, "lw": 2.0, "ls": "--", "alpha": 0.9, "zorder": 3},
+        {"marker": "^", "ms": 5, "lw": 1.2, "ls": ":", "alpha": 1.0, "zorder": 4},
+        {"marker": "D", "ms": 4, "lw": 1.0, "ls": "-.", "alpha": 1.0, "zorder": 5},
+    )
+    for data, st in zip(studies, styles, strict=False):
+        rows = data["rows"]
+        w = [r["rate_weight"] for r in rows]
+        ref = rows[0]
+        lo_hi = np.array([r["change_after_pct"][1:] for r in rows])
+        after = np.array([r["change_after_pct"][0] for r in rows])
+        axes[0].plot(w, [100 * r["variation_turn"] for r in rows], **st, label=data["name"])
+        axes[1].errorbar(w, after, yerr=[after - lo_hi[:, 0], lo_hi[:, 1] - after], capsize=3, **st)
+        axes[2].plot(w, [100 * (r["rmse_vel_mps"] / ref["rmse_vel_mps"] - 1) for r in rows], **st)
+    labels = (
+        "turn-rate command's change per step\n(% of its range, t >= 100 s)",
+        "fused position RMSE after 90°,\nchange against rate_weight = 0 (%)",
+        "fused velocity RMSE, t >= 100 s,\nchange against rate_weight = 0 (%)",
+    )
+    values = sorted({r["rate_weight"] for d in studies for r in d["rows"]})
+    for ax, label in zip(axes, labels, strict=True):
+        ax.set_xscale("symlog", linthresh=min(v for v in values if v > 0), linscale=0.5)
+        ax.set_xticks(values, [f"{v:g}" for v in values])
+        ax.set_xlabel("planner.rate_weight (symlog scale)")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].set_yscale("log")
+    for ax in axes[1:]:
+        ax.axhline(0.0, color="k", lw=0.8)
+    axes[0].legend(fontsize=8)
+    fig.suptitle(
+        "The rate weight: the commands' chatter against the fused track (generated planner, 20 runs each)"
+    )
+    fig.savefig(path, dpi=120)
     plt.close(fig)
 
 
@@ -169,7 +221,17 @@ def main(argv=None) -> int:
     p.add_argument("folder", type=Path)
     p.add_argument("--json", type=Path, required=True)
     p.add_argument("--figure", type=Path, help="also draw the study's figure (PNG)")
+    p.add_argument(
+        "--tradeoff",
+        nargs="+",
+        type=Path,
+        metavar="PNG JSON",
+        help="draw the trade-off figure PNG of the studies' JSON files instead (no folder read)",
+    )
     args = p.parse_args(argv)
+    if args.tradeoff:
+        tradeoff_figure([json.loads(f.read_text()) for f in args.tradeoff[1:]], args.tradeoff[0])
+        return 0
     data = study(args.folder)
     args.json.write_text(json.dumps(data, indent=1) + "\n")
     if args.figure:
