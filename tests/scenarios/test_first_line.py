@@ -20,6 +20,7 @@ from scenarios.scenario import load
 
 ROOT = Path(__file__).resolve().parents[2]
 TINY = ["time.duration=30", "metrics.transient_s=10", "monte_carlo.runs=2"]
+INTERRUPTED = "interrupted: finished runs are saved; rerun the same command to resume"
 
 
 def _fails(argv, capsys, code=2) -> str:
@@ -57,7 +58,9 @@ def test_ctrl_c_in_the_first_seconds_is_the_one_interrupted_line(tmp_path, delay
             p.kill()
     text = err.decode()
     assert "Traceback" not in text, text
-    assert p.returncode == 130 and "interrupted" in text, (p.returncode, text)
+    # 130, or the end by SIGINT a shell reports as 130 too (seen when the suite's Dask tests shared
+    # the worker process; the one line is printed either way)
+    assert p.returncode in (130, -signal.SIGINT) and text.strip() == INTERRUPTED, (p.returncode, text)
 
 
 # ---- --out ----------------------------------------------------------------------------------------
