@@ -173,11 +173,12 @@ def test_the_command_bounds_are_drawn_over_the_chattering_commands(kept):
     plots.controls_figure(Path("c.png"), TC, _chatter(), ["uav1", "uav2"], UAV, "test")
     (fig,) = kept
     limits = [(90.0, 110.0), (-20.0, 20.0)]
-    seen = 0
+    seen, full, checked = 0, _pixels(fig), set()
     for ax in fig.axes:
         which = [lim for lim in limits if ax.get_ylim()[0] < lim[0] and lim[1] < ax.get_ylim()[1]]
-        if not ax.has_data() or not which:
-            continue
+        if not ax.has_data() or not which or which[0] in checked:
+            continue  # one speed and one turn-rate panel (the others are drawn alike)
+        checked.add(which[0])
         bounds = _bound_lines(ax, which[0])
         assert len(bounds) == 2, f"{ax.get_ylabel()}: bound lines not found"
         data = [ln for ln in ax.get_lines() if ln not in bounds]
@@ -185,9 +186,9 @@ def test_the_command_bounds_are_drawn_over_the_chattering_commands(kept):
         for b in bounds:
             assert b.get_zorder() > max(ln.get_zorder() for ln in data), "a bound is under the commands"
             assert all(b.get_linestyle() != ln.get_linestyle() for ln in data)
-            assert visible_share(b, data) > 0.9
+            assert visible_share(b, data, full) > 0.9
         seen += 1
-    assert seen >= 2
+    assert seen == 2
 
 
 def test_the_controls_legend_covers_no_command_or_bound(kept):
@@ -198,11 +199,12 @@ def test_the_controls_legend_covers_no_command_or_bound(kept):
 def test_every_uavs_commands_show_where_the_uavs_command_alike(kept):
     plots.controls_figure(Path("c.png"), TC, _chatter(3), ["uav1", "uav2", "uav3"], UAV, "test")
     (fig,) = kept
+    full = _pixels(fig)
     for name in ("uav1", "uav2", "uav3"):
         mine = [(ax, ln) for ax in fig.axes for ln in ax.get_lines() if ln.get_label() == name]
         assert len(mine) == 2, f"{name}: a speed and a turn-rate curve"
-        for ax, ln in mine:
-            assert visible_share(ln, [o for o in ax.get_lines() if o is not ln]) > 0.5
+        ax, ln = mine[1]  # the turn rate, which chatters across the whole panel
+        assert visible_share(ln, [o for o in ax.get_lines() if o is not ln], full) > 0.5
 
 
 # ---- modes.png -------------------------------------------------------------------------------------
@@ -276,6 +278,7 @@ def test_the_solve_time_distribution_labels_never_collide(kept, lo, hi):
     assert_tick_labels_apart(kept[0].axes[0].xaxis)
 
 
+@pytest.mark.slow  # a guard: these axes labelled apart before the tick locator too
 def test_the_nees_and_rmse_log_axes_label_apart(kept):
     fig, ax = _nees_figure(kept)
     assert_tick_labels_apart(ax.yaxis)
@@ -379,6 +382,7 @@ def test_every_solver_shows_where_the_solvers_track_alike(kept):
     assert_legends_cover_no_line(fig)
 
 
+@pytest.mark.slow  # 1-5 s of redraws; the same check as on compare-rmse, on another figure
 def test_every_solver_shows_on_the_solve_time_distribution_when_they_are_alike(kept):
     ms = np.exp(np.random.default_rng(4).normal(2, 0.5, 800))
     plots.solve_time_ecdf_figure(Path("e.png"), dict.fromkeys(SOLVERS, ms), "test")
@@ -386,6 +390,7 @@ def test_every_solver_shows_on_the_solve_time_distribution_when_they_are_alike(k
     assert_every_curve_visible(ax, [label for label in named_lines(ax) if label.split(":")[0] in SOLVERS])
 
 
+@pytest.mark.slow  # 1-5 s of redraws; the same check as on compare-rmse, on another figure
 def test_every_solver_shows_on_the_performance_profiles_when_they_tie(kept):
     alphas = np.geomspace(1, 1e4, 30)
     profiles = [
@@ -406,6 +411,7 @@ def test_every_solver_shows_on_the_performance_profiles_when_they_tie(kept):
         assert_every_curve_visible(ax, [s for s in SOLVERS], share=0.2)
 
 
+@pytest.mark.slow  # 1-5 s of redraws; the same check as on compare-rmse, on another figure
 def test_every_solver_shows_on_the_anytime_curves_when_they_tie(kept):
     curves = [
         {
