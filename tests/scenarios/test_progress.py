@@ -78,8 +78,21 @@ def test_progress_does_not_change_a_run(tmp_path, reports):
                     np.testing.assert_array_equal(a[k], b[k])
 
 
-def test_advance_outside_a_unit_does_nothing():
-    progress.advance(1, 2)  # a library call, no bar: nothing happens
+def test_reports_go_to_the_unit_open_and_nowhere_outside_one(monkeypatch):
+    monkeypatch.setattr(progress, "INTERVAL", 0.0)
+    got = []
+
+    class Recorder:
+        def send(self, key, fraction):
+            got.append((key, fraction))
+
+    with progress.unit(Recorder(), 7):
+        progress.advance(1, 4)
+        with progress.unit(None, 8):  # a unit without a bar: nothing sent
+            progress.advance(2, 4)
+        progress.advance(4, 4)
+    progress.advance(3, 4)  # a library call outside any unit: nothing sent
+    assert got == [(7, 0.25), (7, 1.0)]
 
 
 @pytest.mark.slow  # a local Dask cluster: about 10 s
