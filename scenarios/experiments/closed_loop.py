@@ -54,6 +54,8 @@ from scenarios import plots
 from scenarios.config import Name, ScenarioConfig, unique_names
 from scenarios.experiments import replay
 from scenarios.experiments.common import (
+    MIN_PLATFORM_RANGE,
+    MIN_TARGET_RANGE,
     PLANNER_KEYS,
     ImmByDefault,
     Target,
@@ -676,6 +678,14 @@ def planner_view(cfg: ClosedLoopScenario, result: dict) -> dict[str, np.ndarray]
 
 
 # ---- summary ---------------------------------------------------------------------------------------
+def _min_platform_range(cfg, states) -> float:
+    """The smallest 3-D distance between a UAV (at ``planner.uav.altitude``) and a platform, over
+    ``states (runs, K1, n_uav, 5)``."""
+    uav = np.concatenate([states[..., :2], np.full(states.shape[:-1] + (1,), cfg.planner.uav.altitude)], -1)
+    plats = np.array([p.position for p in cfg.platforms])  # (n_p, 3)
+    return float(np.linalg.norm(uav[..., None, :] - plats, axis=-1).min())
+
+
 def _tracks(cfg):
     """``[(summary key, stored prefix)]``: every local track, then the fused one."""
     return [(f"{m}/{u.name}", f"{m}/{u.name}") for m in LOCAL for u in cfg.uavs] + [("fused", "fused")]
@@ -742,7 +752,10 @@ def summarise(cfg: ClosedLoopScenario, results: list[dict]) -> dict:
                 _stack(results, "planner/controls"), cfg.planner.uav, t, tr
             ),
         },
-        "geometry": {"min_range_m": float(ranges.min())},
+        "geometry": {
+            "min_range_m": float(ranges.min()),
+            "min_platform_range_m": _min_platform_range(cfg, states),
+        },
         "definitions": {
             "rmse_pos_m": "horizontal position of the track, over runs and steps with t >= transient_s",
             "rmse_vel_mps": "horizontal velocity of the track, t >= transient_s",
@@ -760,6 +773,8 @@ def summarise(cfg: ClosedLoopScenario, results: list[dict]) -> dict:
             "(2 if consistent, band band_95_2dof)",
             "los_separation_deg": "angle between two UAVs' lines of sight to the target, per UAV pair",
             "min_range_m": "smallest horizontal UAV-target range over all runs, UAVs and steps",
+            "min_platform_range_m": "smallest 3-D UAV-platform distance over all runs, UAVs, platforms "
+            "and steps (the UAVs at planner.uav.altitude)",
             "cost_mean": "planner: mean over runs and solved steps of the cost J of the applied plan",
             "command_variation": "planner: mean |u_k - u_(k-1)| of the applied speed and turn-rate "
             "commands over runs, UAVs and steps with t >= transient_s, in units of each command's "
@@ -920,6 +935,16 @@ def table(summary: dict) -> str:
         )
         lines += ["", f"Line-of-sight separation, start -> end (mean after the transient): {seps}."]
     lines += ["", f"Closest horizontal approach to the target: {g['min_range_m'] / 1e3:.1f} km."]
+    near = [
+        f"{what} came within {g[key]:.0f} m (less than the {limit:g} m a scenario may start at)"
+        for what, key, limit in (
+            ("a UAV and the target", "min_range_m", MIN_TARGET_RANGE),
+            ("a UAV and a platform", "min_platform_range_m", MIN_PLATFORM_RANGE),
+        )
+        if g.get(key) is not None and g[key] < limit
+    ]
+    if near:
+        lines += ["", f"**Warning**: {'; '.join(near)}: the geometry was degenerate during the run."]
     lines += ["", platform_angle_table(summary)]
     return "\n".join(lines) + "\n"
 

@@ -250,3 +250,18 @@ def test_differences_names_keys_and_values():
     assert differences(theirs, theirs) == ""
     many = differences({f"k{i}": i for i in range(5)}, {})
     assert many.endswith("k2 = 2 there, its default here and 2 more")
+
+
+def test_a_uav_that_flies_near_a_platform_is_named_in_the_table(tmp_path):
+    """The start is checked when the scenario loads; where the planned UAVs fly later, the summary
+    gives the closest UAV-platform distance and the table warns when it is under the limit."""
+    short = ["time.duration=30", "metrics.transient_s=5", "monte_carlo.runs=1"]
+    first = run_scenario(load("paper-6.2a", short), tmp_path / "a", progress=False)
+    assert first["geometry"]["min_platform_range_m"] > MIN_PLATFORM_RANGE
+    assert "**Warning**" not in (tmp_path / "a" / "table.md").read_text()
+    with np.load(run_file(tmp_path / "a", 0)) as z:
+        x, y = z["uav/states"][50, 0, :2]  # uav1 at t = 25 s
+    near = load("paper-6.2a", [*short, f"platforms.0.position=[{x}, {y}, 2000.0]"])
+    summary = run_scenario(near, tmp_path / "b", progress=False)
+    assert summary["geometry"]["min_platform_range_m"] < 100.0
+    assert "**Warning**: a UAV and a platform came within" in (tmp_path / "b" / "table.md").read_text()
