@@ -16,7 +16,7 @@
     cooptrack codegen SCENARIO --out DIR [--set ...]  the scenario's planner as self-contained C
 
 options: --runs N, --seed S, --workers W, --executor serial|process|dask, --scheduler ADDRESS,
---out DIR, --set key=value (repeatable), --quiet.
+--scheduler-timeout SECONDS, --batch N, --out DIR, --set key=value (repeatable), --quiet.
 Bad input is one line naming the key and exits with status 2; a failed run exits with 1.
 """
 
@@ -94,6 +94,14 @@ def _run_options(p, out_help):
         metavar="ADDRESS",
         help="a running Dask scheduler (tcp://host:8786); implies --executor dask. Without it, "
         "--executor dask starts a local cluster of --workers processes",
+    )
+    p.add_argument(
+        "--scheduler-timeout",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="with --scheduler: how long connecting, and the scheduler's first answer, may each take "
+        "(default 10 s)",
     )
     p.add_argument(
         "--batch",
@@ -253,7 +261,7 @@ def _overrides(args) -> tuple[list[str], dict[str, str]]:
 def _executor(args):
     from scenarios.executors import make_executor
 
-    return make_executor(args.workers, args.executor, args.scheduler, args.batch)
+    return make_executor(args.workers, args.executor, args.scheduler, args.batch, args.scheduler_timeout)
 
 
 def _run(name: str, args, default_out: Path | None = None) -> int:

@@ -692,17 +692,23 @@ def make_executor(
     kind: str | None = None,
     scheduler: str | None = None,
     batch: int | None = None,
+    timeout: float | None = None,
 ):
-    """The executor of the command line's ``--executor``, ``--workers``, ``--scheduler`` and ``--batch``:
-    by default ``process`` (serial for one worker), ``dask`` when a scheduler address is given."""
+    """The executor of the command line's ``--executor``, ``--workers``, ``--scheduler``, ``--batch``
+    and ``--scheduler-timeout``: by default ``process`` (serial for one worker), ``dask`` when a
+    scheduler address is given."""
     if batch is not None and (int(batch) != batch or batch < 1):
         raise ExecutorError(f"--batch {batch}: must be an integer >= 1 (or auto)")
-    executor = _executor(workers, kind, scheduler)
+    if timeout is not None and not scheduler:
+        raise ExecutorError("--scheduler-timeout bounds connecting to --scheduler: give the scheduler too")
+    if timeout is not None and not 0.1 <= timeout <= 3600:
+        raise ExecutorError(f"--scheduler-timeout {timeout:g}: must be 0.1 to 3600 s")
+    executor = _executor(workers, kind, scheduler, timeout)
     executor.batch = batch
     return executor
 
 
-def _executor(workers, kind, scheduler):
+def _executor(workers, kind, scheduler, timeout=None):
     if kind is None:
         kind = "dask" if scheduler else "process"
     if kind not in EXECUTORS:
@@ -716,7 +722,9 @@ def _executor(workers, kind, scheduler):
             raise ExecutorError(
                 "--workers starts a local Dask cluster; with --scheduler the cluster has its own"
             )
-        return DaskExecutor(workers, scheduler)
+        return (
+            DaskExecutor(workers, scheduler) if timeout is None else DaskExecutor(workers, scheduler, timeout)
+        )
     workers = 1 if workers is None else workers
     if kind == "serial" and workers != 1:
         raise ExecutorError(f"--executor serial runs in this process: --workers {workers} does not apply")

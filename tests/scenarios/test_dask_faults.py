@@ -274,3 +274,32 @@ def test_ctrl_c_under_a_local_dask_cluster_prints_only_the_interrupted_line(tmp_
     while time.time() < deadline and _group(p.pid):
         time.sleep(0.2)
     assert not _group(p.pid), "processes of the run outlived it"
+
+
+@pytest.fixture
+def silent_peer():
+    """A listener that accepts and never answers."""
+    pytest.importorskip("distributed")
+    with _listener(lambda c: None) as address:
+        yield address
+
+
+def test_the_scheduler_timeout_bounds_a_silent_peer_from_the_command_line(silent_peer, tmp_path, capsys):
+    """``--scheduler-timeout 1``: a peer that accepts and says nothing is one line within seconds
+    (20 s with the default 10 s)."""
+    t0 = time.monotonic()
+    argv = ["run", "tracking-6.2a", "--runs", "1", "--scheduler", silent_peer, "--scheduler-timeout", "1"]
+    assert main([*argv, "--out", str(tmp_path / "o")]) == 2
+    assert time.monotonic() - t0 < HANG_BOUND_S
+    err = capsys.readouterr().err
+    assert err.startswith(f"cooptrack: error: --scheduler {silent_peer}: ") and err.count("\n") == 1
+
+
+def test_a_scheduler_timeout_without_a_scheduler_or_out_of_range_is_refused(tmp_path, capsys):
+    for extra, message in (
+        (["--scheduler-timeout", "5"], "bounds connecting to --scheduler: give the scheduler too"),
+        (["--scheduler", "tcp://127.0.0.1:9", "--scheduler-timeout", "0"], "must be 0.1 to 3600 s"),
+    ):
+        argv = ["run", "tracking-6.2a", "--out", str(tmp_path / "o"), *extra]
+        assert main(argv) == 2
+        assert message in capsys.readouterr().err
