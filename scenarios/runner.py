@@ -129,13 +129,21 @@ def _what_differs(path: Path, stored, meta: dict) -> str:
         except (ScenarioError, ValueError, KeyError, TypeError):
             theirs = None
         if isinstance(theirs, dict):
-            found = differences(theirs, meta["resolved"], missing="absent", added=False)
+            found = summary_differences(theirs, meta["resolved"])
             if found:
-                return f"from its summary.json: {found}"
-            found = differences(theirs, meta["resolved"], missing="absent", unchanged=ADDED)
-            if found:  # the same values, but options added since, one of which behaves otherwise
-                return f"from its summary.json, options added since it was made: {found}"
+                return f"from its summary.json{found}"
     return "its file does not say which settings differ"
+
+
+def summary_differences(theirs: dict, ours: dict) -> str:
+    """What differs between a folder's resolved configuration (its ``summary.json``) and ``ours``:
+    ``": KEY = A there, B here; ..."`` for the keys both have, else ``", options added since it was
+    made: ..."`` (leaving out those that behave as before they existed, :data:`ADDED`), else ``""``."""
+    found = differences(theirs, ours, missing="absent", added=False)
+    if found:
+        return f": {found}"
+    found = differences(theirs, ours, missing="absent", unchanged=ADDED)
+    return f", options added since it was made: {found}" if found else ""
 
 
 def max_run_bytes(shapes: dict) -> int:
@@ -636,7 +644,7 @@ def replot(out) -> list[Path]:
     except ScenarioError as e:
         raise ScenarioError(f"{path}: its configuration does not validate: {e}") from None
     if fingerprint not in scenario.fingerprints():
-        found = differences(config, scenario.resolved(), missing="absent")
+        found = summary_differences(config, scenario.resolved()).lstrip(":, ")
         raise ScenarioError(
             f"{path}: its configuration, read by this cooptrack, no longer gives the fingerprint its runs "
             f"were made with ({found or 'the same values; the fingerprint is of another schema'}); rerun "

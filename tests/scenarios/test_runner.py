@@ -188,3 +188,19 @@ def test_an_older_folder_names_the_options_added_since_when_its_values_agree(tmp
         '(from its summary.json, options added since it was made: planner.criterion = absent there, "D" '
         "here); use another --out or remove the folder"
     )
+
+
+def test_plot_of_an_older_folder_names_the_options_added_since(tmp_path):
+    sc = load("tracking-6.2a", ["time.duration=4", "metrics.transient_s=1", "monte_carlo.runs=1"])
+    run_scenario(sc, tmp_path, progress=False)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    provenance = summary["provenance"]
+    provenance["fingerprint"] = "0" * 16  # made by an older cooptrack
+    del provenance["config"]["filter"]["q_rate"]  # added since, at its earlier behaviour: not named
+    del provenance["config"]["planner"]["criterion"]  # added since (as if), behaving otherwise
+    (tmp_path / "summary.json").write_text(json.dumps(summary))
+    with pytest.raises(ScenarioError) as e:
+        runner.replot(tmp_path)
+    assert '(options added since it was made: planner.criterion = absent there, "D" here); rerun' in str(
+        e.value
+    )
