@@ -8,7 +8,6 @@ import os
 import select
 import signal
 import socket
-import subprocess
 import sys
 import threading
 import time
@@ -19,7 +18,7 @@ import pytest
 from scenarios import executors
 from scenarios.cli import main
 from scenarios.executors import DaskExecutor, ExecutorError, ProcessExecutor, make_executor
-from tests.scenarios.test_faults import ROOT, _foreground_sigint
+from tests.scenarios.test_faults import cli_process
 
 
 @pytest.mark.parametrize("kind", ["process", "dask"])
@@ -218,33 +217,10 @@ def test_ctrl_c_under_a_local_dask_cluster_prints_only_the_interrupted_line(tmp_
     pytest.importorskip("distributed")
     out = tmp_path / "o"
     runs, duration = ("3", "40") if when == "idle" else ("4", "400")
-    cmd = [
-        sys.executable,
-        "-m",
-        "scenarios.cli",
-        "run",
-        "tracking-6.2a",
-        "--executor",
-        "dask",
-        "--workers",
-        "2",
-        "--runs",
-        runs,
-        "--set",
-        f"time.duration={duration}",
-        "--set",
-        "metrics.transient_s=2",
-        "--out",
-        str(out),
-    ]
-    p = subprocess.Popen(
-        cmd,
-        cwd=ROOT,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        start_new_session=True,
-        preexec_fn=_foreground_sigint,
-    )
+    p = cli_process(
+        "run", "tracking-6.2a", "--executor", "dask", "--workers", "2", "--runs", runs,
+        "--set", f"time.duration={duration}", "--set", "metrics.transient_s=2", "--out", str(out),
+    )  # fmt: skip
     err = b""
     try:
         deadline = time.time() + 120

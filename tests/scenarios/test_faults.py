@@ -266,37 +266,30 @@ def _foreground_sigint():
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
-@pytest.mark.parametrize("workers", ["1", pytest.param("2", marks=pytest.mark.slow)])  # 2: 20 s
-def test_ctrl_c_stops_the_run_and_keeps_only_trustworthy_runs(tmp_path, workers):
-    """CasADi swallows an interrupt inside a solve; the runner must still stop, exit 130, and never
-    save a run that was computed across the interrupt."""
-    out = tmp_path / "o"
-    overrides = ["time.duration=40", "metrics.transient_s=2"]
-    cmd = [
-        sys.executable,
-        "-m",
-        "scenarios.cli",
-        "run",
-        "tracking-6.2a",
-        "--runs",
-        "40",
-        "--workers",
-        workers,
-        "--batch",
-        "2",
-        "--quiet",
-        "--out",
-        str(out),
-        *sum((["--set", o] for o in overrides), []),
-    ]
-    p = subprocess.Popen(
-        cmd,
+def cli_process(*args) -> subprocess.Popen:
+    """``python -m scenarios.cli ARGS`` in a session (a process group) of its own, taking Ctrl-C as a
+    terminal's foreground job does; stderr piped, stdout discarded."""
+    return subprocess.Popen(
+        [sys.executable, "-m", "scenarios.cli", *args],
         cwd=ROOT,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         start_new_session=True,
         preexec_fn=_foreground_sigint,
     )
+
+
+@pytest.mark.parametrize("workers", ["1", pytest.param("2", marks=pytest.mark.slow)])  # 2: 20 s
+def test_ctrl_c_stops_the_run_and_keeps_only_trustworthy_runs(tmp_path, workers):
+    """CasADi swallows an interrupt inside a solve; the runner must still stop, exit 130, and never
+    save a run that was computed across the interrupt."""
+    out = tmp_path / "o"
+    overrides = ["time.duration=40", "metrics.transient_s=2"]
+    sets = sum((["--set", o] for o in overrides), [])
+    p = cli_process(
+        "run", "tracking-6.2a", "--runs", "40", "--workers", workers, "--batch", "2", "--quiet",
+        "--out", str(out), *sets,
+    )  # fmt: skip
     try:
         deadline = time.time() + 120
         while time.time() < deadline and len(list((out / "runs").glob("run-*.npz"))) < 2:

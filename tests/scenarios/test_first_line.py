@@ -4,8 +4,6 @@ traceback, never after the work (each test here failed before its fault was fixe
 import json
 import os
 import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -17,6 +15,7 @@ from scenarios.config import MAX_SHOWN, ScenarioError, differences
 from scenarios.experiments.common import MIN_PLATFORM_RANGE, MIN_TARGET_RANGE, closest_approach
 from scenarios.runner import run_file, run_scenario
 from scenarios.scenario import load
+from tests.scenarios.test_faults import cli_process
 
 ROOT = Path(__file__).resolve().parents[2]
 TINY = ["time.duration=30", "metrics.transient_s=10", "monte_carlo.runs=2"]
@@ -37,18 +36,11 @@ def _fails(argv, capsys, code=2) -> str:
 
 
 # ---- Ctrl-C at any moment ---------------------------------------------------------------------------
-def _foreground_sigint():
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-
-
 @pytest.mark.parametrize("delay", [0.5, 1.0, 2.0])  # after the interpreter started
 def test_ctrl_c_in_the_first_seconds_is_the_one_interrupted_line(tmp_path, delay):
     """Ctrl-C while the command line still imports its modules or loads the scenario (before, the
     imports sat outside the error boundary: a 57-line KeyboardInterrupt traceback)."""
-    cmd = [sys.executable, "-m", "scenarios.cli", "run", "tracking-1uav", "--quiet", "--out", str(tmp_path)]
-    p = subprocess.Popen(
-        cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, preexec_fn=_foreground_sigint
-    )
+    p = cli_process("run", "tracking-1uav", "--quiet", "--out", str(tmp_path))
     try:
         time.sleep(delay)
         p.send_signal(signal.SIGINT)
