@@ -123,7 +123,7 @@ def _what_differs(path: Path, stored, meta: dict) -> str:
             return found
         return "the same settings, but made by a cooptrack whose defaults differ from this one's"
     summary = path.parent.parent / "summary.json"
-    if "resolved" in meta and not regular_file_problem(summary, MAX_SUMMARY_BYTES):
+    if "resolved" in meta:
         try:
             theirs = json.loads(read_regular(summary, MAX_SUMMARY_BYTES))["provenance"]["config"]
         except (ScenarioError, ValueError, KeyError, TypeError):

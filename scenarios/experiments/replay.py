@@ -46,17 +46,14 @@ def folder_config(folder: Path) -> tuple[dict, str, str]:
     """``(configuration, source, fingerprint)`` of a finished run folder, from its ``summary.json``;
     a ``ValueError`` in one line if there is none."""
     path = Path(folder) / "summary.json"
-    why = regular_file_problem(path, MAX_SUMMARY_BYTES).removeprefix("cannot read (").removesuffix(")")
-    if why:
-        raise ValueError(f"{path}: not the summary of a finished run folder ({why})")
     try:
         p = json.loads(read_regular(path, MAX_SUMMARY_BYTES))["provenance"]
         return p["config"], str(p["source"]), str(p["fingerprint"])
-    except ScenarioError as e:
-        raise ValueError(f"{e} (not the summary of a finished run folder)") from None
-    except (OSError, ValueError, KeyError, TypeError) as e:
-        why = e.strerror if isinstance(e, OSError) else f"{type(e).__name__}: {e}"
-        raise ValueError(f"{path}: not the summary of a finished run folder ({why})") from None
+    except ScenarioError as e:  # missing, not a regular file, too large, unreadable
+        why = str(e).removeprefix(f"{path}: ").removeprefix("cannot read (").removesuffix(")")
+    except (ValueError, KeyError, TypeError) as e:
+        why = f"{type(e).__name__}: {e}"
+    raise ValueError(f"{path}: not the summary of a finished run folder ({why})")
 
 
 def _first_difference(ours, theirs, path=""):
