@@ -24,7 +24,9 @@ run), stepped by the same calls: every array gains the batch axes in front (``x_
 n)``, ``mu (B..., M)``, ``x (B..., n)``), and so do the arrays of a step's observations (``z (B...,
 m)``, ``R (B..., m, m)``, the sensor ``(B..., d)``, the bias Jacobian ``G (B..., m, n_b)``). Every
 operation is the single filter's on a stack, so each filter of a batch computes exactly what it
-computes alone. ``B = ()`` is one filter.
+computes alone (a product is a stack of the single filter's products, never one BLAS call over the
+rows of the batch: its kernel, and so its rounding, would change with the batch size). ``B = ()``
+is one filter.
 
 **Checks.** The prior, the Markov chain and the models are checked when the IMM is built, and each
 observation when it is made (:mod:`estimation.checks`), so a cycle does no further input checks. A
@@ -176,7 +178,9 @@ class IMM:
     # -- one cycle ----------------------------------------------------------------------------
     def predict(self):
         """Mixing and model-matched prediction; combined output is the predicted mixture."""
-        c_bar = self.mu @ self.transition
+        # filter by filter, (B..., 1, M) @ (M, M): mu (B, M) @ transition would be one gemm over the
+        # batch's rows (a gemv for B = 1), rounded differently for different B
+        c_bar = (self.mu[..., None, :] @ self.transition)[..., 0, :]
         weights = (self.transition * self.mu[..., :, None]).swapaxes(-1, -2)  # [j, i] = pi_ij mu_i
         if np.all(c_bar > 0.0):
             weights /= c_bar[..., :, None]  # mu_{i|j}

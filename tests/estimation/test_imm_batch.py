@@ -103,3 +103,30 @@ def test_a_stack_of_first_measurements_starts_filters_as_each_alone():
         alone = f.initial_consider(z[i], s[i], R[i], G[i], B)
         for got, want in zip((x0[i], P0[i], C0[i]), alone, strict=True):
             np.testing.assert_array_equal(got, want)
+
+
+@pytest.mark.parametrize("runs", [2, 3, 8])
+def test_the_predicted_mode_probabilities_do_not_depend_on_the_batch_size(runs):
+    """A Monte Carlo steps its runs in batches of any size and promises each run, bit for bit, what
+    it gives alone (tests/scenarios/test_loop_batch.py): so no operation of a cycle may round one
+    filter's numbers differently by how many filters are stacked with it. ``c = mu @ transition`` of
+    a one-axis batch ``mu (runs, M)`` as one 2-D product is a BLAS gemm over the batch's rows, a
+    single filter's ``(M,)`` or ``(1, M)`` a gemv; OpenBLAS (Haswell kernels, as on an AMD EPYC)
+    rounds the two differently in the last bit, which the mixing then carries into every estimate.
+    Prediction only, over steps whose mode probabilities ``mu0 transition^k`` keep changing."""
+    rng = np.random.default_rng(11)
+    x0 = np.array([20e3, 10.0, 0.0, 15e3, -5.0, 0.0]) + rng.normal(size=(runs, 6)) * [50, 1, 0, 50, 1, 0]
+    P0 = np.diag([2500.0, 4.0, 0.01, 2500.0, 4.0, 0.01]) * rng.uniform(0.5, 2.0, size=(runs, 1, 1))
+    mu0 = np.array([0.6, 0.3, 0.1])
+    batch = IMM(_models(), PI, mu0, x0, P0)
+    alone = [IMM(_models(), PI, mu0, x0[r], P0[r]) for r in range(runs)]
+    one = [IMM(_models(), PI, mu0, x0[r : r + 1], P0[r : r + 1]) for r in range(runs)]  # a batch of 1
+    for _ in range(20):
+        batch.predict()
+        for r in range(runs):
+            alone[r].predict()
+            one[r].predict()
+            for f, i in ((alone[r], ...), (one[r], 0)):
+                np.testing.assert_array_equal(batch.mu[r], f.mu[i])
+                np.testing.assert_array_equal(batch.x_models[r], f.x_models[i])
+                np.testing.assert_array_equal(batch.P_models[r], f.P_models[i])
