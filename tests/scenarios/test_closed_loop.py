@@ -33,10 +33,12 @@ def test_the_loop_runs_with_every_solver_inside_the_bounds_on_the_model_rollout(
     x0 = common.initial_states(cfg.uavs, cfg.target)
     rollout = uav.rollout(x0, u.transpose(1, 0, 2), box)
     np.testing.assert_allclose(out["uav/states"].transpose(1, 0, 2), rollout, rtol=0, atol=1e-9)
-    finite = [k for k in out if k != "planner/solve_ms"]
+    finite = [k for k in out if k not in ("planner/solve_ms", "planner/cost")]
     assert all(np.all(np.isfinite(out[k])) for k in finite)
-    # a failed solve never stops the loop: its step flew the fallback plan
-    assert np.all(out["planner/fallback"][out["planner/failed"] == 1] == 1)
+    # a failed solve never stops the loop: its step flew the fallback plan, which has no cost of its own
+    failed = out["planner/failed"] == 1
+    assert np.all(out["planner/fallback"][failed] == 1)
+    assert np.all(np.isfinite(out["planner/cost"][~failed])) and np.all(np.isnan(out["planner/cost"][failed]))
     if solver == "ipopt":
         assert out["planner/fallback"].sum() == 0
 

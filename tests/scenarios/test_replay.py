@@ -117,10 +117,12 @@ def test_the_command_line_replays_into_its_own_folder(recorded, tmp_path, capsys
 
 def test_folders_made_before_schema_1_are_still_recognised_by_their_legacy_fingerprint():
     # recorded with the code of commit d7def05, before `replay` existed, and with the files' CV floor
-    # of then (1e-6): earlier run folders still resume, replot and replay
-    old = "filter.acc_floor=1e-6"
-    assert "900ec4401dfc6ae2" in load("paper-6.2a", [old]).fingerprints()
-    assert "9fd217cd1a699f34" in load("paper-6.2b", [old, 'filter.bias="consider"']).fingerprints()
+    # (1e-6) and planner cost (no rate weight) of then: earlier run folders still resume, replot and replay
+    old = ["filter.acc_floor=1e-6", "planner.rate_weight=0"]
+    assert "900ec4401dfc6ae2" in load("paper-6.2a", old).fingerprints()
+    assert "9fd217cd1a699f34" in load("paper-6.2b", [*old, 'filter.bias="consider"']).fingerprints()
     # the same for every key added since at the value that behaves as before it existed
-    assert "900ec4401dfc6ae2" in load("paper-6.2a", [old, 'correction.weights="covariance"']).fingerprints()
-    assert "900ec4401dfc6ae2" not in load("paper-6.2a", [old, 'correction.weights="paper"']).fingerprints()
+    assert "900ec4401dfc6ae2" in load("paper-6.2a", [*old, 'correction.weights="covariance"']).fingerprints()
+    assert "900ec4401dfc6ae2" not in load("paper-6.2a", [*old, 'correction.weights="paper"']).fingerprints()
+    # the files' rate weight of today is a change of configuration
+    assert "900ec4401dfc6ae2" not in load("paper-6.2a", old[:1]).fingerprints()
