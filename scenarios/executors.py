@@ -357,6 +357,8 @@ QUICK_STOP_S = 0.5
 #: Longest wait for a scheduler's first worker to join, and for its workers to answer (a worker
 #: imports CasADi before it answers).
 WORKERS_S = 60.0
+#: How long each step of connecting to a scheduler may take by default (s; ``--scheduler-timeout``).
+CONNECT_S = 10.0
 
 
 class _TimedOut(Exception):
@@ -470,10 +472,12 @@ class DaskExecutor(_Context):
     run the same cooptrack, CasADi, numpy, scipy and Python as this process (checked on connecting).
 
     ``timeout`` bounds each step of connecting to a scheduler: the connection (``timeout`` s), Dask's
-    handshake and the scheduler's first answer (``timeout`` s more); waiting for workers takes up to
-    :data:`WORKERS_S`."""
+    handshake and the scheduler's first answer (``timeout`` s more; ``None``: :data:`CONNECT_S`);
+    waiting for workers takes up to :data:`WORKERS_S`."""
 
-    def __init__(self, workers: int | None = None, scheduler: str | None = None, timeout: float = 10.0):
+    def __init__(
+        self, workers: int | None = None, scheduler: str | None = None, timeout: float | None = None
+    ):
         try:
             import distributed  # noqa: F401
         except ImportError:
@@ -484,7 +488,7 @@ class DaskExecutor(_Context):
         self._topic = f"cooptrack-progress-{os.getpid()}-{id(self):x}"
         self._address = None if scheduler is None else scheduler_address(scheduler)
         self.workers = 1 if workers is None else _worker_count(workers)
-        self.timeout = timeout
+        self.timeout = CONNECT_S if timeout is None else timeout
         self._client = self._cluster = None
 
     def _connect(self):
@@ -722,9 +726,7 @@ def _executor(workers, kind, scheduler, timeout=None):
             raise ExecutorError(
                 "--workers starts a local Dask cluster; with --scheduler the cluster has its own"
             )
-        return (
-            DaskExecutor(workers, scheduler) if timeout is None else DaskExecutor(workers, scheduler, timeout)
-        )
+        return DaskExecutor(workers, scheduler, timeout)
     workers = 1 if workers is None else workers
     if kind == "serial" and workers != 1:
         raise ExecutorError(f"--executor serial runs in this process: --workers {workers} does not apply")
