@@ -490,6 +490,7 @@ ADDED = {
     "filter.q_ctr": 1e-5,
     "planner.options.max_time": None,
     "planner.options.trace": False,
+    "fused_filter": None,
 }
 
 

@@ -37,7 +37,7 @@ from pathlib import Path
 from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import Field, model_validator
+from pydantic import BaseModel, Field, model_validator
 from scipy.linalg import block_diag
 from scipy.stats import chi2
 
@@ -122,7 +122,14 @@ class ClosedLoopScenario(ScenarioConfig):
     correction: CorrectionConfig = CorrectionConfig()
     """How each UAV's attitude is corrected (the fast Gauss-Newton path by default)."""
     filter: ImmByDefault = ImmFilter()
-    """The local and fused tracking filters."""
+    """The local tracking filters, and the fused one unless ``fused_filter`` gives it other settings."""
+    fused_filter: ImmByDefault | None = None
+    """The fused filter's own settings where they differ from ``filter``'s: a ``[fused_filter]`` table
+    whose keys replace those of ``[filter]`` for the fused filter alone, the local filters keeping
+    ``filter`` (e.g. ``turn = "rate"`` with its ``p_stay`` and ``mu0`` for a fused covariance inside
+    the NEES band while each UAV's own track keeps CA/CT; docs/bias-aware-fusion.md). Its ``bias`` is
+    ``filter.bias``'s; with ``fusion = "local-information"`` the central filter takes the local
+    filters' models, so there it must be left out."""
     systematic: Literal["fixed", "drawn"] = "fixed"
     """How the UAVs' systematic errors (sensor offsets, navigation-attitude offsets) are realised:
     ``fixed``, the configured offsets in every run (the paper's); ``drawn``, each offset drawn once
@@ -149,13 +156,45 @@ class ClosedLoopScenario(ScenarioConfig):
     """A finished run folder of this scenario whose UAVs fly their recorded paths again instead of
     planning them: run r takes the folder's run r (the same seed, hence the same draws), and the
     sensing, correction, localisation and every filter run anew along its paths; the planner's
-    outputs are the recorded ones. Only ``filter``, ``fusion``, ``noise_point``, ``correction``,
-    ``metrics`` and ``monte_carlo.runs`` (at most the folder's) may differ from the folder's
-    configuration (``cooptrack replay``; :mod:`~scenarios.experiments.replay`)."""
+    outputs are the recorded ones. Only ``filter``, ``fused_filter``, ``fusion``, ``noise_point``,
+    ``correction``, ``metrics`` and ``monte_carlo.runs`` (at most the folder's) may differ from the
+    folder's configuration (``cooptrack replay``; :mod:`~scenarios.experiments.replay`)."""
+
+    @model_validator(mode="before")
+    @classmethod
+    def _fused_over_filter(cls, data):
+        """``fused_filter``: ``filter``'s table with the keys it gives replaced (``X`` and ``X_deg``
+        are one key)."""
+        if not isinstance(data, dict) or not isinstance(data.get("fused_filter"), dict):
+            return data
+        base = data.get("filter", {})
+        if isinstance(base, BaseModel):
+            base = base.model_dump()
+        if not isinstance(base, dict):
+            return data  # the field's own check names it
+        over = data["fused_filter"]
+        given = {k.removesuffix("_deg") for k in over}
+        merged = {k: v for k, v in base.items() if k.removesuffix("_deg") not in given}
+        return {**data, "fused_filter": {**merged, **over}}
+
+    @property
+    def fused(self):
+        """The fused filter's settings: ``fused_filter``, or ``filter`` without one."""
+        return self.filter if self.fused_filter is None else self.fused_filter
 
     @model_validator(mode="after")
     def _consistent(self):
         unique_names(self.uavs, "uavs")
+        if self.fused.bias != self.filter.bias:
+            raise ValueError(
+                f'fused_filter.bias = "{self.fused.bias}": the fused filter takes filter.bias '
+                f'("{self.filter.bias}"); set filter.bias for both'
+            )
+        if self.fusion == "local-information" and self.fused != self.filter:
+            raise ValueError(
+                'fusion = "local-information": the central filter takes the local filters\' models, '
+                'so fused_filter must be left out (or use fusion = "central")'
+            )
         s = self.uavs[0].target_sensor
         planner = fill_planner(
             self.planner, len(self.uavs), self.time.dt, s.range_random_std, s.angle_random_std[0]
@@ -193,7 +232,7 @@ def _nees_all(x, P, X) -> dict[str, np.ndarray]:
 
 
 def outputs(cfg: ClosedLoopScenario) -> dict[str, tuple[int, ...]]:
-    K1, n, M = cfg.time.steps + 1, len(cfg.uavs), len(cfg.filter.names)
+    K1, n, M = cfg.time.steps + 1, len(cfg.uavs), len(cfg.fused.names)
     per_track = ("pos2", "vel2", "loc3d2", *NEES_KEYS)
     out = {f"{m}/{u.name}/{k}": (K1,) for m in LOCAL for u in cfg.uavs for k in per_track}
     out.update({"fused/pos2": (K1,), "fused/vel2": (K1,), "fused/mu": (K1, M)})
@@ -491,7 +530,7 @@ class _Filters:
     """
 
     def __init__(self, cfg: ClosedLoopScenario, splits):
-        self.f, self.T, self.mode = cfg.filter, cfg.time.dt, cfg.filter.bias
+        self.f, self.f_fused, self.T, self.mode = cfg.filter, cfg.fused, cfg.time.dt, cfg.filter.bias
         self.rb = RangeBearing()
         self.B = np.stack([np.diag(s.var_bias) for s in splits])  # (n, n_b, n_b)
         self.B_fused = fused_bias_prior(splits)
@@ -520,9 +559,10 @@ class _Filters:
             out.append(self._observation(m.z[:, c, i], m.R_fused[:, i], m.sensor[:, i], G))
         return out
 
-    def start(self, first: Observation, B) -> IMM:
-        """The filters started from their first observation (``B``: the biases' prior per filter)."""
-        f, T = self.f, self.T
+    def start(self, first: Observation, B, f) -> IMM:
+        """The filters of settings ``f`` started from their first observation (``B``: the biases'
+        prior per filter)."""
+        T = self.T
         if self.mode == "white":
             return f.build(T, *f.initial(first.z, first.sensor, first.R))
         x0, P0, C0 = f.initial_consider(first.z, first.sensor, first.R, first.G, B)
@@ -537,10 +577,10 @@ class _Filters:
             if self.mode == "white"
             else np.broadcast_to(self.B[None, None], o.z.shape[:3] + self.B.shape[1:])
         )
-        return self.start(o, B)
+        return self.start(o, B, self.f)
 
     def start_fused(self, observations) -> IMM:
-        return self.start(observations[0], self.B_fused)
+        return self.start(observations[0], self.B_fused, self.f_fused)
 
 
 class LocalInformation(FilterBank):
@@ -731,7 +771,7 @@ def summarise(cfg: ClosedLoopScenario, results: list[dict]) -> dict:
             "start_s": a,
             "end_s": b,
             "nees_mean": float(nees_all[:, sel & (t >= tr)].mean()) if (sel & (t >= tr)).any() else None,
-            "mode_probabilities": dict(zip(cfg.filter.names, mu[sel].mean(axis=0).tolist(), strict=True)),
+            "mode_probabilities": dict(zip(cfg.fused.names, mu[sel].mean(axis=0).tolist(), strict=True)),
         }
         for label, a, b, sel in segment_masks(cfg)
     ]
@@ -969,6 +1009,8 @@ def platform_angle_table(summary: dict) -> str:
 
 #: how the NEES figure's title names a turn model other than the default CA/CT(|W|)
 TURN_TITLES = {"signed": ", signed turns", "rate": ", CV and CTR"}
+#: and how it names the fused filter's models where ``fused_filter`` gives it others
+FUSED_TURN_TITLES = {"axis": ", fused: CV, CA, CT", "signed": ", fused: signed turns", "rate": ", fused: CTR"}
 
 
 def figures(cfg: ClosedLoopScenario, summary: dict, results: list[dict], folder: Path) -> list[Path]:
@@ -998,7 +1040,7 @@ def figures(cfg: ClosedLoopScenario, summary: dict, results: list[dict], folder:
             t,
             _stack(results, "fused/mu").mean(axis=0),
             run0["fused/mu"],
-            cfg.filter.names,
+            cfg.fused.names,
             cfg.target.turns,
             n_runs,
         ),
@@ -1019,6 +1061,11 @@ def figures(cfg: ClosedLoopScenario, summary: dict, results: list[dict], folder:
             summary["transient_s"],
             f"{cfg.name} (filter.bias = {cfg.filter.bias}, noise at the {cfg.noise_point}"
             + TURN_TITLES.get(getattr(cfg.filter, "turn", None), "")
+            + (
+                FUSED_TURN_TITLES.get(getattr(cfg.fused, "turn", None), ", fused: other settings")
+                if cfg.fused_filter is not None and cfg.fused != cfg.filter
+                else ""
+            )
             + ")",
             n_runs,
         ),

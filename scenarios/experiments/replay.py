@@ -33,6 +33,7 @@ MAY_DIFFER = (
     "name",
     "description",
     "filter",
+    "fused_filter",
     "fusion",
     "noise_point",
     "correction",

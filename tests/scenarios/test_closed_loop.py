@@ -280,3 +280,52 @@ def test_the_rate_turn_runs_the_closed_loop_in_every_bias_mode_through_a_turn():
             assert np.all(np.isfinite(rate[key])), (bias, key)
         a, r = (np.sqrt(run["fused/pos2"][20:].mean()) for run in (axis, rate))
         assert r < 1.5 * a, (bias, r, a)
+
+
+def test_the_fused_filter_takes_its_own_models_and_the_local_filters_keep_theirs():
+    """``fused_filter``: its keys replace ``filter``'s for the fused filter alone. In the central
+    fusion the fused filter does not see the local filters, and the planner plans on it: so with a
+    fused CV/CTR the fused track and the paths are those of CV/CTR everywhere, bit for bit, while the
+    local tracks are CA/CT's (the same as without ``fused_filter`` at the first step, before the plans
+    part)."""
+    base = [
+        "time.duration=30",
+        "metrics.transient_s=10",
+        'planner.solver="sqp"',
+        'filter.bias="consider"',
+        "target.turns=[{start=10.0, end=30.0, rate_deg=-0.2}]",
+    ]
+    rate = ['turn="rate"', "mu0=[0.5, 0.5]", "p_stay=[0.998, 0.97]"]
+    cfgs = {
+        "everywhere": load("paper-6.2a", [*base, *(f"filter.{k}" for k in rate)]).config,
+        "fused": load("paper-6.2a", [*base, *(f"fused_filter.{k}" for k in rate)]).config,
+        "axis": load("paper-6.2a", base).config,
+    }
+    f = cfgs["fused"]
+    assert f.filter.names == ("CV", "CA", "CT") and f.fused.names == ("CV", "CTR")
+    assert f.fused.init_vel_std == f.filter.init_vel_std == 20.0  # the rest is filter's
+    assert f.fused.bias == "consider" and cfgs["axis"].fused is cfgs["axis"].filter
+    out = {k: closed_loop.run_once(c, run_seed(0, 0)) for k, c in cfgs.items()}
+    for key in ("fused/pos2", "fused/nees", "fused/mu", "uav/states", "planner/controls"):
+        np.testing.assert_array_equal(out["fused"][key], out["everywhere"][key])
+    local = "corrected/uav2/nees"
+    assert out["fused"][local][0] == out["axis"][local][0]
+    assert not np.allclose(out["fused"][local], out["everywhere"][local])
+
+
+def test_the_fused_filter_settings_are_checked_in_one_line():
+    from scenarios.config import ScenarioError
+
+    cases = {
+        r"fused_filter.mu0 = \[0.3, 0.3, 0.4\]: needs one value per mode": ['fused_filter.turn="rate"'],
+        r'fused_filter.bias = "consider": the fused filter takes': ['fused_filter.bias="consider"'],
+        'fusion = "local-information": .* fused_filter must be left out': [
+            'fusion="local-information"',
+            'fused_filter.turn="rate"',
+            "fused_filter.mu0=[0.5, 0.5]",
+        ],
+        "fused_filter.q_ctr = -1: must be > 0": ["fused_filter.q_ctr=-1"],
+    }
+    for message, overrides in cases.items():
+        with pytest.raises(ScenarioError, match=message):
+            load("paper-6.2a", overrides)
