@@ -126,8 +126,11 @@ def bench_nmpc_first_steps(data) -> str:
 
 #: the folder names docs/data/bias_tables.py labels by their parts (any other is shown by its name)
 BIAS_FOLDER = re.compile(
-    r"paper-(6\.2[a-c])-(measurements|prediction)-(fixed|drawn)-(white|consider|estimate)(-signed|-rate)?$"
+    r"paper-(6\.2[a-c])-(measurements|prediction)-(fixed|drawn)-(white|consider|estimate)"
+    r"(-signed|-rate|-fused-rate)?$"
 )
+#: the turns column of a folder name's suffix (``-fused-rate``: CV/CTR in the fused filter alone)
+BIAS_TURNS = {None: "axis", "-signed": "signed", "-rate": "rate", "-fused-rate": "fused rate"}
 
 
 def _bias_label(name: str) -> list[str]:
@@ -135,7 +138,7 @@ def _bias_label(name: str) -> list[str]:
     if not m:
         return [name, "", "", "", ""]
     sc, point, offsets, bias, turn = m.groups()
-    return [f"6.2({sc[-1]})", offsets, f"`{bias}`", point, turn[1:] if turn else "axis"]
+    return [f"6.2({sc[-1]})", offsets, f"`{bias}`", point, BIAS_TURNS[turn]]
 
 
 def bias_fusion(data) -> str:

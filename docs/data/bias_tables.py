@@ -9,7 +9,8 @@ from a paired bootstrap over the runs). Everything is computed from the saved ru
 segment and in the turns, the share of straight steps whose run-averaged NEES lies inside the 95 %
 band of the run count, the position-only and velocity-only NEES (2 dof each), the local tracks'
 RMSE and NEES, and the planner's fallbacks. A folder named ``paper-6.2X-NOISEPOINT-OFFSETS-FILTER``
-(``-signed`` for the signed turns, ``-rate`` for CTR) is shown in those columns, any other by its
+(``-signed`` for the signed turns, ``-rate`` for CTR, ``-fused-rate`` for CTR in the fused filter
+alone) is shown in those columns, any other by its
 name. ``--group REFERENCE FOLDER...`` (repeated) puts several groups, each with its own reference,
 into one table; ``--json OUT`` writes them with each folder's command and commit, from which
 ``make docs`` renders a marked table (``<!-- table: bias-fusion data/OUT -->``,

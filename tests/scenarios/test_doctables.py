@@ -93,11 +93,13 @@ def test_the_bias_table_labels_its_rows_by_folder_name_and_shows_the_turns_only_
     assert "| 12.4 | +1 % [+0, +2] |" in table[3]
     assert table[4].startswith("| x |   |   |   | 12.4 |")  # any other folder by its name
     data["groups"].append({"rows": [row("paper-6.2b-prediction-drawn-consider-rate", None)]})
+    data["groups"][-1]["rows"].append(row("paper-6.2c-prediction-fixed-consider-fused-rate", None))
     table = doctables.render_data("bias-fusion", data).splitlines()
-    assert "| noise at | turns | fused RMSE (m) |" in table[0] and len(table) == 6
+    assert "| noise at | turns | fused RMSE (m) |" in table[0] and len(table) == 7
     assert table[2].startswith("| 6.2(a) | fixed | `white` | prediction | axis | 12.4 |")
     assert table[4].startswith("| x |   |   |   |   | 12.4 |")
     assert table[5].startswith("| 6.2(b) | drawn | `consider` | prediction | rate | 12.4 |")
+    assert table[6].startswith("| 6.2(c) | fixed | `consider` | prediction | fused rate | 12.4 |")
 
 
 def test_the_commands_table_shows_each_weights_numbers_and_no_change_for_the_reference():
