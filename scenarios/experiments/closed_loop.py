@@ -45,7 +45,7 @@ from estimation import sensors
 from estimation.attitude import CorrectionConfig, ErrorModel, SystematicSplit, localise, pack_params
 from estimation.augmented import BiasedMeasurement, bias_std_ratio
 from estimation.config import Config, PositiveVec3, Vec3
-from estimation.filters import ImmFilter
+from estimation.filters import CvFilter, ImmFilter
 from estimation.imm import IMM
 from estimation.measurement import Observation, RangeBearing
 from nmpc.controller import BatchController
@@ -84,6 +84,8 @@ from scenarios.metrics import nees, rmse, rmse_curve
 from scenarios.tables import markdown_table
 
 LOCAL = ("navigation", "corrected")
+#: the filter table's variants by ``model``
+FILTER_MODELS = {"cv": CvFilter, "imm": ImmFilter}
 
 
 class Platform(Config):
@@ -164,7 +166,7 @@ class ClosedLoopScenario(ScenarioConfig):
     @classmethod
     def _fused_over_filter(cls, data):
         """``fused_filter``: ``filter``'s table with the keys it gives replaced (``X`` and ``X_deg``
-        are one key)."""
+        are one key); with another ``model``, only the keys that model has."""
         if not isinstance(data, dict) or not isinstance(data.get("fused_filter"), dict):
             return data
         base = data.get("filter", {})
@@ -175,6 +177,10 @@ class ClosedLoopScenario(ScenarioConfig):
         over = data["fused_filter"]
         given = {k.removesuffix("_deg") for k in over}
         merged = {k: v for k, v in base.items() if k.removesuffix("_deg") not in given}
+        model = over.get("model", base.get("model", "imm"))
+        if model != base.get("model", "imm") and model in FILTER_MODELS:
+            keys = FILTER_MODELS[model].model_fields
+            merged = {k: v for k, v in merged.items() if k.removesuffix("_deg") in keys}
         return {**data, "fused_filter": {**merged, **over}}
 
     @property

@@ -305,6 +305,8 @@ def test_the_fused_filter_takes_its_own_models_and_the_local_filters_keep_theirs
     assert f.filter.names == ("CV", "CA", "CT") and f.fused.names == ("CV", "CTR")
     assert f.fused.init_vel_std == f.filter.init_vel_std == 20.0  # the rest is filter's
     assert f.fused.bias == "consider" and cfgs["axis"].fused is cfgs["axis"].filter
+    cv = load("paper-6.2a", [*base, 'fused_filter.model="cv"']).config.fused  # another variant:
+    assert cv.names == ("CV",) and (cv.q, cv.init_vel_std, cv.bias) == (1e-6, 20.0, "consider")  # its keys
     out = {k: closed_loop.run_once(c, run_seed(0, 0)) for k, c in cfgs.items()}
     for key in ("fused/pos2", "fused/nees", "fused/mu", "uav/states", "planner/controls"):
         np.testing.assert_array_equal(out["fused"][key], out["everywhere"][key])
