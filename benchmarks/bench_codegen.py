@@ -4,7 +4,8 @@
    third one between them, keeping the planner's inputs in the four windows of ``bench_nmpc``
    (``window`` steps each after five warm-up steps).
 2. **Build** the generated planner for each configuration (2 UAVs at N_p = 9 and 15, 3 UAVs at 9):
-   generation and compile time, the size of the generated C and of the library, the workspace bytes.
+   generation and compile time (unless cached), the size of the generated C and of the libraries, the
+   static library's text + data (binutils' ``size``: what a program linking it takes), the workspace.
 3. **Replay** every window, on one core, in the same run, through the C planner (called through
    ctypes: the time is that of the C call), the Python ``sqp`` and ``ipopt`` solvers; each chain
    starts cold and warm-starts every next state from the row's own previous plan, shifted.
@@ -99,16 +100,22 @@ def row(label, res, J_u0, J_ref, extra=None):
 
 
 def built(cfg, opts: CodegenOptions):
+    """The planner built (or found in ``opts.build_dir``) and what it costs: the build's time (``None``
+    when it was cached: clear the folder to measure it), the generated C, the shared library, the
+    static library's text and data (what a program linking it takes) and the workspace."""
     t0 = time.perf_counter()
     folder = build(cfg, opts)
     took = time.perf_counter() - t0
     planner = codegen.GeneratedPlanner(folder / "libctp.so", cfg)
     size = planner.lib.ctp_work_size
     size.restype = ctypes.c_size_t
+    sections = codegen.object_size(folder / "libctp.a") or {}
     info = {
-        "build_s": took,
+        "build_s": took if took > 1.0 else None,  # a cache hit takes milliseconds
         "c_bytes": (folder / "ctp_casadi.c").stat().st_size + (folder / "ctp.c").stat().st_size,
         "lib_bytes": (folder / "libctp.so").stat().st_size,
+        "text_bytes": sections.get("text"),
+        "data_bytes": sections.get("data"),
         "work_bytes": int(size()),
     }
     return planner, info
@@ -154,10 +161,13 @@ def _main(window, seed, json_path, build_dir, configs):
 
 def print_row(r):
     build = ""
-    if "build_s" in r:
+    if "c_bytes" in r:
+        took = "cached" if r["build_s"] is None else f"{r['build_s']:.0f} s"
+        linked = None if r["text_bytes"] is None else r["text_bytes"] + r["data_bytes"]
+        text = "" if linked is None else f", text + data {linked / 1e6:.2f} MB"
         build = (
-            f"  build {r['build_s']:.0f} s, C {r['c_bytes'] / 1e6:.1f} MB,"
-            f" lib {r['lib_bytes'] / 1e6:.1f} MB,"
+            f"  build {took}, C {r['c_bytes'] / 1e6:.1f} MB,"
+            f" lib {r['lib_bytes'] / 1e6:.1f} MB{text},"
             f" workspace {r['work_bytes'] / 1e3:.0f} kB"
         )
     print(

@@ -29,6 +29,8 @@ can count them, stop on its own test and report a status; the iterations and tol
 from __future__ import annotations
 
 import re
+import shutil
+import subprocess
 from pathlib import Path
 
 import casadi as ca
@@ -479,3 +481,24 @@ class GeneratedBatch:
             "iterations": iterations.astype(int),
             "seconds": seconds,
         }
+
+
+def object_size(path: Path) -> dict[str, int] | None:
+    """The sections a program that links the compiled planner ``path`` (an object file or a static
+    library such as ``lib{name}.a``) takes: ``{"text": ..., "data": ..., "bss": ...}`` in bytes, as
+    binutils' ``size`` counts them (``text`` holds the code and the read-only constants, ``data``
+    the initialised variables, ``bss`` the zeroed ones), summed over an archive's members; ``None``
+    where ``size`` is not installed."""
+    tool = shutil.which("size")
+    if tool is None:
+        return None
+    run = subprocess.run([tool, "--format=berkeley", str(path)], capture_output=True, text=True)
+    if run.returncode != 0:
+        raise RuntimeError(f"size {path}: {run.stderr.strip()[-300:]}")
+    total = {"text": 0, "data": 0, "bss": 0}
+    for line in run.stdout.splitlines()[1:]:  # the header, then one line per object
+        fields = line.split()
+        if len(fields) >= 3 and all(f.isdigit() for f in fields[:3]):
+            for key, value in zip(total, fields[:3], strict=False):
+                total[key] += int(value)
+    return total

@@ -84,6 +84,9 @@ def recorded():
 def test_the_library_needs_only_libc_and_libm(built):
     _, out = built
     assert (out / "libctp.a").exists()
+    if shutil.which("size"):  # what a program linking the planner takes, at most the archive itself
+        sections = codegen.object_size(out / "libctp.a")
+        assert 0 < sections["text"] + sections["data"] <= (out / "libctp.a").stat().st_size
     if sys.platform.startswith("linux") and shutil.which("ldd"):
         libs = subprocess.run(["ldd", str(out / "libctp.so")], capture_output=True, text=True).stdout
         names = {line.split()[0] for line in libs.splitlines() if line.strip()}
@@ -414,3 +417,30 @@ def test_a_codegen_trace_holds_the_iterate_of_every_smaller_budget_and_ends_at_t
                 want = make_solver(cfg, "sqp", {"max_iter": k}).solve(snap)
                 np.testing.assert_allclose(tr.plans[k], want.plan, rtol=0, atol=1e-9)
         prev = a
+
+
+@pytest.mark.skipif(shutil.which("size") is None or shutil.which("ar") is None, reason="no binutils")
+def test_the_object_size_counts_code_and_constants_as_text_and_initialised_variables_as_data(tmp_path):
+    """``codegen.object_size`` on archives that differ by a constant table of ``4 n`` doubles and a
+    variable table of ``2 n`` doubles: text grows by the first's bytes, data by the second's, summed
+    over the archive's two members."""
+    cc = shutil.which("cc") or shutil.which("gcc")
+
+    def archive(n):
+        folder = tmp_path / f"n{n}"
+        folder.mkdir()
+        (folder / "a.c").write_text(
+            f"const double table[{4 * n}] = {{1.0}};\ndouble state[{2 * n}] = {{1.0}};\n"
+            "double first(void) { return table[0] + state[0]; }\n"
+        )
+        (folder / "b.c").write_text("int other(int x) { return 3 * x; }\n")
+        for src in ("a", "b"):
+            subprocess.run([cc, "-O1", "-c", f"{src}.c", "-o", f"{src}.o"], cwd=folder, check=True)
+        subprocess.run(["ar", "rcs", "lib.a", "a.o", "b.o"], cwd=folder, check=True)
+        return codegen.object_size(folder / "lib.a")
+
+    small, large = archive(64), archive(128)
+    assert large["text"] - small["text"] == 4 * 64 * 8
+    assert large["data"] - small["data"] == 2 * 64 * 8
+    assert large["bss"] == small["bss"]
+    assert small["text"] > 4 * 64 * 8 and small["data"] >= 2 * 64 * 8
