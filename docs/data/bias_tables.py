@@ -30,9 +30,11 @@ from scenarios.doctables import render_data
 
 
 def load(folder: Path):
+    """The folder's summary, its runs' arrays stacked, and the commits that computed its runs."""
     s = json.loads((folder / "summary.json").read_text())
     runs = [np.load(p) for p in sorted((folder / "runs").glob("run-*.npz"))]
-    return s, {k: np.stack([r[k] for r in runs]) for k in runs[0].files if k != "__meta__"}
+    commits = sorted({str(json.loads(str(r["__meta__"]))["code"].get("commit"))[:7] for r in runs})
+    return s, {k: np.stack([r[k] for r in runs]) for k in runs[0].files if k != "__meta__"}, commits
 
 
 def masks(s, K):
@@ -56,7 +58,7 @@ def ratio(a, b, draws=4000, seed=0):
 
 
 def row(folder: Path, ref_ms):
-    s, d = load(folder)
+    s, d, computed = load(folder)
     R, K = d["fused/nees"].shape
     keep, segs, straight, turns = masks(s, K)
     lo, hi = chi2.ppf([0.025, 0.975], 4 * R) / R
@@ -79,7 +81,7 @@ def row(folder: Path, ref_ms):
         "fallbacks": int(d["planner/fallback"].sum()),
         "bias_std_ratio": s["consistency"].get("bias_std_ratio"),
         "command": command(s),
-        "commit": commit(s),
+        "commit": commit(s, computed),
     }
     return out, ms
 
@@ -93,10 +95,14 @@ def command(s) -> str:
     return " ".join([head, f"--runs {s['runs']}", *(f"--set '{o}'" for o in sets)])
 
 
-def commit(s) -> str:
-    """The short commit a folder was made at ("(modified)" with local changes)."""
+def commit(s, computed=()) -> str:
+    """The short commit a folder was made at ("(modified)" with local changes); where its runs were
+    computed at other commits (a folder that resumed runs copied from another), those commits."""
     git = s["provenance"]["git"]
-    return (git["commit"] or "unknown")[:7] + (" (modified)" if git["dirty"] else "")
+    made = (git["commit"] or "unknown")[:7]
+    if computed and list(computed) != [made]:
+        return ", ".join(computed) + f" (runs; summary {made})"
+    return made + (" (modified)" if git["dirty"] else "")
 
 
 def measure(folders) -> dict:
