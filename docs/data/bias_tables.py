@@ -74,6 +74,12 @@ def row(folder: Path, ref_ms):
         "straights": [float(nees[:, m].mean()) for lab, m in segs if lab == "straight" and m.any()],
         "turns": float(nees[:, turns].mean()) if turns.any() else None,
         "inside": float(np.mean((per_step >= lo) & (per_step <= hi))),
+        "outside": [  # per straight, the shares of its steps below and above the band
+            [float(np.mean(step[m] < lo)), float(np.mean(step[m] > hi))]
+            for step in [nees.mean(axis=0)]
+            for lab, m in segs
+            if lab == "straight" and m.any()
+        ],
         "pos_vel": [float(d[f"fused/nees_{p}"][:, straight].mean()) for p in ("pos", "vel")],
         "corrected": [float(np.sqrt(d[f"corrected/{u}/pos2"][:, keep].mean())) for u in uavs],
         "corrected_nees": [float(d[f"corrected/{u}/nees"][:, straight].mean()) for u in uavs],
@@ -143,6 +149,8 @@ def main(argv):
     print(render_data("bias-fusion", data))
     for g in data["groups"]:
         for r in g["rows"]:
+            shares = "; ".join(f"{100 * b:.0f} % below, {100 * a:.0f} % above" for b, a in r["outside"])
+            print(f"{r['name']}: straight steps outside the band, straight by straight: {shares}")
             if r["bias_std_ratio"]:
                 v = r["bias_std_ratio"]
                 best = ", ".join(f"{k} {x:.2f}" for k, x in sorted(v.items(), key=lambda kv: kv[1])[:4])
