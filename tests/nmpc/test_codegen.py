@@ -20,6 +20,10 @@ from nmpc.solvers.codegen import build
 from scenarios.experiments import tracking
 from scenarios.scenario import load
 
+#: the tests' compiler flags: -O0 compiles the N_p = 4 planner in 3 s instead of 12 s at -O1; the
+#: C is the same, and the sanitizer build (make test-all) checks it for undefined behaviour
+CFLAGS = "-O0"
+
 pytestmark = [
     pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None, reason="no C compiler"),
     pytest.mark.xdist_group("codegen"),  # one worker builds the module's planner, not each (make test)
@@ -34,24 +38,24 @@ def _config(**kw):
 
 @pytest.fixture(scope="module")
 def built(tmp_path_factory):
-    """The generated planner of tracking-6.2a's planner at N_p = 4, built (-O1) as the codegen solver
+    """The generated planner of tracking-6.2a's planner at N_p = 4, built (``CFLAGS``) as the codegen solver
     builds it, in a cache the closed-loop test shares."""
     cfg = _config()
     cache = tmp_path_factory.mktemp("codegen_cache")
-    folder = build(cfg, CodegenOptions(cflags="-O1", build_dir=str(cache)))
+    folder = build(cfg, CodegenOptions(cflags=CFLAGS, build_dir=str(cache)))
     return cfg, folder
 
 
 def test_a_cached_build_is_found_from_its_recipe_without_generating(built, monkeypatch):
     cfg, folder = built
-    options = CodegenOptions(cflags="-O1", build_dir=str(folder.parent))
+    options = CodegenOptions(cflags=CFLAGS, build_dir=str(folder.parent))
 
     def no_generation(*args, **kw):
         raise AssertionError("a cached planner was generated again")
 
     monkeypatch.setattr(codegen_solver.codegen, "generate", no_generation)
     assert build(cfg, options) == folder
-    flags = f"-O1 -DCASADI_MAX_NUM_THREADS={codegen_solver.MAX_WORKSPACES}"
+    flags = f"{CFLAGS} -DCASADI_MAX_NUM_THREADS={codegen_solver.MAX_WORKSPACES}"
 
     def digest(c, o):
         return codegen_solver.recipe_digest(c, o, "ctp", flags)
@@ -175,7 +179,7 @@ def test_a_batch_controller_on_the_generated_planner_falls_back_for_the_bad_run_
 
     cfg, folder = built
     solver = codegen_solver.CodegenSolver(
-        Problem(cfg), CodegenOptions(cflags="-O1", build_dir=str(folder.parent))
+        Problem(cfg), CodegenOptions(cflags=CFLAGS, build_dir=str(folder.parent))
     )
     good, bad = BatchController(solver, 3), BatchController(solver, 3)
     assert solver._planner is None
@@ -203,7 +207,7 @@ def test_a_batch_controller_on_the_generated_planner_falls_back_for_the_bad_run_
 
 def test_a_batch_of_closed_loops_with_the_generated_planner_gives_each_run_what_it_gives_alone(built):
     cache = built[1].parent
-    options = ['planner.options.cflags="-O1"', f'planner.options.build_dir="{cache}"']
+    options = [f'planner.options.cflags="{CFLAGS}"', f'planner.options.build_dir="{cache}"']
     cfg = load(
         "tracking-6.2a",
         [
@@ -333,7 +337,7 @@ def test_the_closed_loop_flies_the_same_controls_with_the_generated_planner_as_w
 
     monkeypatch.setattr(codegen_solver, "_compile", compile_again)
     base = ["time.duration=30", "metrics.transient_s=0", "planner.horizon=4"]
-    codegen_options = ['planner.options.cflags="-O1"', f'planner.options.build_dir="{cache}"']
+    codegen_options = [f'planner.options.cflags="{CFLAGS}"', f'planner.options.build_dir="{cache}"']
     runs = {}
     for solver, extra in (("sqp", []), ("codegen", codegen_options)):
         cfg = load("tracking-6.2a", [*base, f'planner.solver="{solver}"', *extra]).config
@@ -384,7 +388,7 @@ def test_a_budget_set_at_run_time_stops_the_generated_solve_as_the_python_sqp_st
 def test_the_codegen_solvers_time_budget_reaches_the_c_solve_and_not_the_build(built, recorded):
     cfg, out = built
     cache = out.parent
-    quick = make_solver(cfg, "codegen", {"cflags": "-O1", "build_dir": str(cache), "max_time": 1e-9})
+    quick = make_solver(cfg, "codegen", {"cflags": CFLAGS, "build_dir": str(cache), "max_time": 1e-9})
     assert quick.folder == out  # the same build: the budget is set at run time
     sol = quick.solve(recorded[0])
     assert sol.status == "max_time" and sol.iterations == 0 and sol.success  # its start, to be flown
@@ -400,7 +404,7 @@ def test_the_codegen_solvers_time_budget_reaches_the_c_solve_and_not_the_build(b
 
 def test_a_codegen_trace_holds_the_iterate_of_every_smaller_budget_and_ends_at_the_solve(built, recorded):
     cfg, out = built
-    opts = {"cflags": "-O1", "build_dir": str(out.parent)}
+    opts = {"cflags": CFLAGS, "build_dir": str(out.parent)}
     traced = make_solver(cfg, "codegen", {**opts, "trace": True})
     plain = make_solver(cfg, "codegen", opts)
     prev = None

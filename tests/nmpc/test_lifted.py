@@ -58,19 +58,19 @@ def recorded():
     return [kept[10], kept[40]]
 
 
-@pytest.mark.parametrize("horizon", [5, 9, 15])
+@pytest.mark.parametrize("horizon", [5, 9, pytest.param(15, marks=pytest.mark.slow)])  # 15: 4-5 s
 def test_the_same_optimum_on_states_recorded_in_the_closed_loop(horizon, recorded):
     for snap in recorded:
         _same_optimum(PlannerConfig(horizon=horizon), snap)
 
 
 @pytest.mark.parametrize("criterion", ["D", "A", "D-pos", "A-pos"])
-@pytest.mark.parametrize("horizon", [5, 9, 15])
+@pytest.mark.parametrize("horizon", [5, 9, pytest.param(15, marks=pytest.mark.slow)])  # 15: 1.5 s each
 def test_lifted_and_condensed_give_the_same_plan_and_cost(criterion, horizon, turned_snapshot2):
     _same_optimum(PlannerConfig(horizon=horizon, criterion=criterion), turned_snapshot2)
 
 
-@pytest.mark.parametrize("horizon", [5, 9, 15])
+@pytest.mark.parametrize("horizon", [5, 9, pytest.param(15, marks=pytest.mark.slow)])  # 15: 4-5 s
 def test_the_same_optimum_from_straight_flight_with_two_and_three_uavs(horizon, snapshot2, snapshot3):
     _same_optimum(PlannerConfig(horizon=horizon), snapshot2)
     _same_optimum(PlannerConfig(n_uav=3, horizon=horizon), snapshot3)

@@ -85,6 +85,7 @@ def test_the_runner_steps_the_missing_runs_of_a_point_in_batches(tmp_path, monke
     assert sizes == [4, 3, 3, 3]  # auto: the 13 missing runs in 4 units for the one worker
 
 
+@pytest.mark.slow  # 5 s; each batch case above checks a run against itself alone in-process
 def test_the_saved_runs_do_not_depend_on_the_batch_or_the_workers(tmp_path):
     sc = load(
         "tracking-6.2a",

@@ -129,6 +129,7 @@ def shipped_and_old_imm():
     return _segment_nees_and_rmse([]), _segment_nees_and_rmse(_OLD_IMM)
 
 
+@pytest.mark.slow  # with the next one 13 s of Monte Carlo; the 20-run test below checks the turns
 def test_imm_nees_stays_within_twice_nominal_through_the_turn_with_the_shipped_settings(shipped_and_old_imm):
     shipped, old = shipped_and_old_imm
     nees_turn, _ = shipped[("right turn", 350.0)]
@@ -136,6 +137,7 @@ def test_imm_nees_stays_within_twice_nominal_through_the_turn_with_the_shipped_s
     assert old[("right turn", 350.0)][0] > 2 * 4.0  # negative control: the old settings fail it
 
 
+@pytest.mark.slow
 def test_imm_is_not_overconfident_on_the_straight_segments_and_no_less_accurate(shipped_and_old_imm):
     shipped, old = shipped_and_old_imm
     _, upper = nees_band(8)
