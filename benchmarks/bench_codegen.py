@@ -15,7 +15,8 @@
 
 Extra rows: a real-time-iteration style limit of 2 SQP iterations per step; for 2 UAVs at
 N_p = 9 also of 1, and ``-O1``. Timings are printed, never asserted. ``python benchmarks/bench_codegen.py
-[--window 50] [--json FILE]``.
+[--window 50] [--json FILE]``; ``--sizes`` only builds (into an empty ``--build-dir`` for the build
+times) and reports what each planner costs to build and to carry.
 """
 
 from __future__ import annotations
@@ -31,10 +32,11 @@ from bench_horizon import recorded
 from bench_nmpc import WINDOWS, one_core, replay
 
 from nmpc import codegen
-from nmpc.problem import Problem, shift_plan
+from nmpc.problem import PlannerConfig, Problem, shift_plan
 from nmpc.single_shooting import SingleShooting
 from nmpc.solvers import CodegenOptions, make_solver
 from nmpc.solvers.codegen import build
+from scenarios.scenario import load
 
 CONFIGS = ((2, 9), (2, 15), (3, 9))
 EXTRA = (
@@ -159,6 +161,26 @@ def _main(window, seed, json_path, build_dir, configs):
     return rows
 
 
+def sizes(build_dir: str, configs=CONFIGS) -> list[dict]:
+    """Build only (no recording, no solves): each configuration's planner at the default flags, with
+    what it costs to build and to carry (:func:`built`)."""
+    planner = load("tracking-6.2a").config.planner
+    base = PlannerConfig.model_validate(planner.model_dump(include=set(PlannerConfig.model_fields)))
+    rows = []
+    for n_uav, N in configs:
+        cfg = base.replace(n_uav=n_uav, horizon=N, transcription="condensed")
+        planner, info = built(cfg, CodegenOptions(build_dir=build_dir))
+        planner.close()
+        took = "cached" if info["build_s"] is None else f"{info['build_s']:.0f} s"
+        print(
+            f"{n_uav} UAVs, N_p = {N}: build {took}, C {info['c_bytes'] / 1e6:.1f} MB,"
+            f" lib {info['lib_bytes'] / 1e6:.1f} MB, text {info['text_bytes'] / 1e6:.2f} MB,"
+            f" data {info['data_bytes'] / 1e3:.1f} kB, workspace {info['work_bytes'] / 1e3:.0f} kB"
+        )
+        rows.append({"n_uav": n_uav, "horizon": N, **info})
+    return rows
+
+
 def print_row(r):
     build = ""
     if "c_bytes" in r:
@@ -189,6 +211,12 @@ if __name__ == "__main__":
         default=",".join(f"{n}x{N}" for n, N in CONFIGS),
         help="UAVs x horizon, comma-separated (default 2x9,2x15,3x9)",
     )
+    ap.add_argument("--sizes", action="store_true", help="only build, and report sizes and build times")
     a = ap.parse_args()
     configs = tuple(tuple(int(v) for v in c.split("x")) for c in a.configs.split(","))
-    main(a.window, a.seed, a.json, a.build_dir, configs)
+    if a.sizes:
+        rows = sizes(a.build_dir, configs)
+        if a.json:
+            Path(a.json).write_text(json.dumps({"rows": rows}, indent=1))
+    else:
+        main(a.window, a.seed, a.json, a.build_dir, configs)
