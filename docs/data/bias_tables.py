@@ -8,11 +8,12 @@ from a paired bootstrap over the runs). Everything is computed from the saved ru
 (``runs/*.npz``) after the scenario's transient: the fused NEES of (x, vx, y, vy) on each straight
 segment and in the turns, the share of straight steps whose run-averaged NEES lies inside the 95 %
 band of the run count, the position-only and velocity-only NEES (2 dof each), the local tracks'
-RMSE and NEES, and the planner's fallbacks. A folder named ``paper-6.2X-NOISEPOINT-OFFSETS-FILTER``
-(``-signed`` for the signed turns, ``-rate`` for CTR, ``-fused-rate`` for CTR in the fused filter
-alone) is shown in those columns, any other by its
-name. ``--group REFERENCE FOLDER...`` (repeated) puts several groups, each with its own reference,
-into one table; ``--json OUT`` writes them with each folder's command and commit, from which
+RMSE and NEES, and the planner's fallbacks; printed beside the table, each row's shares of straight
+steps below and above the band, straight by straight. A folder named
+``paper-6.2X-NOISEPOINT-OFFSETS-FILTER`` (``-signed`` for the signed turns, ``-rate`` for CTR,
+``-fused-rate`` for CTR in the fused filter alone) is shown in those columns, any other by its name.
+``--group REFERENCE FOLDER...`` (repeated) puts several groups, each with its own reference, into
+one table; ``--json OUT`` writes them with each folder's command and commit, from which
 ``make docs`` renders a marked table (``<!-- table: bias-fusion data/OUT -->``,
 :func:`scenarios.doctables.bias_fusion`).
 """
