@@ -32,7 +32,7 @@ from bench_horizon import recorded
 from bench_nmpc import WINDOWS, one_core, replay
 
 from nmpc import codegen
-from nmpc.problem import PlannerConfig, Problem, shift_plan
+from nmpc.problem import Problem, shift_plan
 from nmpc.single_shooting import SingleShooting
 from nmpc.solvers import CodegenOptions, make_solver
 from nmpc.solvers.codegen import build
@@ -164,11 +164,10 @@ def _main(window, seed, json_path, build_dir, configs):
 def sizes(build_dir: str, configs=CONFIGS) -> list[dict]:
     """Build only (no recording, no solves): each configuration's planner at the default flags, with
     what it costs to build and to carry (:func:`built`)."""
-    planner = load("tracking-6.2a").config.planner
-    base = PlannerConfig.model_validate(planner.model_dump(include=set(PlannerConfig.model_fields)))
+    base = codegen.check_config(load("tracking-6.2a").config.planner)
     rows = []
     for n_uav, N in configs:
-        cfg = base.replace(n_uav=n_uav, horizon=N, transcription="condensed")
+        cfg = base.replace(n_uav=n_uav, horizon=N)
         planner, info = built(cfg, CodegenOptions(build_dir=build_dir))
         planner.close()
         took = "cached" if info["build_s"] is None else f"{info['build_s']:.0f} s"

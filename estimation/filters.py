@@ -202,6 +202,10 @@ class ImmFilter(_Start):
         return off[:, None] * (1.0 - np.eye(M)) + np.diag(stay)
 
 
+#: the variants of a ``[filter]`` table by its ``model`` tag (:func:`filter_config`)
+FILTER_MODELS = {"cv": CvFilter, "imm": ImmFilter}
+
+
 def filter_config(default: str = "cv"):
     """The type of a ``[filter]`` table: :class:`CvFilter` or :class:`ImmFilter` by ``model``; a table
     without ``model`` is the ``default`` variant (use the same one as the field's default)."""

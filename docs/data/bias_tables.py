@@ -65,7 +65,8 @@ def row(folder: Path, ref_ms):
     lo, hi = chi2.ppf([0.025, 0.975], 4 * R) / R
     ms = d["fused/pos2"][:, keep].mean(axis=1)
     nees, uavs = d["fused/nees"], s["uavs"]
-    per_step = nees.mean(axis=0)[straight]
+    step = nees.mean(axis=0)  # the run-averaged NEES of every step
+    per_step = step[straight]
     out = {
         "name": folder.name,
         "runs": R,
@@ -77,7 +78,6 @@ def row(folder: Path, ref_ms):
         "inside": float(np.mean((per_step >= lo) & (per_step <= hi))),
         "outside": [  # per straight, the shares of its steps below and above the band
             [float(np.mean(step[m] < lo)), float(np.mean(step[m] > hi))]
-            for step in [nees.mean(axis=0)]
             for lab, m in segs
             if lab == "straight" and m.any()
         ],

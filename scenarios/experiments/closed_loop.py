@@ -45,7 +45,7 @@ from estimation import sensors
 from estimation.attitude import CorrectionConfig, ErrorModel, SystematicSplit, localise, pack_params
 from estimation.augmented import BiasedMeasurement, bias_std_ratio
 from estimation.config import Config, PositiveVec3, Vec3
-from estimation.filters import CvFilter, ImmFilter
+from estimation.filters import FILTER_MODELS, ImmFilter
 from estimation.imm import IMM
 from estimation.measurement import Observation, RangeBearing
 from nmpc.controller import BatchController
@@ -84,8 +84,6 @@ from scenarios.metrics import nees, rmse, rmse_curve
 from scenarios.tables import markdown_table
 
 LOCAL = ("navigation", "corrected")
-#: the filter table's variants by ``model``
-FILTER_MODELS = {"cv": CvFilter, "imm": ImmFilter}
 
 
 class Platform(Config):
