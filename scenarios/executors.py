@@ -54,6 +54,8 @@ from scenarios import progress
 
 #: Seconds between two looks at the workers' progress reports while waiting for results.
 POLL_S = 0.25
+#: How long stopping a pool waits for its manager thread to finish tidying up (s).
+MANAGER_JOIN_S = 10.0
 
 
 class WorkerDied(RuntimeError):
@@ -198,11 +200,18 @@ def _exit_with_parent(parent: int) -> None:
 
 
 def _stop(pool: ProcessPoolExecutor) -> None:
-    """Cancel what has not started and end the workers now (Python < 3.14 has no public call)."""
+    """Cancel what has not started and end the workers now (Python < 3.14 has no public call).
+
+    Then wait for the pool's manager thread: after a worker died it is still closing the pool's
+    wake-up pipe, and the interpreter's exit hook writes to that pipe unguarded (CPython < 3.12), a
+    race that ends the process with a second traceback after our one-line error."""
     processes = list((getattr(pool, "_processes", None) or {}).values())  # shutdown forgets them
+    manager = getattr(pool, "_executor_manager_thread", None)
     pool.shutdown(wait=False, cancel_futures=True)
     for process in processes:
         process.terminate()
+    if manager is not None and manager is not threading.current_thread():
+        manager.join(timeout=MANAGER_JOIN_S)
 
 
 class ProcessExecutor(_Context):

@@ -6,6 +6,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 import zipfile
 from pathlib import Path
@@ -16,7 +17,7 @@ import pytest
 from scenarios import runner
 from scenarios.cli import main
 from scenarios.config import ScenarioError
-from scenarios.executors import SerialExecutor
+from scenarios.executors import ProcessExecutor, SerialExecutor, WorkerDied
 from scenarios.experiments import attitude, tracking
 from scenarios.output import OutputError, prepare_output
 from scenarios.runner import run_file, run_scenario
@@ -328,6 +329,22 @@ def test_a_task_that_swallowed_a_ctrl_c_is_not_returned():
             results.append(r)
     assert results == []
     assert signal.getsignal(signal.SIGINT) is before  # the handler is restored
+
+
+def _dies_on_zero(x):
+    if x == 0:
+        os._exit(9)  # a worker ended from outside, as the out-of-memory killer does
+    time.sleep(0.5)
+    return x
+
+
+def test_a_dead_worker_leaves_no_pool_thread_behind():
+    """When a worker dies, the pool is torn down before the error reaches the caller: no pool manager
+    thread is left to race the interpreter's exit hook (which then prints a second traceback)."""
+    with pytest.raises(WorkerDied):
+        list(ProcessExecutor(2).map(_dies_on_zero, [0, 1, 2, 3]))
+    left = [t.name for t in threading.enumerate() if type(t).__name__ == "_ExecutorManagerThread"]
+    assert left == []
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
