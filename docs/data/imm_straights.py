@@ -11,7 +11,8 @@ an orbit of 3 km radius, give a position fix every step whose noise is the local
 filters are the central fusion's: every fix is an update of one filter per run. Each row is a
 filter setting; every run of every row has the same target, sensors and noise (seed 1). Printed: the
 NEES of (x, vx, y, vy) averaged over the runs and the steps of each segment after the first 100 s,
-the velocity-only NEES (2 dof) on the straights, and the velocity RMSE on the straights. The first
+and on the straights the velocity-only NEES (2 dof), the velocity RMSE, the manoeuvre modes' share
+of the mixture and their velocity covariance (its trace, weighted by their probabilities) over CV's. The first
 rows fly the path without its turns (one straight, cut at the same times).
 """
 
@@ -86,7 +87,9 @@ def fix_noise(sensor, p):
 
 
 def run(setting, cfg, runs, turning):
-    """Per step: the runs' mean NEES (4 dof), velocity NEES (2 dof) and squared velocity error."""
+    """Per step, the runs' means of: the NEES (4 dof), the velocity NEES (2 dof), the squared
+    velocity error, the manoeuvre modes' probability and the ratio of their probability-weighted
+    velocity covariance (trace) to CV's."""
     T, steps = cfg.time.dt, cfg.time.steps
     truth = target_path(cfg, steps, turning)
     rng = np.random.default_rng(1)
@@ -95,7 +98,7 @@ def run(setting, cfg, runs, turning):
     imm = IMM(setting.motion_models(T), setting.transition(), setting.mu0, x0, np.repeat(P0[None], runs, 0))
     centre = truth[0, [0, 3]]
     base = centre + 100e3 * np.array([[-1.0, 0.0], [0.0, -1.0]])
-    out = np.zeros((steps, 3))
+    out = np.zeros((steps, 5))
     for k in range(1, steps + 1):
         imm.predict()
         p = truth[k, [0, 3]]
@@ -111,7 +114,16 @@ def run(setting, cfg, runs, turning):
         nees = np.einsum("bi,bi->b", e, np.linalg.solve(P, e[..., None])[..., 0])
         ev, Pv = e[:, [1, 3]], P[:, [1, 3]][:, :, [1, 3]]
         nees_v = np.einsum("bi,bi->b", ev, np.linalg.solve(Pv, ev[..., None])[..., 0])
-        out[k - 1] = nees.mean(), nees_v.mean(), (ev**2).sum(axis=1).mean()
+        trace_v = np.trace(imm.P_models[..., [1, 4], :][..., [1, 4]], axis1=-2, axis2=-1)  # (runs, M)
+        turn = imm.mu[:, 1:]
+        ratio = (turn * trace_v[:, 1:]).sum(axis=1) / np.maximum(turn.sum(axis=1), 1e-300) / trace_v[:, 0]
+        out[k - 1] = (
+            nees.mean(),
+            nees_v.mean(),
+            (ev**2).sum(axis=1).mean(),
+            turn.sum(axis=1).mean(),
+            ratio.mean(),
+        )
     return out
 
 
@@ -134,6 +146,11 @@ def main(argv=None):
         out = run(setting, cfg, args.filters, turning)
         cells = [f"{out[(t >= a) & (t < b), 0].mean():.2f}" for _, a, b in segs]
         cells += [f"{out[straight, 1].mean():.2f}", f"{np.sqrt(out[straight, 2].mean()):.3f}"]
+        cells += (
+            [f"{out[straight, 3].mean():.3f}", f"{out[straight, 4].mean():.1f}"]
+            if len(setting.mu0) > 1
+            else ["—"] * 2
+        )
         print(f"| {label} | " + " | ".join(cells) + " |")
 
 
