@@ -138,10 +138,14 @@ def main(argv=None):
     for label, a, b in segs:
         straight |= (label == "straight") & (t >= a) & (t < b)
     names = [f"{label} {a:.0f}–{b:.0f} s" for label, a, b in segs]
-    print(
-        "| setting | " + " | ".join(names) + " | velocity NEES, straights | velocity RMSE, straights (m/s) |"
-    )
-    print("|---|" + "---:|" * (len(names) + 2))
+    extra = [
+        "velocity NEES",
+        "velocity RMSE (m/s)",
+        "manoeuvre modes' share",
+        "their velocity covariance / CV's",
+    ]
+    print("| setting | " + " | ".join(names + [f"{e}, straights" for e in extra]) + " |")
+    print("|---|" + "---:|" * (len(names) + len(extra)))
     for label, setting, turning in SETTINGS:
         out = run(setting, cfg, args.filters, turning)
         cells = [f"{out[(t >= a) & (t < b), 0].mean():.2f}" for _, a, b in segs]
