@@ -6,9 +6,11 @@ libm turn into a library:
 * ``{name}_casadi.c/.h`` — the functions CasADi generates from the problem of :mod:`nmpc.shooting`:
   ``{name}_step``, one iteration of ``sqpmethod`` + ``qrqp`` with the Gauss-Newton-type Hessian of
   :mod:`nmpc.solvers.sqp`; ``{name}_kkt``, the dual and primal infeasibility of an iterate;
-  ``{name}_cost_grad``, the problem cost and its gradient (the cost every solver reports, and the
-  per-solve scaling); ``{name}_rollout``, the UAV model's rollout of a plan; ``{name}_soft``, the
-  soft constraints' residuals (with stand-off or separation only);
+  ``{name}_constraint_violation``, an iterate's largest constraint violation (as
+  :meth:`nmpc.transcription.Transcription.violation`); ``{name}_cost_grad``, the problem cost and
+  its gradient (the cost every solver reports, and the per-solve scaling); ``{name}_rollout``, the
+  UAV model's rollout of a plan; ``{name}_soft``, the soft constraints' residuals (with stand-off or
+  separation only);
 * ``{name}_data.h`` — every constant the solve needs: dimensions, the parameter layout
   (:class:`nmpc.parameters.ParameterLayout`, the object Python packs with, so the two cannot drift),
   the index maps of the decision vector, the bounds and the tolerances;
@@ -111,6 +113,23 @@ def _kkt_function(ms: MultipleShooting, name: str) -> ca.Function:
     )
 
 
+def _violation_function(ms: MultipleShooting, name: str) -> ca.Function:
+    """``(w, p) -> v``: the largest constraint violation of an iterate as
+    :meth:`nmpc.transcription.Transcription.violation` computes it (equality defects, soft-constraint
+    rows below zero, the control box in bound units; 0 when there is none)."""
+    w, p, g = ms.w, ms.problem.p, ms.g
+    parts = [ca.DM(0.0)]
+    for index, term in ((ms.gd, lambda e: ca.fabs(e)), (ms.gs, lambda e: -e)):
+        index = np.asarray(index, dtype=int).ravel().tolist()
+        if index:
+            parts.append(ca.mmax(term(g[index])))
+    parts.append(ca.mmax(ca.fabs(w[np.asarray(ms.iu, dtype=int).ravel().tolist()]) - 1.0))
+    v = parts[0]
+    for part in parts[1:]:
+        v = ca.fmax(v, part)
+    return ca.Function(f"{name}_constraint_violation", [w, p], [v], ["w", "p"], ["violation"])
+
+
 def check_config(config: PlannerConfig) -> PlannerConfig:
     """The configuration the generator supports: a PlannerConfig in joint mode (ValueError otherwise)."""
     if not isinstance(config, PlannerConfig):
@@ -153,6 +172,7 @@ def generate(
     functions = [
         step,
         _kkt_function(ms, name),
+        _violation_function(ms, name),
         ca.Function(f"{name}_cost_grad", [U, pb.p], [J, g], ["U", "p"], ["J", "g"]),
         ca.Function(f"{name}_rollout", [U, pb.p], [ss.rollout_function(U, pb.p)], ["U", "p"], ["X"]),
     ]
@@ -283,6 +303,14 @@ def _budget_function(lib, name: str):
     return fn
 
 
+def _violation_getter(lib, name: str):
+    import ctypes
+
+    fn = getattr(lib, f"{name}_last_violation")
+    fn.restype, fn.argtypes = ctypes.c_double, [ctypes.c_void_p]
+    return fn
+
+
 def _set_budget(fn, work, max_iter: int, max_seconds: float, offset: int = 0) -> None:
     import ctypes
 
@@ -329,6 +357,7 @@ class GeneratedPlanner:
             )
         self._ctypes = ctypes
         self._budget = _budget_function(lib, name)
+        self._violation = _violation_getter(lib, name)
 
     def set_budget(self, max_iter: int, max_seconds: float = 0.0) -> None:
         """The budget of the following solves (``{name}_set_budget``): at most ``max_iter`` SQP
@@ -358,7 +387,8 @@ class GeneratedPlanner:
         return GeneratedBatch(self.library, self.config, count, self.name)
 
     def solve(self, uav_states, target_mean, target_cov, warm_plan=None, measurement_cov=None) -> dict:
-        """``{"status", "u0", "plan", "cost", "iterations"}`` for one snapshot (numpy arrays in, out)."""
+        """``{"status", "u0", "plan", "cost", "iterations", "violation"}`` for one snapshot (numpy arrays
+        in, out; ``violation``: ``{name}_last_violation``)."""
         if self._work is None:
             raise RuntimeError("this GeneratedPlanner was closed")
         ct = self._ctypes
@@ -390,6 +420,7 @@ class GeneratedPlanner:
             "plan": plan,
             "cost": cost.value,
             "iterations": it.value,
+            "violation": float(self._violation(self._work)),
         }
 
 
@@ -419,6 +450,7 @@ class GeneratedBatch:
             raise RuntimeError(f"{name}_init_batch: no solver memory left (one per CASADI_MAX_NUM_THREADS)")
         self._work, self._size = work, size()
         self._budget = _budget_function(lib, name)
+        self._violation = _violation_getter(lib, name)
 
     def set_budget(self, max_iter: int, max_seconds: float = 0.0) -> None:
         """The budget of every problem's following solves (see :meth:`GeneratedPlanner.set_budget`)."""
@@ -434,7 +466,8 @@ class GeneratedBatch:
         self.close()
 
     def solve(self, uav_states, target_mean, target_cov, warm_plans=None, measurement_cov=None) -> dict:
-        """``{"status" (count,) str, "plan" (count, n, N, 2), "cost", "iterations", "seconds" (count,)}``
+        """``{"status" (count,) str, "plan" (count, n, N, 2), "cost", "iterations", "seconds",
+        "violation" (count,)}``
         for the problems' states ``(count, n, 5)``, means ``(count, 6)``, covariances ``(count, 6,
         6)``, warm plans ``(count, n, N, 2)`` or ``None`` and measurement covariances ``(count, n, 2,
         2)`` or ``None``."""
@@ -480,6 +513,9 @@ class GeneratedBatch:
             "cost": cost,
             "iterations": iterations.astype(int),
             "seconds": seconds,
+            "violation": np.array(
+                [self._violation(ct.c_void_p(ct.addressof(self._work) + r * self._size)) for r in range(R)]
+            ),
         }
 
 

@@ -11,6 +11,15 @@ non-finite values, the controller applies the previous plan shifted by one step 
 input box; straight flight ``[v0, 0]`` when there is none), records the failure in
 :attr:`Controller.history`, and solves again from that plan at the next step. Only malformed input
 (wrong shapes) is an error: a :class:`ValueError` naming the argument.
+
+**Budget stops.** A solve stopped by its iteration or time budget (status ``max_iter``,
+``max_time`` or ``safety_limit``: real-time iterations end this way every step) returns its last
+iterate, whose cost is finite (:func:`nmpc.solvers._common.finish` fails it otherwise). It is flown,
+and recorded as a budget stop (:attr:`StepRecord.budget_stop`), when ``max_violation`` is ``None``
+(the default) or its final iterate's constraint violation (:attr:`nmpc.solution.Solution.violation`)
+is at most ``max_violation``; otherwise it is treated as a failure (a violation the solver does not
+report, NaN, does not pass a limit). A converged solve met the solver's own tolerances and is flown
+whatever ``max_violation`` is.
 """
 
 from __future__ import annotations
@@ -28,9 +37,10 @@ from nmpc.uav import NX
 @dataclass(frozen=True)
 class StepRecord:
     """One controller step: the solver's ``status``/``success``/``message``, whether the fallback
-    plan was applied, the cost of the applied plan, iterations, solver wall time (s) and the largest
+    plan was applied, the cost of the applied plan, iterations, solver wall time (s), the largest
     constraint violation of the solver's own final iterate (:attr:`nmpc.solution.Solution.violation`;
-    NaN when the solver returned nothing)."""
+    NaN when the solver returned nothing) and whether the plan applied is a budget stop's last
+    iterate (``budget_stop``; see the module docstring)."""
 
     step: int
     status: Status
@@ -41,6 +51,37 @@ class StepRecord:
     wall_time: float
     message: str = ""
     violation: float = float("nan")
+    budget_stop: bool = False
+
+
+#: The statuses of a solve stopped by its budget (:data:`nmpc.solution.Status`): a last iterate
+BUDGET_STOPS = ("max_iter", "max_time", "safety_limit")
+
+
+def check_max_violation(max_violation) -> float | None:
+    """``max_violation`` checked: ``None`` or a number > 0 (ValueError naming it otherwise)."""
+    if max_violation is None:
+        return None
+    try:
+        v = float(max_violation)
+    except (TypeError, ValueError):
+        v = float("nan")
+    if not v > 0.0:
+        raise ValueError(f"max_violation must be None or a number > 0, got {max_violation!r}")
+    return v
+
+
+def flown(status, violation, max_violation: float | None) -> np.ndarray:
+    """Whether solves of ``status`` (one or an array) and final ``violation`` are flown: not failed,
+    and a budget stop only within ``max_violation`` (None: always). NaN passes no limit."""
+    status = np.asarray(status)
+    budget = np.isin(status, BUDGET_STOPS)
+    ok = status != "failed"
+    if max_violation is None:
+        return ok
+    with np.errstate(invalid="ignore"):
+        within = np.asarray(violation, dtype=float) <= max_violation
+    return ok & (~budget | within)
 
 
 def fallback_plan(problem, previous) -> np.ndarray:
@@ -54,15 +95,18 @@ def fallback_plan(problem, previous) -> np.ndarray:
 
 
 class Controller:
-    """Receding-horizon stepping around one solver built for all UAVs (joint or distributed)."""
+    """Receding-horizon stepping around one solver built for all UAVs (joint or distributed);
+    ``max_violation``: the largest final violation of a budget stop that is flown (module docstring;
+    None: every one)."""
 
-    def __init__(self, solver, warm_start: bool = True):
+    def __init__(self, solver, warm_start: bool = True, max_violation: float | None = None):
         problem = getattr(solver, "problem", None)
         if problem is None or problem.free != tuple(range(problem.config.n_uav)):
             raise ValueError("solver must be built for all UAVs (a joint solver or a DistributedSolver)")
         self.solver = solver
         self.problem = problem
         self.warm_start = bool(warm_start)
+        self.max_violation = check_max_violation(max_violation)
         self.history: list[StepRecord] = []
         self.plan: np.ndarray | None = None  # (n_uav, N, 2), the plan applied at the last step
         self.last: Solution | None = None  # the last step's solution (None if the solver raised)
@@ -117,6 +161,9 @@ class Controller:
             message = f"{type(e).__name__}: {e}".splitlines()[0]
         self.last = sol
         ok = sol is not None and sol.success and np.all(np.isfinite(sol.plan)) and np.all(np.isfinite(sol.u0))
+        ok = ok and bool(flown(sol.status, sol.violation, self.max_violation))
+        if sol is not None and sol.success and not ok and sol.status in BUDGET_STOPS:
+            message = f"{sol.message}; violation {sol.violation:.3g} > max_violation {self.max_violation:g}"
         if ok:
             plan, self._duals = sol.plan, sol.duals
         else:
@@ -132,8 +179,9 @@ class Controller:
                 cost=float("nan") if (sol is None or not ok) else sol.cost,
                 iterations=0 if sol is None else sol.iterations,
                 wall_time=0.0 if sol is None else sol.wall_time,
-                message=message if sol is None else sol.message,
+                message=message if sol is None or message else sol.message,
                 violation=float("nan") if sol is None else float(sol.violation),
+                budget_stop=bool(ok and sol.status in BUDGET_STOPS),
             )
         )
         self._k += 1
@@ -144,14 +192,20 @@ class Controller:
         """Number of steps at which the fallback plan was applied."""
         return sum(r.fallback for r in self.history)
 
+    @property
+    def budget_stops(self) -> int:
+        """Number of steps at which a budget stop's last iterate was flown."""
+        return sum(r.budget_stop for r in self.history)
+
 
 @dataclass(frozen=True)
 class BatchStep:
     """One step of the R controllers of a batch: the controls to apply ``(R, n_uav, 2)``, the plans
     applied ``(R, n_uav, N, 2)``, and per run (``(R,)``) the solve's wall time (ms), iterations,
-    whether it failed and whether the fallback plan was applied (0/1), the cost of the applied plan
-    (NaN on a fallback) and the solver's final violation (NaN when not reported); ``measurement_cov``
-    what the planner was given (``(R, n_uav, 2, 2)`` or ``None``)."""
+    whether it failed, whether the fallback plan was applied and whether the plan applied is a budget
+    stop's last iterate (0/1), the cost of the applied plan (NaN on a fallback) and the solver's final
+    violation (NaN when not reported); ``measurement_cov`` what the planner was given (``(R, n_uav,
+    2, 2)`` or ``None``)."""
 
     controls: np.ndarray
     plans: np.ndarray
@@ -161,6 +215,7 @@ class BatchStep:
     fallback: np.ndarray
     cost: np.ndarray
     violation: np.ndarray
+    budget_stop: np.ndarray
     measurement_cov: np.ndarray | None = None
 
 
@@ -169,17 +224,21 @@ class BatchController:
     solver: each run keeps its own plan, multipliers and history, and gets the same controls as a
     :class:`Controller` of its own. A solver with ``batch(runs)`` (the generated C planner) solves
     all runs in one call and applies the same fallback as :class:`Controller` per run; any other
-    solver is called run by run through one :class:`Controller` per run (:attr:`controllers`)."""
+    solver is called run by run through one :class:`Controller` per run (:attr:`controllers`).
+    ``max_violation`` as for :class:`Controller`."""
 
-    def __init__(self, solver, runs: int, warm_start: bool = True):
+    def __init__(self, solver, runs: int, warm_start: bool = True, max_violation: float | None = None):
         if int(runs) != runs or runs < 1:
             raise ValueError(f"runs must be an integer >= 1, got {runs!r}")
         self.solver, self.runs, self.warm_start = solver, int(runs), bool(warm_start)
+        self.max_violation = check_max_violation(max_violation)
         self.problem = getattr(solver, "problem", None)
         if self.problem is None or self.problem.free != tuple(range(self.problem.config.n_uav)):
             raise ValueError("solver must be built for all UAVs (a joint solver or a DistributedSolver)")
         self._batch = solver.batch(self.runs) if hasattr(solver, "batch") else None
-        self.controllers = [] if self._batch else [Controller(solver, warm_start) for _ in range(self.runs)]
+        self.controllers = (
+            [] if self._batch else [Controller(solver, warm_start, max_violation) for _ in range(self.runs)]
+        )
         self.plans: np.ndarray | None = None  # (R, n_uav, N, 2), the plans applied at the last step
 
     def close(self) -> None:
@@ -217,12 +276,14 @@ class BatchController:
             fallback=np.array([h.fallback for h in last], dtype=float),
             cost=np.array([h.cost for h in last]),
             violation=np.array([h.violation for h in last]),
+            budget_stop=np.array([h.budget_stop for h in last], dtype=float),
             measurement_cov=meas,
         )
 
     def _together(self, X, x, P, meas) -> BatchStep:
-        """One call of the batch solver for every run; a run whose solve failed (or did not converge,
-        or gave non-finite values) flies its fallback plan (:func:`fallback_plan`)."""
+        """One call of the batch solver for every run; a run whose solve failed (or gave non-finite
+        values, or stopped at its budget beyond ``max_violation``) flies its fallback plan
+        (:func:`fallback_plan`)."""
         pb, R = self.problem, self.runs
         n, N = pb.config.n_uav, pb.N
         for name, a, shape in (
@@ -240,12 +301,14 @@ class BatchController:
         guess = previous if self.warm_start else None
         try:
             sol = self._batch.solve(X, x, P, guess, meas)
-            status, plan, cost = sol.status, sol.plan, sol.cost
+            status, plan, cost, violation = sol.status, sol.plan, sol.cost, sol.violation
             ok = sol.success & np.all(np.isfinite(plan), axis=(1, 2, 3)) & np.isfinite(cost)
+            ok &= flown(status, violation, self.max_violation)
             iterations, wall = sol.iterations, sol.wall_time
         except Exception:  # a failed solve must never stop the simulation
             status, plan, cost = ("failed",) * R, np.full((R, n, N, 2), np.nan), np.full(R, np.nan)
             ok, iterations, wall = np.zeros(R, dtype=bool), np.zeros(R), np.zeros(R)
+            violation = np.full(R, np.nan)
         fallback = fallback_plan(pb, previous)
         self.plans = np.where(ok[:, None, None, None], plan, fallback)
         return BatchStep(
@@ -256,6 +319,7 @@ class BatchController:
             failed=np.array([s == "failed" for s in status], dtype=float),
             fallback=(~ok).astype(float),
             cost=np.where(ok, cost, np.nan),
-            violation=np.full(R, np.nan),
+            violation=np.asarray(violation, dtype=float),
+            budget_stop=(ok & np.isin(status, BUDGET_STOPS)).astype(float),
             measurement_cov=meas,
         )

@@ -41,7 +41,7 @@ class Solution:
     ``message``: the solver's own status text; ``violation``: the largest constraint violation
     of the solver's own final iterate before projection — input bounds in units of their
     half-width and, for multiple shooting, dynamics defects in scaled units (km, rad, bound units);
-    NaN from a solver that does not report it (``codegen``); ``duals``: what a warm start of the
+    ``duals``: what a warm start of the
     same solver reuses (:class:`Duals` for multiple shooting,
     one entry per UAV in distributed mode, ``None`` for the gradient solvers).
     """

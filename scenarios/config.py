@@ -491,6 +491,7 @@ ADDED = {
     "planner.options.max_time": None,
     "planner.options.trace": False,
     "fused_filter": None,
+    "planner.max_violation": None,
 }
 
 

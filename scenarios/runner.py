@@ -152,7 +152,16 @@ def max_run_bytes(shapes: dict) -> int:
     return 2 * 8 * sum(math.prod(s) for s in shapes.values()) + 2**20
 
 
+#: Arrays added to the run files after runs were first saved without them, by the last part of their
+#: name (``planner/budget_stop``, ``budget_stop``): a saved run that lacks one is complete, and reads
+#: it as NaN at every entry (the record did not exist), so older folders resume, replot and replay.
+ADDED_ARRAYS = ("budget_stop",)
+
+
 def _shape_problem(data: dict, shapes: dict) -> str:
+    for k in set(shapes) - set(data):
+        if k.rsplit("/", 1)[-1] in ADDED_ARRAYS:
+            data[k] = np.full(shapes[k], np.nan)
     missing = sorted(set(shapes) - set(data))
     if missing:
         return f"arrays missing ({', '.join(missing[:3])}{', ...' if len(missing) > 3 else ''})"

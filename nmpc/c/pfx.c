@@ -23,10 +23,14 @@
 #else
 #define SOFT(x) 0
 #endif
-#define SZ_ARG MAX2(MAX4(pfx_step_SZ_ARG, pfx_kkt_SZ_ARG, pfx_cost_grad_SZ_ARG, pfx_rollout_SZ_ARG), SOFT(pfx_soft_SZ_ARG))
-#define SZ_RES MAX2(MAX4(pfx_step_SZ_RES, pfx_kkt_SZ_RES, pfx_cost_grad_SZ_RES, pfx_rollout_SZ_RES), SOFT(pfx_soft_SZ_RES))
-#define SZ_IW MAX2(MAX4(pfx_step_SZ_IW, pfx_kkt_SZ_IW, pfx_cost_grad_SZ_IW, pfx_rollout_SZ_IW), SOFT(pfx_soft_SZ_IW))
-#define SZ_W MAX2(MAX4(pfx_step_SZ_W, pfx_kkt_SZ_W, pfx_cost_grad_SZ_W, pfx_rollout_SZ_W), SOFT(pfx_soft_SZ_W))
+#define SZ_ARG \
+  MAX4(pfx_step_SZ_ARG, pfx_kkt_SZ_ARG, pfx_cost_grad_SZ_ARG, MAX2(pfx_rollout_SZ_ARG, MAX2(pfx_constraint_violation_SZ_ARG, SOFT(pfx_soft_SZ_ARG))))
+#define SZ_RES \
+  MAX4(pfx_step_SZ_RES, pfx_kkt_SZ_RES, pfx_cost_grad_SZ_RES, MAX2(pfx_rollout_SZ_RES, MAX2(pfx_constraint_violation_SZ_RES, SOFT(pfx_soft_SZ_RES))))
+#define SZ_IW \
+  MAX4(pfx_step_SZ_IW, pfx_kkt_SZ_IW, pfx_cost_grad_SZ_IW, MAX2(pfx_rollout_SZ_IW, MAX2(pfx_constraint_violation_SZ_IW, SOFT(pfx_soft_SZ_IW))))
+#define SZ_W \
+  MAX4(pfx_step_SZ_W, pfx_kkt_SZ_W, pfx_cost_grad_SZ_W, MAX2(pfx_rollout_SZ_W, MAX2(pfx_constraint_violation_SZ_W, SOFT(pfx_soft_SZ_W))))
 
 struct pfx_work {
   double p[PFX_NP];
@@ -35,6 +39,7 @@ struct pfx_work {
   double U[NPLAN], grad[NPLAN], X[NXROLL];
   double lam_x_prev[PFX_NW], lam_g_prev[PFX_NG], scale_prev;
   double max_seconds; /* the time budget of a solve (pfx_set_budget), 0: none */
+  double violation;   /* the last solve's final violation (pfx_last_violation) */
   int have_duals, mem, max_iter;
   const casadi_real *arg[SZ_ARG];
   casadi_real *res[SZ_RES];
@@ -48,6 +53,7 @@ int pfx_init(void *work) {
   struct pfx_work *m = (struct pfx_work *)work;
   memset(m, 0, sizeof *m);
   m->max_iter = PFX_SQP_MAX_ITER;
+  m->violation = NAN;
   m->mem = pfx_step_checkout();
   return m->mem < 0 ? -1 : 0;
 }
@@ -58,6 +64,10 @@ int pfx_set_budget(void *work, int max_iter, double max_seconds) {
   m->max_iter = max_iter;
   m->max_seconds = max_seconds;
   return 0;
+}
+
+double pfx_last_violation(const void *work) {
+  return work ? ((const struct pfx_work *)work)->violation : NAN;
 }
 
 static double now(void);
@@ -153,6 +163,17 @@ static int cost_grad(struct pfx_work *m, const double *U, double *J, double *gra
   return call(pfx_cost_grad, m, 0);
 }
 
+/* The largest constraint violation of the iterate w: dynamics defects and soft rows below zero
+ * (scaled), the control box (in bound units); INFINITY when it cannot be evaluated. */
+static double final_violation(struct pfx_work *m) {
+  double v = INFINITY;
+  m->arg[0] = m->w;
+  m->arg[1] = m->p;
+  m->res[0] = &v;
+  if (call(pfx_constraint_violation, m, 0) || !isfinite(v)) v = INFINITY;
+  return v;
+}
+
 static int kkt(struct pfx_work *m, double *du, double *pr) {
   m->arg[0] = m->w;
   m->arg[1] = m->p;
@@ -222,6 +243,7 @@ int pfx_solve(void *work, const double *uav_states, const double *target_mean, c
     straight(m->U);
     outputs(m->U, 0.0, 0, u0, plan, cost, iterations);
     m->have_duals = 0;
+    m->violation = NAN;
     return PFX_BAD_INPUT;
   }
   /* start: the warm plan projected onto the bounds, else straight flight */
@@ -321,6 +343,7 @@ int pfx_solve(void *work, const double *uav_states, const double *target_mean, c
       break;
     }
   }
+  m->violation = status == PFX_FAILED ? NAN : final_violation(m); /* of the iterate, before projection */
   if (status != PFX_FAILED) { /* the iterate's controls, projected onto the bounds */
     for (int j = 0; j < NUAV; ++j)
       for (int k = 0; k < NH; ++k)
@@ -334,7 +357,8 @@ int pfx_solve(void *work, const double *uav_states, const double *target_mean, c
     project(m->U);
   }
   if (cost_grad(m, m->U, &J, m->grad) || !isfinite(J)) {
-    if (status != PFX_FAILED) status = PFX_FAILED;
+    status = PFX_FAILED;
+    m->violation = NAN;
     J = 0.0;
   }
   /* a converged solve's multipliers; with PFX_WARM_AFTER_MAX_ITER also the last iterate's at the

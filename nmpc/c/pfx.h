@@ -17,10 +17,10 @@ extern "C" {
 /* Status of a solve. The outputs are finite in every case. */
 enum pfx_status {
   PFX_CONVERGED = 0, /* a KKT point within the tolerances: the plan is the optimum */
-  PFX_MAX_ITER = 1,  /* the iteration limit: the plan is the last iterate (feasible, not optimal) */
+  PFX_MAX_ITER = 1,  /* the iteration limit: the plan is the last iterate, projected (pfx_last_violation) */
   PFX_FAILED = 2,    /* the solve broke down: the plan is the start (warm plan, else straight flight) */
   PFX_BAD_INPUT = 3, /* a non-finite or invalid input, or a released workspace: straight flight, cost 0 */
-  PFX_MAX_TIME = 4   /* the time budget (pfx_set_budget): the plan is the last iterate (feasible, not optimal) */
+  PFX_MAX_TIME = 4   /* the time budget (pfx_set_budget): the plan is the last iterate, projected */
 };
 
 /* Bytes of the workspace pfx_solve needs (no allocation happens inside a solve). */
@@ -37,6 +37,15 @@ int pfx_init(void *work);
  * PFX_BAD_INPUT (nothing changed) for a negative max_iter or a negative or non-finite max_seconds.
  * For a batch, set each workspace: works + r * pfx_work_size() bytes. */
 int pfx_set_budget(void *work, int max_iter, double max_seconds);
+
+/* The largest constraint violation of the workspace's last solve's final iterate, before its
+ * controls are projected onto the bounds: dynamics defects and soft-constraint rows below zero in
+ * scaled units (km, rad, bound units), the control box in units of its half-width (cooptrack's
+ * Solution.violation). Small at PFX_CONVERGED; at PFX_MAX_ITER or PFX_MAX_TIME how far the last
+ * iterate is from feasible (the plan itself is always inside the bounds and its cost that of its own
+ * rollout). NaN after PFX_FAILED, PFX_BAD_INPUT or before any solve. For a batch, pass
+ * works + r * pfx_work_size() bytes. */
+double pfx_last_violation(const void *work);
 
 /* Give a workspace's solver memory back. */
 void pfx_release(void *work);

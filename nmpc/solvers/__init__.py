@@ -28,7 +28,7 @@ from typing import Annotated, Literal, Union
 
 from pydantic import Field, Tag, create_model, model_validator
 
-from estimation.config import model_tag
+from estimation.config import PositiveFloat, model_tag
 from nmpc.problem import PlannerConfig, Problem
 from nmpc.solvers import _common
 from nmpc.solvers.codegen import CodegenOptions, CodegenSolver
@@ -65,6 +65,12 @@ class _PlannerTable(PlannerConfig):
     warm_start: bool = True
     """Start each solve from the previous plan shifted by one step (and the solver's multipliers);
     false solves every step cold from straight flight."""
+    max_violation: PositiveFloat | None = None
+    """A solve stopped by its budget (``max_iter``, ``max_time``: real-time iterations stop so every
+    step) is flown only if its final iterate's constraint violation (dynamics defects and soft rows
+    in scaled units, the control box in units of its half-width) is at most this; otherwise the
+    controller flies its fallback, the previous plan shifted. Unset: every budget stop with a finite
+    cost is flown. A converged solve is flown whatever this is (nmpc.controller)."""
 
     @model_validator(mode="after")
     def _transcription(self):

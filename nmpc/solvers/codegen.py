@@ -6,9 +6,9 @@ loaded with ctypes; a build already in the cache is reused without generating an
 generator and the compiler run once per configuration and machine, never inside a solve. A solve
 is one call of the C entry point, which solves like the ``sqp`` solver, iteration for iteration;
 the workspace keeps the multipliers of its last converged solve for the next warm start (they are
-not returned as ``duals``; a solve without a warm plan starts from zero multipliers). The C entry
-point does not return its final iterate's constraint violation, so ``Solution.violation`` is NaN
-(a converged solve met the ``sqp`` tolerance on it). Joint mode only.
+not returned as ``duals``; a solve without a warm plan starts from zero multipliers).
+``Solution.violation`` is the final iterate's, as the C planner reports it
+(``{name}_last_violation``; 0 for a failed solve, as the Python solvers give). Joint mode only.
 """
 
 from __future__ import annotations
@@ -221,7 +221,7 @@ class CodegenSolver:
             success=status != "failed",  # a budget's stop returns its last iterate, to be flown
             solver=self.name,
             message=r["status"],
-            violation=float("nan"),
+            violation=0.0 if status == "failed" else r["violation"],
             trace=trace,
         )
 
@@ -253,8 +253,8 @@ class BatchSolution:
     """The solves of one call for ``R`` problems: ``plan (R, n_uav, N, 2)`` (inside the input box),
     and per problem its ``status`` (:data:`~nmpc.solution.Status`), ``success`` (not failed),
     ``cost`` (the problem cost of the plan, evaluated in C by the same function as the Python
-    solvers'), ``iterations`` and ``wall_time`` (s: the C solve plus an equal share of the call's
-    Python overhead)."""
+    solvers'), ``iterations``, ``wall_time`` (s: the C solve plus an equal share of the call's
+    Python overhead) and ``violation`` (the final iterate's; NaN for a failed solve)."""
 
     plan: np.ndarray
     status: tuple
@@ -262,6 +262,7 @@ class BatchSolution:
     cost: np.ndarray
     iterations: np.ndarray
     wall_time: np.ndarray
+    violation: np.ndarray
 
 
 class CodegenBatch:
@@ -281,4 +282,4 @@ class CodegenBatch:
         status = tuple(_STATUS.get(s, "failed") for s in r["status"])
         wall = r["seconds"] + (time.perf_counter() - t0 - r["seconds"].sum()) / self.runs
         success = np.array([s != "failed" for s in status])
-        return BatchSolution(r["plan"], status, success, r["cost"], r["iterations"], wall)
+        return BatchSolution(r["plan"], status, success, r["cost"], r["iterations"], wall, r["violation"])

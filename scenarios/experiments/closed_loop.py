@@ -66,6 +66,7 @@ from scenarios.experiments.common import (
     fill_planner,
     initial_states,
     los_separation,
+    planner_entries,
     planner_solver,
     planner_summary,
     segment_masks,
@@ -627,7 +628,9 @@ def build(cfg: ClosedLoopScenario, seeds) -> ClosedLoop:
         planning, dynamics = replay.FlownPlans(flown), replay.FlownPaths(flown)
         start = dynamics.start
     else:
-        controller = BatchController(planner_solver(cfg.planner), runs, warm_start=cfg.planner.warm_start)
+        controller = BatchController(
+            planner_solver(cfg.planner), runs, cfg.planner.warm_start, cfg.planner.max_violation
+        )
         plan_noise = cfg.planner.measurement_noise == "localisation"
         planning = Planning(controller, plan_noise, method=LOCAL.index("corrected"))
         dynamics = UavDynamics(cfg.planner.uav)
@@ -717,7 +720,7 @@ def planner_view(cfg: ClosedLoopScenario, result: dict) -> dict[str, np.ndarray]
     target's paths, and the planner's per-step records (:data:`PLANNER_KEYS`)."""
     view = {"pos2": result["fused/pos2"], "vel2": result["fused/vel2"]}
     view.update({"uav_xy": result["uav/states"][..., :2], "truth_xy": result["truth/xy"]})
-    view.update({k: result[f"planner/{k}"] for k in PLANNER_KEYS})
+    view.update(planner_entries(result, "planner/"))
     return view
 
 
@@ -958,7 +961,8 @@ def table(summary: dict) -> str:
         ("Recorded planner, not solved again in this replay " if p.get("replayed_from") else "Planner ")
         + f"({p['solver']}), {p['steps']} solves: median {p['solve_ms_median']:.2f} ms, "
         f"p95 {p['solve_ms_p95']:.2f} ms, {p['iterations_median']:g} iterations (median), "
-        f"{p['failures']} failures, {p['fallbacks']} fallbacks."
+        f"{p['failures']} failures, {p['fallbacks']} fallbacks"
+        + (f", {p['budget_stops']} budget stops flown." if p.get("budget_stops") else ".")
         + (
             f" Commands change by {cv['speed']:.3f} (speed) and {cv['turn_rate']:.3f} (turn rate) of "
             f"their range per step (mean |Δu|, t >= {T:g} s)."

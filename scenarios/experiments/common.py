@@ -47,8 +47,9 @@ def _planner_solver(settings, thread):
 
 
 #: Per planner step: wall time of the solve (ms), iterations, failed (0/1), fallback applied (0/1), the
-#: cost J of the applied plan (NaN on a fallback) and the violation of the solver's final iterate.
-PLANNER_KEYS = ("solve_ms", "iterations", "failed", "fallback", "cost", "violation")
+#: cost J of the applied plan (NaN on a fallback), the violation of the solver's final iterate and
+#: whether the plan applied is a budget stop's last iterate (0/1; runs saved before it: NaN).
+PLANNER_KEYS = ("solve_ms", "iterations", "failed", "fallback", "cost", "violation", "budget_stop")
 
 
 def planner_records(history) -> dict[str, np.ndarray]:
@@ -60,12 +61,22 @@ def planner_records(history) -> dict[str, np.ndarray]:
         "fallback": np.array([r.fallback for r in history], dtype=float),
         "cost": np.array([r.cost for r in history]),
         "violation": np.array([r.violation for r in history]),
+        "budget_stop": np.array([r.budget_stop for r in history], dtype=float),
     }
+
+
+def planner_entries(result, prefix: str = "") -> dict[str, np.ndarray]:
+    """The :data:`PLANNER_KEYS` arrays of a saved run (``result[prefix + key]``); a key the run was
+    saved without (it predates the key) is NaN at every step."""
+    steps = np.shape(result[prefix + "solve_ms"])
+    return {k: result[prefix + k] if prefix + k in result else np.full(steps, np.nan) for k in PLANNER_KEYS}
 
 
 def make_controller(settings) -> Controller:
     """A new receding-horizon controller (fresh plan and history) around the cached solver."""
-    return Controller(planner_solver(settings), warm_start=settings.warm_start)
+    return Controller(
+        planner_solver(settings), warm_start=settings.warm_start, max_violation=settings.max_violation
+    )
 
 
 class Target(Config):
@@ -199,9 +210,13 @@ def fill_planner(planner, n_uav: int, dt: float, sigma_r: float, sigma_theta: fl
 
 def planner_summary(views: list[dict]) -> dict:
     """The planner's statistics over runs given as ``planner_view`` dictionaries: ``steps``, the solve
-    time's median and p95 (ms), the median iterations, ``failures``, ``fallbacks``, ``cost_mean``
-    (over the steps a plan was solved) and ``violation_max`` (``None`` when no step has one)."""
+    time's median and p95 (ms), the median iterations, ``failures``, ``fallbacks``,
+    ``budget_stops`` (steps that flew a budget stop's last iterate; ``None`` when no view records
+    them), ``cost_mean`` (over the steps a plan was solved) and ``violation_max`` (``None`` when no
+    step has one)."""
+    views = [planner_entries(v) for v in views]
     get = {k: np.concatenate([v[k] for v in views]) for k in PLANNER_KEYS}
+    stops = get["budget_stop"]
     ms, cost, viol = get["solve_ms"], get["cost"], get["violation"]
     solved = np.isfinite(cost)
     return {
@@ -211,6 +226,7 @@ def planner_summary(views: list[dict]) -> dict:
         "iterations_median": float(np.median(get["iterations"])),
         "failures": int(get["failed"].sum()),
         "fallbacks": int(get["fallback"].sum()),
+        "budget_stops": int(np.nansum(stops)) if np.isfinite(stops).any() else None,
         "cost_mean": float(cost[solved].mean()) if solved.any() else None,
         "violation_max": float(np.nanmax(viol)) if np.isfinite(viol).any() else None,
     }

@@ -26,7 +26,7 @@ from scenarios.config import (
     read_regular,
     regular_file_problem,
 )
-from scenarios.experiments.common import PLANNER_KEYS
+from scenarios.experiments.common import PLANNER_KEYS, planner_entries
 
 #: the keys a replay may set differently from the folder it replays (dotted: one key of a table)
 MAY_DIFFER = (
@@ -137,7 +137,9 @@ class FlownPlans:
     every run of the batch (no plan is solved; the applied control stands for the plan)."""
 
     def __init__(self, runs: list[dict]):
-        self.rec = {k: np.stack([r[f"planner/{k}"] for r in runs]) for k in (*PLANNER_KEYS, "controls")}
+        entries = [planner_entries(r, "planner/") for r in runs]  # an older folder's: NaN for what it lacks
+        self.rec = {k: np.stack([e[k] for e in entries]) for k in PLANNER_KEYS}
+        self.rec["controls"] = np.stack([r["planner/controls"] for r in runs])
 
     def close(self) -> None:
         pass

@@ -35,6 +35,7 @@ from scenarios.experiments.common import (
     check_geometry,
     fill_planner,
     initial_states,
+    planner_entries,
     planner_solver,
     planner_summary,
     segment_masks,
@@ -160,7 +161,9 @@ def build(cfg: TrackingScenario, seeds) -> ClosedLoop:
     if cfg.planner is None:
         planning, dynamics = Skip(), StraightFlight(start_states, cfg.time.times)
     else:
-        controller = BatchController(planner_solver(cfg.planner), runs, warm_start=cfg.planner.warm_start)
+        controller = BatchController(
+            planner_solver(cfg.planner), runs, cfg.planner.warm_start, cfg.planner.max_violation
+        )
         planning = Planning(controller, cfg.planner.measurement_noise == "localisation")
         dynamics = UavDynamics(cfg.planner.uav)
     return ClosedLoop(
@@ -244,7 +247,7 @@ def planner_view(cfg: TrackingScenario, result: dict) -> dict[str, np.ndarray]:
     """One run as a solver comparison reads it (as :func:`closed_loop.planner_view`); with a planner."""
     view = {"pos2": result["pos2"], "vel2": result["vel2"], "uav_xy": result["uav_xy"]}
     view["truth_xy"] = result["truth_xy"]
-    view.update({k: result[k] for k in PLANNER_KEYS})
+    view.update(planner_entries(result))
     return view
 
 

@@ -111,6 +111,10 @@ def test_the_generated_planner_solves_like_the_python_sqp_solver(built, recorded
         np.testing.assert_allclose(b["plan"], a.plan, rtol=0, atol=1e-9)
         np.testing.assert_array_equal(b["u0"], b["plan"][:, 0])
         assert b["cost"] == pytest.approx(a.cost, rel=1e-12)
+        if b["status"] == "failed":  # no iterate to measure (the Python solvers then give 0)
+            assert np.isnan(b["violation"])
+        else:
+            assert b["violation"] == pytest.approx(a.violation, rel=0, abs=1e-9)
         statuses.append(b["status"])
         prev, plan = a, (b["plan"] if b["status"] == "converged" else None)
     assert statuses.count("converged") >= len(statuses) - 3  # the first steps turn apart at the bounds
@@ -162,8 +166,10 @@ def test_one_batch_call_solves_each_problem_as_its_own_workspace_does(built, rec
             assert got["status"][r] == want["status"] and got["iterations"][r] == want["iterations"]
             np.testing.assert_array_equal(got["plan"][r], want["plan"])
             assert got["cost"][r] == want["cost"]
+            np.testing.assert_array_equal(got["violation"][r], want["violation"])  # NaN on bad input
         plans = got["plan"]
     assert got["status"][1] == "bad_input" and got["status"][0] == "converged"
+    assert np.isnan(got["violation"][1]) and got["violation"][0] < 1e-6
     assert np.all(got["seconds"] > 0)
     batch.close()
     for gen in alone:
@@ -355,14 +361,20 @@ def test_a_budget_set_at_run_time_stops_the_generated_solve_as_the_python_sqp_st
     cfg, out = built
     gen = codegen.GeneratedPlanner(out / "libctp.so", cfg)
     snap = recorded[0]  # cold: the start turns apart at the bounds, several iterations
+    assert np.isnan(gen.solve(snap.uav_states, snap.target_mean, np.full((6, 6), np.nan))["violation"])
     full = gen.solve(snap.uav_states, snap.target_mean, snap.target_cov)
     assert full["iterations"] >= 3
+    violations = []
     for k in (0, 1, 2):
         gen.set_budget(k)
         got = gen.solve(snap.uav_states, snap.target_mean, snap.target_cov)
         want = make_solver(cfg, "sqp", {"max_iter": k}).solve(snap)
         assert got["status"] == want.status == "max_iter" and got["iterations"] == want.iterations == k
         np.testing.assert_allclose(got["plan"], want.plan, rtol=0, atol=1e-9)
+        # the last iterate's violation, as the Python transcription measures it (not 0 mid-solve)
+        assert got["violation"] == pytest.approx(want.violation, rel=1e-9, abs=1e-12)
+        violations.append(got["violation"])
+    assert max(violations) > 1e-6
     gen.set_budget(50, 1e-9)
     timed = gen.solve(snap.uav_states, snap.target_mean, snap.target_cov)
     assert timed["status"] == "max_time" and timed["iterations"] == 0

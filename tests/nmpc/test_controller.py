@@ -144,3 +144,75 @@ def test_a_batch_controller_refuses_arrays_of_another_batch(problem2, snapshot2)
     batch = BatchController(ScaledGradientSolver(problem2), 2)
     with pytest.raises(ValueError, match="one row per run"):
         batch.step(snapshot2.uav_states[None], snapshot2.target_mean[None], snapshot2.target_cov[None])
+
+
+class _Stopped:
+    """Wraps a solver: each solve is reported as a budget stop (``max_iter``) whose final violation is
+    the next of ``violations``, or as converged where that is ``None``."""
+
+    def __init__(self, inner, violations):
+        self.inner, self.violations, self.k = inner, list(violations), 0
+        self.problem, self.name = inner.problem, "stopped"
+
+    def solve(self, snapshot, warm_start=None):
+        from dataclasses import replace
+
+        v = self.violations[self.k]
+        self.k += 1
+        sol = self.inner.solve(snapshot, warm_start)
+        return (
+            replace(sol, status="converged", violation=0.0)
+            if v is None
+            else replace(sol, status="max_iter", violation=v)
+        )
+
+
+def test_a_budget_stop_is_flown_within_max_violation_only_and_recorded(snapshot2, problem2):
+    """Budget stops of violation 1e-4, 1e-2 and NaN, then a converged solve of violation 1: without
+    a limit all four are flown; with max_violation = 1e-3 the second and third fly the shifted
+    previous plan (a fallback, the status kept), the converged one is flown whatever its violation."""
+    violations = [1e-4, 1e-2, float("nan"), None]
+    free = Controller(_Stopped(ScaledGradientSolver(problem2), violations))
+    capped = Controller(_Stopped(ScaledGradientSolver(problem2), violations), max_violation=1e-3)
+    _run(free, snapshot2, 4)
+    U = _run(capped, snapshot2, 4)
+    assert [r.budget_stop for r in free.history] == [True, True, True, False]
+    assert free.failures == 0 and free.budget_stops == 3
+    assert [r.fallback for r in capped.history] == [False, True, True, False]
+    assert [r.budget_stop for r in capped.history] == [True, False, False, False]
+    assert [r.status for r in capped.history] == ["max_iter"] * 3 + ["converged"]
+    assert "> max_violation 0.001" in capped.history[1].message
+    assert _in_bounds(U, problem2.uav)
+
+
+def test_a_budget_stop_beyond_max_violation_flies_the_previous_plan_shifted(snapshot2, problem2):
+    ctl = Controller(_Stopped(ScaledGradientSolver(problem2), [1e-4, 1e-2]), max_violation=1e-3)
+    X, x, P = snapshot2.uav_states, snapshot2.target_mean, snapshot2.target_cov
+    u0 = ctl.step(X, x, P)
+    plan0 = ctl.plan.copy()
+    u1 = ctl.step(uav.step(X, u0, problem2.uav), *_predict(problem2, x, P))
+    np.testing.assert_array_equal(u1, plan0[:, 1])
+    np.testing.assert_array_equal(ctl.plan, shift_plan(plan0))
+
+
+def test_a_batch_controller_records_budget_stops_per_run(snapshot2, problem2):
+    runs = 2
+    violations = [1e-4, 1e-2, None, 1e-2]  # call order: step by step, run by run
+    batch = BatchController(_Stopped(ScaledGradientSolver(problem2), violations), runs, max_violation=1e-3)
+    X = np.stack([snapshot2.uav_states + [[10.0 * r, 0, 0, 0, 0]] * 2 for r in range(runs)])
+    x, P = np.repeat(snapshot2.target_mean[None], runs, 0), np.repeat(snapshot2.target_cov[None], runs, 0)
+    first = batch.step(X, x, P)
+    second = batch.step(uav.step(X, first.controls, problem2.uav), x, P)
+    np.testing.assert_array_equal(first.budget_stop, [1.0, 0.0])
+    np.testing.assert_array_equal(first.fallback, [0.0, 1.0])
+    np.testing.assert_array_equal(second.budget_stop, [0.0, 0.0])
+    np.testing.assert_array_equal(second.fallback, [0.0, 1.0])
+    np.testing.assert_array_equal(first.violation, [1e-4, 1e-2])
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, float("nan"), "a lot"])
+def test_max_violation_must_be_a_positive_number(problem2, bad):
+    with pytest.raises(ValueError, match="max_violation must be None or a number > 0"):
+        Controller(ScaledGradientSolver(problem2), max_violation=bad)
+    with pytest.raises(ValueError, match="max_violation must be None or a number > 0"):
+        BatchController(ScaledGradientSolver(problem2), 2, max_violation=bad)

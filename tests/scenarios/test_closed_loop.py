@@ -331,3 +331,30 @@ def test_the_fused_filter_settings_are_checked_in_one_line():
     for message, overrides in cases.items():
         with pytest.raises(ScenarioError, match=message):
             load("paper-6.2a", overrides)
+
+
+def test_real_time_iterations_are_flown_and_recorded_as_budget_stops_within_max_violation():
+    """One SQP iteration per step: every step ends at the iteration limit. Without a limit each is
+    flown and recorded as a budget stop; with max_violation below their violations they are
+    fallbacks, and the steps whose violation is within it are flown."""
+    base = [*BRIEF, 'planner.solver="sqp"', "planner.options.max_iter=1"]
+    free = closed_loop.run_once(load("paper-6.2a", base).config, run_seed(0, 0))
+    stop, fallback, viol = (free[f"planner/{k}"] for k in ("budget_stop", "fallback", "violation"))
+    assert stop.sum() >= 0.9 * stop.size and np.all(fallback[stop == 1] == 0)
+    limit = float(np.median(viol[stop == 1]))
+    assert limit > 0
+    capped = closed_loop.run_once(
+        load("paper-6.2a", [*base, f"planner.max_violation={limit!r}"]).config, run_seed(0, 0)
+    )
+    stop_c, fb_c, viol_c = (capped[f"planner/{k}"] for k in ("budget_stop", "fallback", "violation"))
+    assert np.all(viol_c[stop_c == 1] <= limit) and np.all(fb_c[viol_c > limit] == 1)
+    assert 0 < stop_c.sum() < stop_c.size and fb_c.sum() > 0
+    summary = closed_loop.summarise(load("paper-6.2a", base).config, [free])
+    assert summary["planner"]["budget_stops"] == int(stop.sum())
+
+
+def test_max_violation_is_checked_in_one_line():
+    from scenarios.config import ScenarioError
+
+    with pytest.raises(ScenarioError, match="planner.max_violation = 0: must be > 0"):
+        load("paper-6.2a", ["planner.max_violation=0"])

@@ -31,6 +31,7 @@ COLUMNS = [
     "iterations_median",
     "failures",
     "fallbacks",
+    "budget_stops",
     "cost_mean",
     "violation_max",
     "compute_time_s",

@@ -126,3 +126,28 @@ def test_folders_made_before_schema_1_are_still_recognised_by_their_legacy_finge
     assert "900ec4401dfc6ae2" not in load("paper-6.2a", [*old, 'correction.weights="paper"']).fingerprints()
     # the files' rate weight of today is a change of configuration
     assert "900ec4401dfc6ae2" not in load("paper-6.2a", old[:1]).fingerprints()
+
+
+def test_a_folder_saved_before_the_budget_stop_record_resumes_and_replays(recorded, tmp_path):
+    """Run files saved without ``planner/budget_stop`` (before it was recorded) are complete: a rerun
+    into the folder computes nothing, reads the record as NaN and its summary says it is unknown, and
+    a replay of the folder flies its paths again."""
+    import shutil
+
+    folder, runs = recorded
+    old = tmp_path / "old"
+    shutil.copytree(folder, old)
+    for path in sorted((old / "runs").glob("run-*.npz")):
+        with np.load(path) as z:
+            arrays = {k: z[k] for k in z.files if k != "planner/budget_stop"}
+        np.savez(path, **arrays)
+    before = {p.name: p.read_bytes() for p in (old / "runs").glob("run-*.npz")}
+    sc = load("paper-6.2a", SHORT)
+    summary = run_scenario(sc, old, progress=False)
+    assert {p.name: p.read_bytes() for p in (old / "runs").glob("run-*.npz")} == before  # nothing redone
+    assert summary["planner"]["budget_stops"] is None
+    again = load_runs(sc, old, 2)
+    assert np.all(np.isnan(again[0]["planner/budget_stop"]))
+    np.testing.assert_array_equal(again[0]["fused/pos2"], runs[0]["fused/pos2"])
+    _, replayed = _replayed(old, tmp_path / "replay")
+    np.testing.assert_array_equal(replayed[1]["fused/pos2"], runs[1]["fused/pos2"])
