@@ -110,6 +110,7 @@ def _load(path: Path, meta: dict, shapes: dict) -> tuple[dict | None, str, dict]
             f"holds run {stored.get('run')} (seed {stored.get('seed')}), not run {meta['run']}",
             stored,
         )
+    _fill_added(data, shapes)
     bad = _shape_problem(data, shapes)
     return (None, bad, stored) if bad else (data, "", stored)
 
@@ -158,10 +159,14 @@ def max_run_bytes(shapes: dict) -> int:
 ADDED_ARRAYS = ("budget_stop",)
 
 
-def _shape_problem(data: dict, shapes: dict) -> str:
+def _fill_added(data: dict, shapes: dict) -> None:
+    """Put NaN arrays into ``data`` for the :data:`ADDED_ARRAYS` of ``shapes`` it was saved without."""
     for k in set(shapes) - set(data):
         if k.rsplit("/", 1)[-1] in ADDED_ARRAYS:
             data[k] = np.full(shapes[k], np.nan)
+
+
+def _shape_problem(data: dict, shapes: dict) -> str:
     missing = sorted(set(shapes) - set(data))
     if missing:
         return f"arrays missing ({', '.join(missing[:3])}{', ...' if len(missing) > 3 else ''})"

@@ -254,7 +254,8 @@ class BatchSolution:
     and per problem its ``status`` (:data:`~nmpc.solution.Status`), ``success`` (not failed),
     ``cost`` (the problem cost of the plan, evaluated in C by the same function as the Python
     solvers'), ``iterations``, ``wall_time`` (s: the C solve plus an equal share of the call's
-    Python overhead) and ``violation`` (the final iterate's; NaN for a failed solve)."""
+    Python overhead) and ``violation`` (the final iterate's; 0 for a failed solve, as
+    :class:`CodegenSolver` gives)."""
 
     plan: np.ndarray
     status: tuple
@@ -282,4 +283,5 @@ class CodegenBatch:
         status = tuple(_STATUS.get(s, "failed") for s in r["status"])
         wall = r["seconds"] + (time.perf_counter() - t0 - r["seconds"].sum()) / self.runs
         success = np.array([s != "failed" for s in status])
-        return BatchSolution(r["plan"], status, success, r["cost"], r["iterations"], wall, r["violation"])
+        violation = np.where(success, r["violation"], 0.0)
+        return BatchSolution(r["plan"], status, success, r["cost"], r["iterations"], wall, violation)
