@@ -14,7 +14,8 @@
    tolerance). ``default`` marks the row ``make_solver`` builds for a planner with the default
    solver and ``transcription = "auto"``.
 
-Rows: ``ipopt`` condensed and lifted, ``fatrop`` (lifted), ``sqp`` (condensed). Timings are
+Rows: ``ipopt`` condensed and lifted, ``fatrop`` (lifted), ``sqp`` condensed and on the
+information-form lifted transcription (``lifted-information``). Timings are
 printed, never asserted. ``python benchmarks/bench_horizon.py [--horizons 5,9,15,20,30,40]
 [--uavs 2,3] [--window 50] [--json FILE] [--figure PNG]``;
 ``--replot FILE.json --figure PNG`` redraws the figure of an earlier run.
@@ -40,6 +41,7 @@ ROWS = (
     ("ipopt", "lifted"),
     ("fatrop", "lifted"),
     ("sqp", "condensed"),
+    ("sqp", "lifted-information"),
 )
 REFERENCE = ("ipopt", "condensed")
 
@@ -109,6 +111,7 @@ def _main(horizons, uavs, window, seed, json_path, rows):
                         "p95_ms": float(np.percentile(t, 95)),
                         "iterations_median": float(np.median([sol.iterations for _, sol in res])),
                         "failures": int(sum(not sol.success for _, sol in res)),
+                        "budget_stops": int(sum(sol.success and sol.status != "converged" for _, sol in res)),
                         "failure_messages": dict(
                             Counter(f"{sol.status}: {sol.message}" for _, sol in res if not sol.success)
                         ),

@@ -96,7 +96,7 @@ class LiftedShooting(Transcription):
 
     def __init__(self, problem: Problem):
         if not problem.lifted:
-            raise ValueError("LiftedShooting needs a Problem built with transcription 'lifted'")
+            raise ValueError(f"{type(self).__name__} needs a Problem built with a lifted transcription")
         super().__init__(problem)
         cfg, c = problem.uav, problem.config
         N, nf, ns = problem.N, problem.n_free, problem.n_soft_per_step
@@ -109,8 +109,7 @@ class LiftedShooting(Transcription):
         nc = NU * nf if rate else 0
         S = ca.DM(self.state_scale)
         center, half = ca.DM(cfg.u_center), ca.DM(cfg.u_halfwidth)
-        d = problem.p_cov_scale
-        DD = ca.mtimes(d, d.T)  # P = Pt * DD entrywise
+        self._scaling(problem, idx)
         refs = [ca.vertcat(x0[0], x0[1], x0[2], cfg.v0, 0.0) for x0 in problem.p_x_init]
         self.nu_stage, self.nx_stage = NU * nf + ns, NX * nf + nc + nP
         nU, nX = self.nu_stage, self.nx_stage
@@ -120,6 +119,7 @@ class LiftedShooting(Transcription):
         self.iP = np.zeros((N, nP), dtype=int)
         self.is_ = np.zeros((N, ns), dtype=int)
         self.gd = np.zeros((N, nX), dtype=int)
+        self.gx = np.zeros((N, NX * nf), dtype=int)  # the UAV states' defects among gd
         self.gs = np.zeros((N, ns), dtype=int)
         stride, gstride = nU + nX, nX + ns
         blocks, gs_rows, scaled, controls, states, covs, cs, slacks = [], [], [], [], [], [], [], []
@@ -132,6 +132,7 @@ class LiftedShooting(Transcription):
             self.is_[k] = base + NU * nf + np.arange(ns)
             self.iP[k] = base + nU + NX * nf + nc + np.arange(nP)
             self.gd[k] = k * gstride + np.arange(nX)
+            self.gx[k] = k * gstride + np.arange(NX * nf)
             self.gs[k] = k * gstride + nX + np.arange(ns)
             us = ca.SX.sym(f"u_{k}", NU * nf)
             s = ca.SX.sym(f"s_{k + 1}", ns)
@@ -151,7 +152,8 @@ class LiftedShooting(Transcription):
         for k in range(N):
             prev = problem.p_x_init if k == 0 else states[k - 1]
             nxt.append([uav.step(prev[j], controls[k][j], cfg) for j in range(nf)])
-        positions_next = [ca.vertcat(*[ca.horzcat(x[j][0], x[j][1]) for x in nxt]) for j in range(nf)]
+        seen = self._seen_from(states, nxt)
+        positions_next = [ca.vertcat(*[ca.horzcat(x[j][0], x[j][1]) for x in seen]) for j in range(nf)]
         uav_xy = problem.uav_xy(positions_next)
         increments = problem.information_increments(uav_xy)
         soft = problem.soft_residuals(positions_next, uav_xy, [xm for xm, _ in increments])
@@ -166,22 +168,22 @@ class LiftedShooting(Transcription):
             A = increments[k][1]
             P_next = fim.covariance_recursion(P_prev, [A], F, Q, pos)[0]
             P_free = fim.covariance_recursion(P_free, [A], F, Q, pos)[0]
-            free_covs.append(vech(P_free / DD, n))
+            free_covs.append(vech(self._to_variable(P_free), n))
             dk = [(states[k][j] - nxt[k][j]) / S for j in range(nf)]
             if rate:  # c_{k+1} = u~_k, and the rate term |u~_k - c_k|^2 (c_0: the current v, omega)
                 dk.append(cs[k] - scaled[k])
                 prev = cs[k - 1] if k else ca.vertcat(*[(x0[3:5] - center) / half for x0 in problem.p_x_init])
                 J = J + c.rate_weight * ca.sumsqr(scaled[k] - prev)
-            dk.append(covs[k] - vech(P_next / DD, n))
+            dk.append(covs[k] - vech(self._to_variable(P_next), n))
             defects.append(ca.vertcat(*dk))
             gs_rows.append(soft[k, :].T + slacks[k] if ns else ca.SX(0, 1))
-            Pt = unvech(covs[k], n)
-            J = J + lifted_criterion(Pt, d, c.criterion, pos) + const
+            V = unvech(covs[k], n)
+            J = J + self._criterion(V, c.criterion, pos) + const
             if c.effort_weight > 0:
                 J = J + c.effort_weight * ca.sumsqr(scaled[k])
             if ns:
                 J = J + c.soft_weight * ca.sum1(slacks[k])
-            P_prev = Pt * DD
+            P_prev = self._to_covariance(V)
         w = ca.vertcat(*blocks)
         g = ca.vertcat(*[ca.vertcat(defects[k], gs_rows[k]) for k in range(N)])
         self.positions = [ca.vertcat(*[ca.horzcat(x[j][0], x[j][1]) for x in states]) for j in range(nf)]
@@ -190,6 +192,30 @@ class LiftedShooting(Transcription):
         self.covariance_rollout = ca.Function(
             "covariance_rollout", [w, problem.p], [ca.horzcat(*free_covs)], ["w", "p"], ["P"]
         )
+
+    # -- what the covariance variables are (LiftedInformation changes these four) ----------------
+    def _scaling(self, problem: Problem, idx) -> None:
+        """The stage variable is ``P~ = D^-1 P D^-1``, ``D = diag(d)``, ``d`` the parameter
+        ``cov_scale``."""
+        self._d = problem.p_cov_scale
+        self._DD = ca.mtimes(self._d, self._d.T)  # P = P~ * DD entrywise
+
+    def _to_variable(self, P):
+        """The stage variable of a covariance ``P`` of the carried block."""
+        return P / self._DD
+
+    def _to_covariance(self, V):
+        """The covariance of a stage variable ``V``."""
+        return V * self._DD
+
+    def _criterion(self, V, kind: str, pos):
+        """The criterion of the covariance of ``V`` (the carried block's part)."""
+        return lifted_criterion(V, self._d, kind, pos)
+
+    def _seen_from(self, states, nxt):
+        """Where each stage's position information and soft residuals are evaluated: the next states
+        ``f_k(X_k, U_k)``, so that every constraint of stage k depends on ``X_k`` and ``U_k`` alone."""
+        return nxt
 
     def initial_guess(self, plan, states, p) -> np.ndarray:
         """``w`` for a free-UAV plan ``(n_free, N, 2)`` and its rollout ``states``: the UAV states, the
@@ -213,3 +239,42 @@ class LiftedShooting(Transcription):
         out_x[stage_x] = lx[stage_x[k]]
         out_g[stage_g] = lg[stage_g[k]]
         return out_x, out_g
+
+
+class LiftedInformation(LiftedShooting):
+    """The lifted NLP in information form (``transcription = "lifted-information"``): the stage
+    variables of :class:`LiftedShooting`, except that each step's carried block is held as its
+    whitened information ``Y^ = L^T P^-1 L``, ``L`` the Cholesky factor of the current covariance's
+    block (``P_0 = L L^T``, so ``Y^_0 = I`` and every entry is O(1)), and that each step's position
+    information (and soft residuals) is evaluated at the UAV state variables ``X_{k+1}`` rather
+    than at ``f_k(X_k, U_k)``.
+
+    Every criterion is convex in ``Y^`` (``D``: ``-log det Y^`` plus a constant; ``A``: the trace
+    of ``L Y^-1 L^T``; their position variants through the Schur complement), so the cost's own
+    Hessian is positive semidefinite, and the position information enters the recursion
+    ``Y_{k+1} = (F Y_k^-1 F^T + Q)^-1 + A(X_{k+1})`` additively at a variable. A Gauss-Newton
+    Hessian that keeps the cost's curvature and drops the constraints' (the prediction's is
+    ~1e-8 of it at the paper's Q) is then PSD and a good model: the ``sqp`` solver's on this
+    transcription (:func:`nmpc.solvers.sqp.information_gauss_newton_hessian`). With ``A`` at
+    ``f_k(X_k, U_k)`` instead the dynamics' curvature sits inside the covariance defects and that
+    Hessian misses it (SQP then stalls at the iteration limit). The KKT system stays banded: stage
+    k's constraints touch stages k and k + 1 only, though not in the strict stage-wise form
+    ``fatrop`` reads."""
+
+    def _scaling(self, problem: Problem, idx) -> None:
+        self._L = ca.chol(problem.p_target_cov[idx, idx]).T  # chol gives R with P = R^T R
+        self._logdet_L = 2.0 * ca.sum1(ca.log(ca.diag(self._L)))
+
+    def _to_variable(self, P):
+        return ca.mtimes([self._L.T, ca.inv(P), self._L])
+
+    def _to_covariance(self, V):
+        return ca.mtimes([self._L, ca.inv(V), self._L.T])
+
+    def _criterion(self, V, kind: str, pos):
+        if kind == "D":  # log det P = 2 log det L - log det Y^
+            return self._logdet_L - fim.criterion(V, "D")
+        return fim.criterion(self._to_covariance(V), kind, pos)
+
+    def _seen_from(self, states, nxt):
+        return states

@@ -64,7 +64,7 @@ CRITERIA = fim.CRITERIA
 PLANNING_MODELS = ("cv6", "cv4")
 MODES = ("joint", "distributed")
 MEASUREMENT_NOISE = ("fixed", "localisation")
-TRANSCRIPTIONS = ("auto", "condensed", "lifted")
+TRANSCRIPTIONS = ("auto", "condensed", "lifted", "lifted-information")
 #: ``transcription = "auto"`` lifts the covariance from this horizon on: measured on the 6.2(a) loop,
 #: lifted IPOPT is as fast as condensed at N_p = 9 and faster from 12, for 2 and 3 UAVs (docs/nmpc.md)
 LIFTED_FROM = 12
@@ -107,12 +107,15 @@ class PlannerConfig(Config):
     mode: Literal[MODES] = "joint"
     """``joint`` (one problem over all UAVs) or ``distributed`` (the paper's J_i, one UAV at a time)."""
     transcription: Literal[TRANSCRIPTIONS] = "auto"
-    """How ``ipopt`` poses the horizon: ``condensed``, the target covariance of every step an
-    expression of all earlier positions (a dense Hessian); ``lifted``, each step's covariance a
-    decision variable with its recursion as a constraint, so every stage couples only to its
-    neighbours (``nmpc.lifted``); ``auto``, lifted from N_p >= 12 (``LIFTED_FROM``), condensed below.
-    ``fatrop`` always lifts; ``sqp`` and the gradient solvers always condense; each refuses the other
-    value."""
+    """How the constrained solvers pose the horizon: ``condensed``, the target covariance of every
+    step an expression of all earlier positions (a dense Hessian); ``lifted``, each step's
+    covariance a decision variable with its recursion as a constraint, so every stage couples only
+    to its neighbours (``nmpc.lifted``); ``lifted-information``, the same with each step's whitened
+    information as the variable, in which every criterion is convex (``sqp`` solves it with a
+    positive semidefinite Gauss-Newton Hessian; ``nmpc.lifted.LiftedInformation``); ``auto``, for
+    ``ipopt`` lifted from N_p >= 12 (``LIFTED_FROM``) and condensed below, for ``sqp`` condensed.
+    ``fatrop`` takes ``lifted`` only, the gradient solvers and ``codegen`` ``condensed`` only; each
+    refuses the other values."""
     uav: UavConfig = UavConfig()
     """The UAV model: speed and turn-rate bounds, time constants, sample time."""
 
@@ -122,10 +125,16 @@ class PlannerConfig(Config):
 
     @property
     def lifted(self) -> bool:
-        """Whether the constrained solvers use the lifted transcription (``transcription`` resolved)."""
+        """Whether the constrained solvers use a lifted transcription (``transcription`` resolved as
+        ``ipopt`` resolves ``auto``): ``lifted`` or ``lifted-information``."""
         if self.transcription == "auto":
             return self.horizon >= LIFTED_FROM
-        return self.transcription == "lifted"
+        return self.transcription in ("lifted", "lifted-information")
+
+    @property
+    def information_form(self) -> bool:
+        """Whether the lifted variables are the whitened informations (``lifted-information``)."""
+        return self.transcription == "lifted-information"
 
     def motion_model(self) -> models.MotionModel:
         T = self.uav.T_s

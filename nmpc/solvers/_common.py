@@ -13,7 +13,7 @@ import numpy as np
 from pydantic import Field
 
 from nmpc import uav
-from nmpc.lifted import LiftedShooting
+from nmpc.lifted import LiftedInformation, LiftedShooting
 from nmpc.problem import Problem
 from nmpc.shooting import MultipleShooting
 from nmpc.single_shooting import SingleShooting
@@ -202,14 +202,17 @@ def evaluation_failure(single: SingleShooting, plan, p, t0: float, solver: str, 
 
 
 def transcription(problem: Problem) -> Transcription:
-    """The constrained solvers' NLP for ``problem``: lifted (:class:`nmpc.lifted.LiftedShooting`) or
+    """The constrained solvers' NLP for ``problem``: lifted in information form
+    (:class:`nmpc.lifted.LiftedInformation`), lifted (:class:`nmpc.lifted.LiftedShooting`) or
     condensed multiple shooting (:class:`nmpc.shooting.MultipleShooting`), as the problem's
     configuration resolves ``transcription``."""
+    if problem.config.information_form:
+        return LiftedInformation(problem)
     return LiftedShooting(problem) if problem.lifted else MultipleShooting(problem)
 
 
 #: Every transcription (nmpc.transcription); a solver class's ``transcriptions`` is the subset it can solve.
-TRANSCRIPTIONS = ("condensed", "lifted")
+TRANSCRIPTIONS = ("condensed", "lifted", "lifted-information")
 
 
 def check_transcription(solver, transcription: str) -> None:
@@ -224,11 +227,15 @@ def check_transcription(solver, transcription: str) -> None:
 
 
 def resolve_transcription(solver, config):
-    """``config`` with ``transcription`` fixed for a solver class that can use only one (``auto``
-    resolves to it), after :func:`check_transcription`."""
+    """``config`` with ``transcription`` fixed, after :func:`check_transcription`: for a solver class
+    that can use only one, that one; ``auto`` as ``ipopt`` resolves it (lifted from
+    ``LIFTED_FROM``) where the solver takes that choice, else the solver's first (``sqp``:
+    condensed)."""
     check_transcription(solver, config.transcription)
     allowed = solver.transcriptions
     if len(allowed) == 1 and config.transcription != allowed[0]:
+        return config.replace(transcription=allowed[0])
+    if config.transcription == "auto" and ("lifted" if config.lifted else "condensed") not in allowed:
         return config.replace(transcription=allowed[0])
     return config
 

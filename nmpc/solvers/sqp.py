@@ -13,7 +13,16 @@ increasing function of the ``A``'s and every criterion is convex and decreasing 
 effort terms; ``diag+(M) = diag(max(0, M_ii))``; ``delta`` regularises directions the cost does not
 see (last controls, slacks). The first term is the generalised Gauss-Newton matrix of the cost; of
 the dynamics curvature only the non-negative diagonal is kept, and the soft constraints are only
-linearised. ``H`` is positive semidefinite by construction, so every QP is convex. A vanishing step
+linearised. ``H`` is positive semidefinite by construction, so every QP is convex.
+
+On the information-form lifted transcription (``transcription = "lifted-information"``,
+:class:`nmpc.lifted.LiftedInformation`) the criterion is convex in the stage variables themselves,
+so the cost's own Hessian is kept whole and the constraints' curvature dropped but for the
+dynamics' non-negative diagonal (:func:`information_gauss_newton_hessian`):
+
+    H = lam_f scale d2 J/dw2 + diag+(sum_{dynamics} lam_g,i d2 g_i/dw2) + delta I,
+
+block-diagonal in the stages, so the QP's KKT system is banded and its size linear in N_p. A vanishing step
 (``Search_Direction_Becomes_Too_Small``) at a point with dual infeasibility at most ``acceptable_du``
 and violation at most 1e-6 counts as converged. Why this matrix, and what the alternatives do:
 docs/nmpc.md and docs/solvers.md.
@@ -28,11 +37,19 @@ import numpy as np
 from pydantic import Field
 
 from estimation.config import Config, NonNegativeFloat, PositiveFloat
+from nmpc.lifted import LiftedInformation
 from nmpc.problem import Problem
 from nmpc.shooting import MultipleShooting
 from nmpc.single_shooting import SingleShooting
 from nmpc.solution import Solution, Status, WarmStart
-from nmpc.solvers._common import MaxTime, check_transcription, make_watch, solve_multiple_shooting, with_watch
+from nmpc.solvers._common import (
+    MaxTime,
+    check_transcription,
+    make_watch,
+    solve_multiple_shooting,
+    transcription,
+    with_watch,
+)
 
 HESSIANS = ("gauss-newton", "limited-memory", "exact")
 
@@ -100,7 +117,22 @@ def gauss_newton_hessian(
     )
 
 
-def sqpmethod_options(problem: Problem, ms: MultipleShooting, o: SqpOptions) -> dict:
+def information_gauss_newton_hessian(
+    problem: Problem, li: LiftedInformation, regularization: float
+) -> ca.Function:
+    """``(x, p, lam_f, lam_g) -> H`` on the information-form lifted NLP (module docstring): the
+    cost's Hessian, the UAV dynamics' non-negative curvature diagonal and ``delta I``."""
+    lam_f = ca.SX.sym("lam_f")
+    lam_g = ca.SX.sym("lam_g", li.ng)
+    rows = li.gx.ravel().tolist()
+    H_con = positive_diagonal(ca.hessian(ca.dot(lam_g[rows], li.g[rows]), li.w)[0])
+    H = lam_f * problem.p_cost_scale * ca.hessian(li.J, li.w)[0] + H_con + regularization * ca.SX.eye(li.nw)
+    return ca.Function(
+        "nlp_hess_l", [li.w, problem.p, lam_f, lam_g], [H], ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"]
+    )
+
+
+def sqpmethod_options(problem: Problem, ms: MultipleShooting | LiftedInformation, o: SqpOptions) -> dict:
     """sqpmethod's options for ``o``: qrqp, quiet, expanded, and the Hessian :func:`gauss_newton_hessian`
     (or BFGS, or the exact one). Also what :mod:`nmpc.codegen` generates C from."""
     opts = {
@@ -121,7 +153,9 @@ def sqpmethod_options(problem: Problem, ms: MultipleShooting, o: SqpOptions) -> 
         "tol_du": o.tol_du,
         "error_on_fail": False,
     }
-    if o.hessian == "gauss-newton":
+    if o.hessian == "gauss-newton" and isinstance(ms, LiftedInformation):
+        opts["hess_lag"] = information_gauss_newton_hessian(problem, ms, o.regularization)
+    elif o.hessian == "gauss-newton":
         opts["hess_lag"] = gauss_newton_hessian(problem, ms, o.regularization)
     elif o.hessian == "limited-memory":
         opts["hessian_approximation"] = "limited-memory"
@@ -133,9 +167,12 @@ class SqpSolver:
 
     name = "sqp"
     Options = SqpOptions
-    transcriptions = ("condensed",)
+    transcriptions = ("condensed", "lifted-information")
     #: why it refuses the other transcription
-    why_not = "its Gauss-Newton Hessian is that of the condensed cost (the lifted Lagrangian is indefinite)"
+    why_not = (
+        "its Gauss-Newton Hessian needs a cost convex in the variables: the condensed one, or the lifted "
+        "one in information form (in covariance form the lifted Lagrangian is indefinite)"
+    )
 
     def __init__(self, problem: Problem, options: SqpOptions | None = None):
         check_transcription(type(self), problem.config.transcription)
@@ -143,7 +180,7 @@ class SqpSolver:
         self.options = options or SqpOptions()
         o = self.options
         self.ss = SingleShooting(problem)
-        self.ms = MultipleShooting(problem)
+        self.ms = transcription(problem)
         self._watch = make_watch("sqp", self.ms.nlp, o.max_time, o.trace)
         opts = with_watch(sqpmethod_options(problem, self.ms, o), self._watch)
         self._solver = ca.nlpsol("sqp", "sqpmethod", self.ms.nlp, opts)

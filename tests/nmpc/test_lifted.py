@@ -8,7 +8,7 @@ from pydantic import TypeAdapter, ValidationError
 
 from estimation import fim, models
 from estimation.measurement import range_bearing_noise
-from nmpc.lifted import LiftedShooting, unvech, vech, vech_index
+from nmpc.lifted import LiftedInformation, LiftedShooting, unvech, vech, vech_index
 from nmpc.problem import LIFTED_FROM, PlannerConfig, Problem, Snapshot, lifted_block
 from nmpc.shooting import MultipleShooting
 from nmpc.single_shooting import SingleShooting
@@ -180,23 +180,28 @@ def test_auto_lifts_from_its_threshold_and_the_factory_follows():
     assert not PlannerConfig(horizon=LIFTED_FROM - 1).lifted and PlannerConfig(horizon=LIFTED_FROM).lifted
     assert PlannerConfig(horizon=5, transcription="lifted").lifted
     assert not PlannerConfig(horizon=40, transcription="condensed").lifted
-    assert isinstance(transcription(Problem(small_config(transcription="lifted"))), LiftedShooting)
+    assert type(transcription(Problem(small_config(transcription="lifted")))) is LiftedShooting
+    assert type(transcription(Problem(small_config(transcription="lifted-information")))) is LiftedInformation
     assert type(transcription(Problem(small_config()))) is MultipleShooting
+    # sqp's auto is condensed at every horizon (it has no covariance-form lifted transcription)
+    assert not make_solver(PlannerConfig(horizon=LIFTED_FROM), "sqp").problem.lifted
 
 
-@pytest.mark.parametrize("value", ["auto", "condensed", "lifted"])
+@pytest.mark.parametrize("value", ["auto", "condensed", "lifted", "lifted-information"])
 @pytest.mark.parametrize("name", sorted(set(SOLVERS) - {"codegen"}))  # codegen: test_codegen.py
 def test_every_solver_accepts_the_transcription_or_refuses_it_in_one_line(name, value, snapshot2):
     cfg = PlannerConfig(horizon=4, transcription=value)
     accepted = {
-        "ipopt": ("auto", "condensed", "lifted"),
+        "ipopt": ("auto", "condensed", "lifted", "lifted-information"),
         "fatrop": ("auto", "lifted"),
+        "sqp": ("auto", "condensed", "lifted-information"),
     }.get(name, ("auto", "condensed"))
     if value in accepted:
         sol = make_solver(cfg, name, {"max_iter": 3}).solve(snapshot2)
         assert sol.plan.shape == (2, 4, 2) and np.isfinite(sol.cost)
-        lifted = name == "fatrop" or (name == "ipopt" and value == "lifted")
+        lifted = name == "fatrop" or (name in ("ipopt", "sqp") and value.startswith("lifted"))
         assert make_solver(cfg, name).problem.lifted == lifted
+        assert make_solver(cfg, name).problem.config.information_form == (value == "lifted-information")
         return
     with pytest.raises(ValueError) as e:
         make_solver(cfg, name)
@@ -212,3 +217,106 @@ def test_distributed_planning_on_the_lifted_transcription(snapshot2):
     a = make_solver(cfg.replace(transcription="condensed"), "ipopt", TIGHT).solve(snapshot2)
     b = make_solver(cfg.replace(transcription="lifted"), "ipopt", TIGHT).solve(snapshot2)
     assert b.success and b.cost == pytest.approx(a.cost, rel=1e-8)
+
+
+# ---- the information form (LiftedInformation) and sqp on it ---------------------------------------
+def _sqp_information_optimum(cfg, snap):
+    """sqp on the information form reaches the condensed IPOPT optimum (the same plan and cost)."""
+    a = make_solver(cfg.replace(transcription="condensed"), "ipopt", TIGHT).solve(snap)
+    b = make_solver(cfg.replace(transcription="lifted-information"), "sqp").solve(snap)
+    assert a.status == b.status == "converged", (a.message, b.message)
+    assert b.cost == pytest.approx(a.cost, rel=1e-8, abs=1e-8)
+    # the last speed command and the last two turn-rate commands move no position of the horizon
+    # (a command reaches the speed or turn rate a step later, the position one or two after): flat
+    d = np.abs(a.plan - b.plan) / cfg.uav.u_halfwidth
+    assert max(d[:, :-2].max(), d[:, -2, 0].max()) < 1e-3 and b.violation < 1e-6
+    return b
+
+
+def test_the_information_form_starts_feasible_at_the_whitened_information_of_the_numpy_recursion(
+    turned_snapshot2,
+):
+    cfg = small_config(rate_weight=1.0, standoff=1000.0, criterion="A-pos")
+    pb = Problem(cfg.replace(transcription="lifted-information"))
+    ss, li = SingleShooting(pb), LiftedInformation(pb)
+    rng = np.random.default_rng(0)
+    plan = cfg.uav.u_center + cfg.uav.u_halfwidth * rng.uniform(-1, 1, (2, cfg.horizon, 2))
+    p = pb.pack(turned_snapshot2)
+    states = ss.states(plan, p)
+    w = li.initial_guess(plan, states, p)
+    assert li.violation(w, p) < 1e-8  # O(1) entries, each step through two inverses of a covariance
+    snap = pb.check_snapshot(turned_snapshot2)
+    m, idx = pb.model, list(pb.lifted_index)
+    xy = np.concatenate([states[j, 1:, :2] for j in range(2)], axis=1)
+    truth = fim.horizon_covariance(snap.target_mean, snap.target_cov, xy, m.F, m.Q, cfg.R, m.pos_index)
+    L = np.linalg.cholesky(snap.target_cov[np.ix_(idx, idx)])
+    rows, cols = np.array(vech_index(len(idx))).T
+    for k, (_, P) in enumerate(truth):
+        Y = L.T @ np.linalg.inv(P[np.ix_(idx, idx)]) @ L
+        np.testing.assert_allclose(w[li.iP[k]], Y[rows, cols], rtol=1e-8, atol=1e-8)
+    f = ca.Function("f", [li.w, pb.p], [li.J])
+    assert float(f(w, p)) == pytest.approx(ss.cost(plan, p), rel=1e-10)
+
+
+@pytest.mark.parametrize("criterion", ["D", "A", "D-pos", "A-pos"])
+def test_sqp_on_the_information_form_reaches_the_condensed_optimum(criterion, turned_snapshot2, recorded):
+    cfg = PlannerConfig(horizon=9, criterion=criterion)
+    for snap in (turned_snapshot2, *recorded):
+        _sqp_information_optimum(cfg, snap)
+
+
+def test_sqp_on_the_information_form_with_three_uavs_a_long_horizon_and_every_term(
+    snapshot3, turned_snapshot2
+):
+    _sqp_information_optimum(PlannerConfig(n_uav=3, horizon=15), snapshot3)
+    s = turned_snapshot2
+    R = np.stack([np.diag([25.0, 1e-5]), np.diag([100.0, 4e-5])])
+    snap = Snapshot(s.uav_states, s.target_mean, s.target_cov, None, R)
+    cfg = small_config(
+        effort_weight=0.3,
+        rate_weight=2.0,
+        separation=6_500.0,
+        standoff=109_400.0,
+        measurement_noise="localisation",
+    )
+    _sqp_information_optimum(cfg, snap)
+    _sqp_information_optimum(cfg.replace(planning_model="cv4", rate_weight=0.0), snap)
+
+
+def _gauss_newton(horizon, **kw):
+    from nmpc.solvers.sqp import information_gauss_newton_hessian
+
+    cfg = small_config(horizon=horizon, **kw)
+    pb = Problem(cfg.replace(transcription="lifted-information"))
+    li = LiftedInformation(pb)
+    return cfg, pb, li, information_gauss_newton_hessian(pb, li, 1e-6)
+
+
+def test_the_information_forms_gauss_newton_hessian_is_positive_semidefinite_and_stage_banded(
+    turned_snapshot2,
+):
+    """At perturbed feasible points with random multipliers its smallest eigenvalue is not below
+    zero (the regularisation aside), while the exact Lagrangian Hessian's is; it couples only
+    neighbouring stages, and its size grows linearly with the horizon."""
+    cfg, pb, li, hess = _gauss_newton(9, rate_weight=1.0)
+    ss = SingleShooting(pb)
+    p = pb.pack(turned_snapshot2)
+    p[pb.layout.cost_scale.slice] = 0.1
+    lam = ca.SX.sym("lam", li.ng)
+    exact = ca.Function("exact", [li.w, pb.p, lam], [ca.hessian(li.nlp["f"] + ca.dot(lam, li.g), li.w)[0]])
+    rng = np.random.default_rng(3)
+    smallest_exact = []
+    for _ in range(4):
+        plan = cfg.uav.u_center + cfg.uav.u_halfwidth * rng.uniform(-1, 1, (2, cfg.horizon, 2))
+        w = li.initial_guess(plan, ss.states(plan, p), p) + rng.normal(scale=1e-3, size=li.nw)
+        mult = rng.normal(scale=10.0, size=li.ng)
+        H = np.array(hess(w, p, 1.0, mult))
+        assert np.allclose(H, H.T)
+        assert np.linalg.eigvalsh(H).min() >= 1e-6 - 1e-9 * np.abs(H).max()
+        smallest_exact.append(np.linalg.eigvalsh(np.array(exact(w, p, mult))).min())
+    assert min(smallest_exact) < -1e-3  # what it replaces is indefinite
+    stride = li.nu_stage + li.nx_stage
+    r, c = np.array(hess.sparsity_out(0).get_triplet())
+    assert np.max(np.abs(r // stride - c // stride)) <= 1
+    nnz = [_gauss_newton(N)[3].sparsity_out(0).nnz() for N in (6, 12)]
+    assert nnz[1] <= 2.1 * nnz[0]

@@ -22,6 +22,7 @@ from nmpc.solvers import (
     check_transcription,
     make_solver,
 )
+from nmpc.solvers._common import TRANSCRIPTIONS
 
 # one worker computes the module's fixtures, not each (make test: --dist loadgroup)
 pytestmark = pytest.mark.xdist_group("solvers")
@@ -186,11 +187,11 @@ def test_planner_settings_validate_the_options_of_the_chosen_solver():
 def test_the_registry_and_the_settings_union_are_built_from_each_solver_classs_declaration(cls):
     import pickle
 
-    assert SOLVERS[cls.name] == (cls, cls.Options) and set(cls.transcriptions) <= {"condensed", "lifted"}
+    assert SOLVERS[cls.name] == (cls, cls.Options) and set(cls.transcriptions) <= set(TRANSCRIPTIONS)
     settings = TypeAdapter(PlannerSettings).validate_python({"solver": cls.name})
     assert isinstance(settings.options, cls.Options) and settings.solver == cls.name
     assert pickle.loads(pickle.dumps(settings)) == settings  # process pools pickle settings
-    refused = {"condensed", "lifted"} - set(cls.transcriptions)
+    refused = set(TRANSCRIPTIONS) - set(cls.transcriptions)
     for t in refused:  # a refusal says why, from the class
         with pytest.raises(ValueError, match=f"cannot be solved by {cls.name}: {re.escape(cls.why_not)}"):
             check_transcription(cls.name, t)
