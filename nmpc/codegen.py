@@ -39,9 +39,11 @@ import casadi as ca
 import numpy as np
 
 from estimation.config import to_toml
+from nmpc.lifted import LiftedInformation
 from nmpc.problem import PlannerConfig, Problem
 from nmpc.shooting import MultipleShooting
 from nmpc.single_shooting import SingleShooting
+from nmpc.solvers._common import transcription
 from nmpc.solvers.sqp import SqpOptions, sqpmethod_options
 from nmpc.uav import NU, NX
 
@@ -49,6 +51,8 @@ TEMPLATE_DIR = Path(__file__).with_name("c")
 NAME = re.compile(r"^[a-z][a-z0-9_]{0,30}$")
 #: a vanishing step at a point this close to a KKT point counts as converged (as ``sqp``'s Python path)
 ACCEPTABLE_PR = 1e-6
+#: the transcriptions the generator poses (``auto``: condensed), those of the ``sqp`` solver
+GENERATED = ("auto", "condensed", "lifted-information")
 
 
 def _c_double(x: float) -> str:
@@ -130,15 +134,31 @@ def _violation_function(ms: MultipleShooting, name: str) -> ca.Function:
     return ca.Function(f"{name}_constraint_violation", [w, p], [v], ["w", "p"], ["violation"])
 
 
+def _lifted_start_function(li: LiftedInformation, name: str) -> ca.Function:
+    """``(w, p) -> w``: a lifted start whose controls and UAV states are set, with the rest of
+    :meth:`nmpc.lifted.LiftedShooting.initial_guess` filled in (the previous controls of the rate
+    term, every step's information of the recursion; not the slacks, which the C driver sets)."""
+    w, p = li.w, li.problem.p
+    out = ca.SX(w)
+    if li.problem.config.rate_weight > 0:
+        out[li.ic.ravel().tolist()] = w[li.iu.ravel().tolist()]
+    out[li.iP.ravel().tolist()] = ca.vec(li.covariance_rollout(out, p))
+    return ca.Function(f"{name}_lifted_start", [w, p], [out], ["w", "p"], ["w_start"])
+
+
 def check_config(config: PlannerConfig) -> PlannerConfig:
     """The configuration the generator supports: a PlannerConfig in joint mode (ValueError otherwise)."""
     if not isinstance(config, PlannerConfig):
         raise ValueError(f"config must be a PlannerConfig or planner settings, got {type(config).__name__}")
     if config.mode != "joint":
         raise ValueError("codegen generates the joint planner: planner.mode must be 'joint'")
-    return PlannerConfig.model_validate(config.model_dump(include=set(PlannerConfig.model_fields))).replace(
-        transcription="condensed"
-    )
+    config = PlannerConfig.model_validate(config.model_dump(include=set(PlannerConfig.model_fields)))
+    if config.transcription not in GENERATED:
+        raise ValueError(
+            f"planner.transcription = {config.transcription!r}: codegen generates {' or '.join(GENERATED)}"
+            " (auto: condensed)"
+        )
+    return config.replace(transcription="condensed" if config.transcription == "auto" else config.transcription)
 
 
 def generate(
@@ -165,7 +185,7 @@ def generate(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     pb = Problem(config)
-    ss, ms = SingleShooting(pb), MultipleShooting(pb)
+    ss, ms = SingleShooting(pb), transcription(pb)
     step = ca.nlpsol(f"{name}_step", "sqpmethod", ms.nlp, dict(sqpmethod_options(pb, ms, o), max_iter=1))
     U = ss.U
     J, g = ss.cost_gradient(U, pb.p)
@@ -178,6 +198,8 @@ def generate(
     ]
     if ms.soft_function is not None:
         functions.append(ca.Function(f"{name}_soft", [ms.w, pb.p], [ms.soft_function(ms.w, pb.p)]))
+    if isinstance(ms, LiftedInformation):
+        functions.append(_lifted_start_function(ms, name))
     cg = ca.CodeGenerator(f"{name}_casadi.c", {"with_header": True})
     for f in functions:
         cg.add(f)
@@ -226,6 +248,8 @@ def _write_data(path: Path, name: str, pb: Problem, ms: MultipleShooting, o: Sqp
         f"#define {P}_NW {ms.nw} /* decision variables of the scaled NLP */\n",
         f"#define {P}_NG {ms.ng} /* constraints of the scaled NLP */\n",
         f"#define {P}_NS {ns} /* soft constraints per step */\n",
+        f"#define {P}_LIFTED {int(isinstance(ms, LiftedInformation))}"
+        " /* 1: the information-form lifted transcription (nmpc.lifted.LiftedInformation) */\n",
         f"#define {P}_SQP_MAX_ITER {int(o.max_iter)}\n",
         f"#define {P}_SQP_TOL_PR {o.tol_pr!r}\n",
         f"#define {P}_SQP_TOL_DU {o.tol_du!r}\n",

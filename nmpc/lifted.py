@@ -161,20 +161,21 @@ class LiftedShooting(Transcription):
         pos = tuple(idx.index(i) for i in model.pos_index)
         const = rest_criterion(model.Q[np.ix_(rest, rest)], c.criterion)
         J = 0.0
-        P_prev = problem.p_target_cov[idx, idx]
-        P_free = P_prev  # the covariance rolled out from P_0 (initial guesses)
+        self._recursion(problem, idx, F, Q)
+        prev = self._carried_start(problem, idx)
+        free = prev  # the carried block rolled out from the start (initial guesses)
         defects, free_covs = [], []
         for k in range(N):
             A = increments[k][1]
-            P_next = fim.covariance_recursion(P_prev, [A], F, Q, pos)[0]
-            P_free = fim.covariance_recursion(P_free, [A], F, Q, pos)[0]
-            free_covs.append(vech(self._to_variable(P_free), n))
+            nxt_carried = self._advance(prev, A, F, Q, pos)
+            free = self._advance(free, A, F, Q, pos)
+            free_covs.append(vech(self._to_variable(free), n))
             dk = [(states[k][j] - nxt[k][j]) / S for j in range(nf)]
             if rate:  # c_{k+1} = u~_k, and the rate term |u~_k - c_k|^2 (c_0: the current v, omega)
                 dk.append(cs[k] - scaled[k])
                 prev = cs[k - 1] if k else ca.vertcat(*[(x0[3:5] - center) / half for x0 in problem.p_x_init])
                 J = J + c.rate_weight * ca.sumsqr(scaled[k] - prev)
-            dk.append(covs[k] - vech(self._to_variable(P_next), n))
+            dk.append(covs[k] - vech(self._to_variable(nxt_carried), n))
             defects.append(ca.vertcat(*dk))
             gs_rows.append(soft[k, :].T + slacks[k] if ns else ca.SX(0, 1))
             V = unvech(covs[k], n)
@@ -183,7 +184,7 @@ class LiftedShooting(Transcription):
                 J = J + c.effort_weight * ca.sumsqr(scaled[k])
             if ns:
                 J = J + c.soft_weight * ca.sum1(slacks[k])
-            P_prev = self._to_covariance(V)
+            prev = self._from_variable(V)
         w = ca.vertcat(*blocks)
         g = ca.vertcat(*[ca.vertcat(defects[k], gs_rows[k]) for k in range(N)])
         self.positions = [ca.vertcat(*[ca.horzcat(x[j][0], x[j][1]) for x in states]) for j in range(nf)]
@@ -193,19 +194,30 @@ class LiftedShooting(Transcription):
             "covariance_rollout", [w, problem.p], [ca.horzcat(*free_covs)], ["w", "p"], ["P"]
         )
 
-    # -- what the covariance variables are (LiftedInformation changes these four) ----------------
+    # -- what is carried and what the stage variables are (LiftedInformation changes these) -------
     def _scaling(self, problem: Problem, idx) -> None:
         """The stage variable is ``P~ = D^-1 P D^-1``, ``D = diag(d)``, ``d`` the parameter
         ``cov_scale``."""
         self._d = problem.p_cov_scale
         self._DD = ca.mtimes(self._d, self._d.T)  # P = P~ * DD entrywise
 
+    def _recursion(self, problem: Problem, idx, F, Q) -> None:
+        """Whatever :meth:`_advance` needs that depends on the parameters alone (nothing here)."""
+
+    def _carried_start(self, problem: Problem, idx):
+        """What the recursion carries at the current step: the covariance ``P_0`` of the block."""
+        return problem.p_target_cov[idx, idx]
+
+    def _advance(self, carried, A, F, Q, pos):
+        """One step of the recursion with the position information ``A``: the covariance's."""
+        return fim.covariance_recursion(carried, [A], F, Q, pos)[0]
+
     def _to_variable(self, P):
-        """The stage variable of a covariance ``P`` of the carried block."""
+        """The stage variable of a carried covariance ``P``."""
         return P / self._DD
 
-    def _to_covariance(self, V):
-        """The covariance of a stage variable ``V``."""
+    def _from_variable(self, V):
+        """What the recursion carries, from a stage variable ``V``."""
         return V * self._DD
 
     def _criterion(self, V, kind: str, pos):
@@ -265,16 +277,49 @@ class LiftedInformation(LiftedShooting):
         self._L = ca.chol(problem.p_target_cov[idx, idx]).T  # chol gives R with P = R^T R
         self._logdet_L = 2.0 * ca.sum1(ca.log(ca.diag(self._L)))
 
-    def _to_variable(self, P):
-        return ca.mtimes([self._L.T, ca.inv(P), self._L])
+    def _recursion(self, problem: Problem, idx, F, Q) -> None:
+        """The whitened information step ``V' = B^T (V - V G (q^-1 + G^T V G)^-1 G^T V) B + (E L)^T A
+        (E L)`` with ``B = L^-1 F^-1 L`` and ``G = L^-1 F^-1 U``, ``Q = U diag(q) U^T`` of rank r: the
+        information filter's prediction through an r x r inverse (r = 2 for the paper's white
+        acceleration) instead of two inverses of the block. A singular ``F`` or a full-rank ``Q``
+        takes the covariance route (:meth:`_advance`)."""
+        F, Q = np.asarray(F, dtype=float), np.asarray(Q, dtype=float)
+        vals, vecs = np.linalg.eigh(Q)
+        keep = vals > 1e-12 * max(vals.max(), 1e-300)
+        self._via_info = bool(keep.sum() < len(vals) and np.linalg.cond(F) < 1e12)
+        if self._via_info:
+            Li = ca.inv(self._L)
+            Finv = np.linalg.inv(F)
+            self._B = ca.mtimes([Li, ca.DM(Finv), self._L])
+            self._G = ca.mtimes(Li, ca.DM(Finv @ vecs[:, keep]))
+            self._q_inv = ca.DM(np.diag(1.0 / vals[keep]))
 
-    def _to_covariance(self, V):
+    def _carried_start(self, problem: Problem, idx):
+        return ca.SX.eye(self._L.shape[0])  # Y^_0 = L^T P_0^-1 L = I
+
+    def _advance(self, V, A, F, Q, pos):
+        if not self._via_info:
+            P = super()._advance(self._covariance(V), A, F, Q, pos)
+            return ca.mtimes([self._L.T, ca.inv(P), self._L])
+        VG = ca.mtimes(V, self._G)
+        inner = self._q_inv + ca.mtimes(self._G.T, VG)
+        predicted = V - ca.mtimes([VG, ca.inv(inner), VG.T])
+        EL = self._L[list(pos), :]  # the position rows of L: E L
+        return ca.mtimes([self._B.T, predicted, self._B]) + ca.mtimes([EL.T, A, EL])
+
+    def _to_variable(self, V):
+        return V
+
+    def _from_variable(self, V):
+        return V
+
+    def _covariance(self, V):
         return ca.mtimes([self._L, ca.inv(V), self._L.T])
 
     def _criterion(self, V, kind: str, pos):
         if kind == "D":  # log det P = 2 log det L - log det Y^
             return self._logdet_L - fim.criterion(V, "D")
-        return fim.criterion(self._to_covariance(V), kind, pos)
+        return fim.criterion(self._covariance(V), kind, pos)
 
     def _seen_from(self, states, nxt):
         return states

@@ -23,14 +23,19 @@
 #else
 #define SOFT(x) 0
 #endif
+#if PFX_LIFTED
+#define LIFTED(x) x
+#else
+#define LIFTED(x) 0
+#endif
 #define SZ_ARG \
-  MAX4(pfx_step_SZ_ARG, pfx_kkt_SZ_ARG, pfx_cost_grad_SZ_ARG, MAX2(pfx_rollout_SZ_ARG, MAX2(pfx_constraint_violation_SZ_ARG, SOFT(pfx_soft_SZ_ARG))))
+  MAX4(pfx_step_SZ_ARG, pfx_kkt_SZ_ARG, pfx_cost_grad_SZ_ARG, MAX2(pfx_rollout_SZ_ARG, MAX2(pfx_constraint_violation_SZ_ARG, MAX2(SOFT(pfx_soft_SZ_ARG), LIFTED(pfx_lifted_start_SZ_ARG)))))
 #define SZ_RES \
-  MAX4(pfx_step_SZ_RES, pfx_kkt_SZ_RES, pfx_cost_grad_SZ_RES, MAX2(pfx_rollout_SZ_RES, MAX2(pfx_constraint_violation_SZ_RES, SOFT(pfx_soft_SZ_RES))))
+  MAX4(pfx_step_SZ_RES, pfx_kkt_SZ_RES, pfx_cost_grad_SZ_RES, MAX2(pfx_rollout_SZ_RES, MAX2(pfx_constraint_violation_SZ_RES, MAX2(SOFT(pfx_soft_SZ_RES), LIFTED(pfx_lifted_start_SZ_RES)))))
 #define SZ_IW \
-  MAX4(pfx_step_SZ_IW, pfx_kkt_SZ_IW, pfx_cost_grad_SZ_IW, MAX2(pfx_rollout_SZ_IW, MAX2(pfx_constraint_violation_SZ_IW, SOFT(pfx_soft_SZ_IW))))
+  MAX4(pfx_step_SZ_IW, pfx_kkt_SZ_IW, pfx_cost_grad_SZ_IW, MAX2(pfx_rollout_SZ_IW, MAX2(pfx_constraint_violation_SZ_IW, MAX2(SOFT(pfx_soft_SZ_IW), LIFTED(pfx_lifted_start_SZ_IW)))))
 #define SZ_W \
-  MAX4(pfx_step_SZ_W, pfx_kkt_SZ_W, pfx_cost_grad_SZ_W, MAX2(pfx_rollout_SZ_W, MAX2(pfx_constraint_violation_SZ_W, SOFT(pfx_soft_SZ_W))))
+  MAX4(pfx_step_SZ_W, pfx_kkt_SZ_W, pfx_cost_grad_SZ_W, MAX2(pfx_rollout_SZ_W, MAX2(pfx_constraint_violation_SZ_W, MAX2(SOFT(pfx_soft_SZ_W), LIFTED(pfx_lifted_start_SZ_W)))))
 
 struct pfx_work {
   double p[PFX_NP];
@@ -279,6 +284,13 @@ int pfx_solve(void *work, const double *uav_states, const double *target_mean, c
         m->w[pfx_ix[(j * NH + k) * PFX_NX + s]] = (x0[PFX_NX * (k + 1) + s] - ref[s]) / pfx_state_scale[s];
     }
   }
+#if PFX_LIFTED /* the information of the recursion along the start (and the rate term's previous controls) */
+  m->arg[0] = m->w;
+  m->arg[1] = m->p;
+  m->res[0] = m->w_new;
+  call(pfx_lifted_start, m, 0);
+  memcpy(m->w, m->w_new, sizeof m->w);
+#endif
 #if PFX_NS > 0
   m->arg[0] = m->w;
   m->arg[1] = m->p;

@@ -152,7 +152,7 @@ class CodegenSolver:
 
     name = "codegen"
     Options = CodegenOptions
-    transcriptions = ("condensed",)
+    transcriptions = ("condensed", "lifted-information")
     #: why it refuses the other transcription
     why_not = "it is the sqp solver generated as C"
     #: the planner modes it solves (checked when a scenario is loaded)
