@@ -123,12 +123,19 @@ def built(cfg, opts: CodegenOptions):
     return planner, info
 
 
-def main(window: int = 50, seed: int = 0, json_path=None, build_dir: str = "codegen_cache", configs=CONFIGS):
+def main(
+    window: int = 50,
+    seed: int = 0,
+    json_path=None,
+    build_dir: str = "codegen_cache",
+    configs=CONFIGS,
+    transcription: str = "condensed",
+):
     with one_core():
-        return _main(window, seed, json_path, build_dir, configs)
+        return _main(window, seed, json_path, build_dir, configs, transcription)
 
 
-def _main(window, seed, json_path, build_dir, configs):
+def _main(window, seed, json_path, build_dir, configs, transcription):
     rows, states = [], {}
     for n_uav, N in configs:
         if n_uav not in states:
@@ -141,8 +148,9 @@ def _main(window, seed, json_path, build_dir, configs):
         counted = [snap for items in windows.values() for snap, i in items if i >= 0]
         J_u0 = np.array([ss.cost(pb.straight_plan(), pb.pack(s)) for s in counted])
         ipopt = chain_python(make_solver(cfg, "ipopt"), windows)
+        cfg = cfg.replace(transcription=transcription)  # the generated planner's and its Python sqp's
         J_ref = np.array([r[1] for r in ipopt])
-        print(f"\n{n_uav} UAVs, N_p = {N}: {len(counted)} warm-chained states; one core")
+        print(f"\n{n_uav} UAVs, N_p = {N}, {transcription}: {len(counted)} warm-chained states; one core")
         variants = [("codegen", {})] + (list(EXTRA) if (n_uav, N) == (2, 9) else [EXTRA[-1]])
         sqp = chain_python(make_solver(cfg, "sqp"), windows)
         table = [row("python ipopt", ipopt, J_u0, J_ref), row("python sqp", sqp, J_u0, J_ref)]
@@ -152,7 +160,7 @@ def _main(window, seed, json_path, build_dir, configs):
             table.append(row(name, chain_c(planner, ss, pb, windows), J_u0, J_ref, info))
             planner.close()
         for r in table:
-            r.update(n_uav=n_uav, horizon=N)
+            r.update(n_uav=n_uav, horizon=N, transcription=transcription)
             print_row(r)
         rows += table
     if json_path:
@@ -161,22 +169,22 @@ def _main(window, seed, json_path, build_dir, configs):
     return rows
 
 
-def sizes(build_dir: str, configs=CONFIGS) -> list[dict]:
+def sizes(build_dir: str, configs=CONFIGS, transcription: str = "condensed") -> list[dict]:
     """Build only (no recording, no solves): each configuration's planner at the default flags, with
     what it costs to build and to carry (:func:`built`)."""
     base = codegen.check_config(load("tracking-6.2a").config.planner)
     rows = []
     for n_uav, N in configs:
-        cfg = base.replace(n_uav=n_uav, horizon=N)
+        cfg = base.replace(n_uav=n_uav, horizon=N, transcription=transcription)
         planner, info = built(cfg, CodegenOptions(build_dir=build_dir))
         planner.close()
         took = "cached" if info["build_s"] is None else f"{info['build_s']:.0f} s"
         print(
-            f"{n_uav} UAVs, N_p = {N}: build {took}, C {info['c_bytes'] / 1e6:.1f} MB,"
+            f"{n_uav} UAVs, N_p = {N}, {transcription}: build {took}, C {info['c_bytes'] / 1e6:.1f} MB,"
             f" lib {info['lib_bytes'] / 1e6:.1f} MB, text {info['text_bytes'] / 1e6:.2f} MB,"
             f" data {info['data_bytes'] / 1e3:.1f} kB, workspace {info['work_bytes'] / 1e3:.0f} kB"
         )
-        rows.append({"n_uav": n_uav, "horizon": N, **info})
+        rows.append({"n_uav": n_uav, "horizon": N, "transcription": transcription, **info})
     return rows
 
 
@@ -211,11 +219,17 @@ if __name__ == "__main__":
         help="UAVs x horizon, comma-separated (default 2x9,2x15,3x9)",
     )
     ap.add_argument("--sizes", action="store_true", help="only build, and report sizes and build times")
+    ap.add_argument(
+        "--transcription",
+        choices=("condensed", "lifted-information"),
+        default="condensed",
+        help="the generated planner's (and its Python sqp's) transcription; IPOPT stays condensed",
+    )
     a = ap.parse_args()
     configs = tuple(tuple(int(v) for v in c.split("x")) for c in a.configs.split(","))
     if a.sizes:
-        rows = sizes(a.build_dir, configs)
+        rows = sizes(a.build_dir, configs, a.transcription)
         if a.json:
             Path(a.json).write_text(json.dumps({"rows": rows}, indent=1))
     else:
-        main(a.window, a.seed, a.json, a.build_dir, configs)
+        main(a.window, a.seed, a.json, a.build_dir, configs, a.transcription)

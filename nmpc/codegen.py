@@ -158,7 +158,8 @@ def check_config(config: PlannerConfig) -> PlannerConfig:
             f"planner.transcription = {config.transcription!r}: codegen generates {' or '.join(GENERATED)}"
             " (auto: condensed)"
         )
-    return config.replace(transcription="condensed" if config.transcription == "auto" else config.transcription)
+    chosen = "condensed" if config.transcription == "auto" else config.transcription
+    return config.replace(transcription=chosen)
 
 
 def generate(
@@ -186,7 +187,9 @@ def generate(
     out.mkdir(parents=True, exist_ok=True)
     pb = Problem(config)
     ss, ms = SingleShooting(pb), transcription(pb)
-    step = ca.nlpsol(f"{name}_step", "sqpmethod", ms.nlp, dict(sqpmethod_options(pb, ms, o), max_iter=1))
+    step = ca.nlpsol(
+        f"{name}_step", "sqpmethod", ms.nlp, dict(sqpmethod_options(pb, ms, o), max_iter=1, calc_lam_p=False)
+    )
     U = ss.U
     J, g = ss.cost_gradient(U, pb.p)
     functions = [

@@ -460,3 +460,38 @@ def test_the_object_size_counts_code_and_constants_as_text_and_initialised_varia
     assert large["data"] - small["data"] == 2 * 64 * 8
     assert large["bss"] == small["bss"]
     assert small["text"] > 4 * 64 * 8 and small["data"] >= 2 * 64 * 8
+
+
+def test_the_generated_planner_on_the_information_form_solves_like_its_python_sqp(recorded, tmp_path):
+    """``transcription = "lifted-information"`` (with the rate term's previous controls and a
+    stand-off row): the C planner equals the Python sqp solver on that transcription state by
+    state, warm-chained, in status, iterations, plan (1e-9), cost and final violation; a one-SQP-
+    iteration budget stops both at the same iterate."""
+    cfg = _config(transcription="lifted-information", rate_weight=1e-3, standoff=1000.0)
+    folder = build(cfg, CodegenOptions(cflags=CFLAGS, build_dir=str(tmp_path)))
+    assert "#define CTP_LIFTED 1" in (folder / "ctp_data.h").read_text()
+    gen = codegen.GeneratedPlanner(folder / "libctp.so", cfg)
+    py = make_solver(cfg, "sqp")
+    prev, plan, statuses = None, None, []
+    for snap in recorded:
+        a = py.solve(snap, WarmStart.from_solution(prev) if prev is not None and prev.success else None)
+        b = gen.solve(
+            snap.uav_states, snap.target_mean, snap.target_cov, None if plan is None else shift_plan(plan)
+        )
+        assert b["status"] == a.status and b["iterations"] == a.iterations
+        np.testing.assert_allclose(b["plan"], a.plan, rtol=0, atol=1e-9)
+        assert b["cost"] == pytest.approx(a.cost, rel=1e-12)
+        if b["status"] == "failed":  # no iterate to measure (the Python solvers then give 0)
+            assert np.isnan(b["violation"])
+        else:
+            assert b["violation"] == pytest.approx(a.violation, rel=1e-6, abs=1e-12)
+        statuses.append(b["status"])
+        prev, plan = a, (b["plan"] if b["status"] == "converged" else None)
+    assert statuses.count("converged") >= len(statuses) - 3, statuses  # the first steps turn apart
+    gen.set_budget(1)
+    got = gen.solve(recorded[0].uav_states, recorded[0].target_mean, recorded[0].target_cov)
+    want = make_solver(cfg, "sqp", {"max_iter": 1}).solve(recorded[0])
+    assert got["status"] == want.status == "max_iter"
+    np.testing.assert_allclose(got["plan"], want.plan, rtol=0, atol=1e-9)
+    assert got["violation"] == pytest.approx(want.violation, rel=1e-9)
+    gen.close()
