@@ -162,12 +162,12 @@ class LiftedShooting(Transcription):
         const = rest_criterion(model.Q[np.ix_(rest, rest)], c.criterion)
         J = 0.0
         self._recursion(problem, idx, F, Q)
-        prev = self._carried_start(problem, idx)
-        free = prev  # the carried block rolled out from the start (initial guesses)
+        carried = self._carried_start(problem, idx)
+        free = carried  # the carried block rolled out from the start (initial guesses)
         defects, free_covs = [], []
         for k in range(N):
             A = increments[k][1]
-            nxt_carried = self._advance(prev, A, F, Q, pos)
+            nxt_carried = self._advance(carried, A, F, Q, pos)
             free = self._advance(free, A, F, Q, pos)
             free_covs.append(vech(self._to_variable(free), n))
             dk = [(states[k][j] - nxt[k][j]) / S for j in range(nf)]
@@ -184,7 +184,7 @@ class LiftedShooting(Transcription):
                 J = J + c.effort_weight * ca.sumsqr(scaled[k])
             if ns:
                 J = J + c.soft_weight * ca.sum1(slacks[k])
-            prev = self._from_variable(V)
+            carried = self._from_variable(V)
         w = ca.vertcat(*blocks)
         g = ca.vertcat(*[ca.vertcat(defects[k], gs_rows[k]) for k in range(N)])
         self.positions = [ca.vertcat(*[ca.horzcat(x[j][0], x[j][1]) for x in states]) for j in range(nf)]
