@@ -11,9 +11,10 @@
 
 Each solver class declares its name, options, the transcriptions it can solve and why it refuses
 the others (:data:`CLASSES`); ``ipopt`` poses the problem in the configuration's ``transcription``,
-fatrop always lifts, the others always condense, and refuse the other choice with a one-line error
-(:func:`check_transcription`, also run when a scenario is loaded; ``auto`` resolves to their one
-choice).
+fatrop always lifts, ``sqp`` and ``codegen`` condense or take the information-form lifted
+transcription, the gradient solvers always condense, and each refuses the other choices with a
+one-line error (:func:`check_transcription`, also run when a scenario is loaded; ``auto`` resolves
+to their choice, :func:`nmpc.solvers._common.resolve_transcription`).
 
 :func:`make_solver` builds one for a configuration: joint, or distributed per the paper's J_i (section 4)
 (:class:`~nmpc.solvers.distributed.DistributedSolver` runs one of them per UAV in turn).
