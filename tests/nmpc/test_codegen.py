@@ -299,7 +299,20 @@ def test_the_example_program_solves_an_instance_file_like_the_library(built, rec
 
 @pytest.mark.slow  # a sanitizer build of the generated C: 30 s
 def test_the_example_runs_clean_under_address_and_undefined_behaviour_sanitizers(built, recorded, tmp_path):
-    cfg, out = built
+    _runs_clean_under_sanitizers(*built, recorded, tmp_path)
+
+
+@pytest.mark.slow  # a build and a sanitizer build of the generated C: 40 s
+def test_the_information_form_planner_runs_clean_under_the_sanitizers(recorded, tmp_path):
+    cfg = _config(transcription="lifted-information", rate_weight=1e-3, standoff=1000.0)
+    out = build(cfg, CodegenOptions(cflags=CFLAGS, build_dir=str(tmp_path / "cache")))
+    _runs_clean_under_sanitizers(cfg, out, recorded, tmp_path)
+
+
+def _runs_clean_under_sanitizers(cfg, out, recorded, tmp_path):
+    """The example program built with address and undefined-behaviour sanitizers solves recorded
+    instances and two bad ones (a non-finite state, a covariance that is not positive definite)
+    without a report, the bad ones with status bad_input."""
     flags = "-O1 -g -fno-omit-frame-pointer -fsanitize=address,undefined -fno-sanitize-recover=all"
     asan = tmp_path / "asan"
     shutil.copytree(out, asan, ignore=shutil.ignore_patterns("*.o", "*.so", "*.a", "example"))
