@@ -46,6 +46,15 @@ def built(tmp_path_factory):
     return cfg, folder
 
 
+@pytest.fixture(scope="module")
+def built_lifted(tmp_path_factory):
+    """The information-form lifted planner of the same configuration, with a rate term and a
+    stand-off row (``CFLAGS``)."""
+    cfg = _config(transcription="lifted-information", rate_weight=1e-3, standoff=1000.0)
+    cache = tmp_path_factory.mktemp("codegen_cache_lifted")
+    return cfg, build(cfg, CodegenOptions(cflags=CFLAGS, build_dir=str(cache)))
+
+
 def test_a_cached_build_is_found_from_its_recipe_without_generating(built, monkeypatch):
     cfg, folder = built
     options = CodegenOptions(cflags=CFLAGS, build_dir=str(folder.parent))
@@ -121,8 +130,9 @@ def test_the_generated_planner_solves_like_the_python_sqp_solver(built, recorded
     gen.close()
 
 
-def test_bad_input_gives_a_status_and_finite_outputs(built, recorded):
-    cfg, out = built
+@pytest.mark.parametrize("which", ["built", "built_lifted"])
+def test_bad_input_gives_a_status_and_finite_outputs(which, recorded, request):
+    cfg, out = request.getfixturevalue(which)
     gen = codegen.GeneratedPlanner(out / "libctp.so", cfg)
     s = recorded[-1]
     nan_state = s.uav_states.copy()
@@ -302,11 +312,9 @@ def test_the_example_runs_clean_under_address_and_undefined_behaviour_sanitizers
     _runs_clean_under_sanitizers(*built, recorded, tmp_path)
 
 
-@pytest.mark.slow  # a build and a sanitizer build of the generated C: 40 s
-def test_the_information_form_planner_runs_clean_under_the_sanitizers(recorded, tmp_path):
-    cfg = _config(transcription="lifted-information", rate_weight=1e-3, standoff=1000.0)
-    out = build(cfg, CodegenOptions(cflags=CFLAGS, build_dir=str(tmp_path / "cache")))
-    _runs_clean_under_sanitizers(cfg, out, recorded, tmp_path)
+@pytest.mark.slow  # a sanitizer build of the generated C: 30 s
+def test_the_information_form_planner_runs_clean_under_the_sanitizers(built_lifted, recorded, tmp_path):
+    _runs_clean_under_sanitizers(*built_lifted, recorded, tmp_path)
 
 
 def _runs_clean_under_sanitizers(cfg, out, recorded, tmp_path):
@@ -475,13 +483,12 @@ def test_the_object_size_counts_code_and_constants_as_text_and_initialised_varia
     assert small["text"] > 4 * 64 * 8 and small["data"] >= 2 * 64 * 8
 
 
-def test_the_generated_planner_on_the_information_form_solves_like_its_python_sqp(recorded, tmp_path):
+def test_the_generated_planner_on_the_information_form_solves_like_its_python_sqp(built_lifted, recorded):
     """``transcription = "lifted-information"`` (with the rate term's previous controls and a
     stand-off row): the C planner equals the Python sqp solver on that transcription state by
     state, warm-chained, in status, iterations, plan (1e-9), cost and final violation; a one-SQP-
     iteration budget stops both at the same iterate."""
-    cfg = _config(transcription="lifted-information", rate_weight=1e-3, standoff=1000.0)
-    folder = build(cfg, CodegenOptions(cflags=CFLAGS, build_dir=str(tmp_path)))
+    cfg, folder = built_lifted
     assert "#define CTP_LIFTED 1" in (folder / "ctp_data.h").read_text()
     gen = codegen.GeneratedPlanner(folder / "libctp.so", cfg)
     py = make_solver(cfg, "sqp")
