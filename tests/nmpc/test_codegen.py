@@ -375,6 +375,28 @@ def test_the_closed_loop_flies_the_same_controls_with_the_generated_planner_as_w
     np.testing.assert_allclose(b["est_xy"], a["est_xy"], rtol=0, atol=1e-6)
 
 
+def test_the_closed_loop_on_the_information_form_flies_the_same_controls_in_c_as_in_python(built_lifted):
+    """The same with planner.transcription = "lifted-information" (and its rate term and stand-off)."""
+    cache = built_lifted[1].parent
+    base = [
+        "time.duration=30",
+        "metrics.transient_s=0",
+        "planner.horizon=4",
+        'planner.transcription="lifted-information"',
+        "planner.rate_weight=1e-3",
+        "planner.standoff=1000.0",
+    ]
+    codegen_options = [f'planner.options.cflags="{CFLAGS}"', f'planner.options.build_dir="{cache}"']
+    runs = {}
+    for solver, extra in (("sqp", []), ("codegen", codegen_options)):
+        cfg = load("tracking-6.2a", [*base, f'planner.solver="{solver}"', *extra]).config
+        runs[solver] = tracking.run_once(cfg, 0)
+    a, b = runs["sqp"], runs["codegen"]
+    np.testing.assert_allclose(b["controls"], a["controls"], rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(b["iterations"], a["iterations"])
+    np.testing.assert_allclose(b["est_xy"], a["est_xy"], rtol=0, atol=1e-6)
+
+
 def test_a_budget_set_at_run_time_stops_the_generated_solve_as_the_python_sqp_stops(built, recorded):
     """``ctp_set_budget``: an iteration budget gives the Python sqp solver's iterate at that budget; a
     spent time budget stops before the next iteration with status max_time; a saved workspace
