@@ -66,7 +66,6 @@ from scenarios.experiments.common import (
     fill_planner,
     initial_states,
     los_separation,
-    planner_entries,
     planner_solver,
     planner_summary,
     segment_masks,
@@ -720,7 +719,7 @@ def planner_view(cfg: ClosedLoopScenario, result: dict) -> dict[str, np.ndarray]
     target's paths, and the planner's per-step records (:data:`PLANNER_KEYS`)."""
     view = {"pos2": result["fused/pos2"], "vel2": result["fused/vel2"]}
     view.update({"uav_xy": result["uav/states"][..., :2], "truth_xy": result["truth/xy"]})
-    view.update(planner_entries(result, "planner/"))
+    view.update({k: result[f"planner/{k}"] for k in PLANNER_KEYS})
     return view
 
 

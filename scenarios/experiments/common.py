@@ -66,8 +66,9 @@ def planner_records(history) -> dict[str, np.ndarray]:
 
 
 def planner_entries(result, prefix: str = "") -> dict[str, np.ndarray]:
-    """The :data:`PLANNER_KEYS` arrays of a saved run (``result[prefix + key]``); a key the run was
-    saved without (it predates the key) is NaN at every step."""
+    """The :data:`PLANNER_KEYS` arrays of a run file read directly (``result[prefix + key]``, e.g. a
+    replay's recorded runs); a key the run was saved without (it predates the key) is NaN at every
+    step. Runs read by the runner already have it so (``scenarios.runner.ADDED_ARRAYS``)."""
     steps = np.shape(result[prefix + "solve_ms"])
     return {k: result[prefix + k] if prefix + k in result else np.full(steps, np.nan) for k in PLANNER_KEYS}
 
@@ -214,7 +215,6 @@ def planner_summary(views: list[dict]) -> dict:
     ``budget_stops`` (steps that flew a budget stop's last iterate; ``None`` when no view records
     them), ``cost_mean`` (over the steps a plan was solved) and ``violation_max`` (``None`` when no
     step has one)."""
-    views = [planner_entries(v) for v in views]
     get = {k: np.concatenate([v[k] for v in views]) for k in PLANNER_KEYS}
     stops = get["budget_stop"]
     ms, cost, viol = get["solve_ms"], get["cost"], get["violation"]

@@ -35,7 +35,6 @@ from scenarios.experiments.common import (
     check_geometry,
     fill_planner,
     initial_states,
-    planner_entries,
     planner_solver,
     planner_summary,
     segment_masks,
@@ -247,7 +246,7 @@ def planner_view(cfg: TrackingScenario, result: dict) -> dict[str, np.ndarray]:
     """One run as a solver comparison reads it (as :func:`closed_loop.planner_view`); with a planner."""
     view = {"pos2": result["pos2"], "vel2": result["vel2"], "uav_xy": result["uav_xy"]}
     view["truth_xy"] = result["truth_xy"]
-    view.update(planner_entries(result))
+    view.update({k: result[k] for k in PLANNER_KEYS})
     return view
 
 
