@@ -363,33 +363,27 @@ def test_the_closed_loop_flies_the_same_controls_with_the_generated_planner_as_w
         raise AssertionError("the scenario's planner settings missed the build of the same planner")
 
     monkeypatch.setattr(codegen_solver, "_compile", compile_again)
-    base = ["time.duration=30", "metrics.transient_s=0", "planner.horizon=4"]
-    codegen_options = [f'planner.options.cflags="{CFLAGS}"', f'planner.options.build_dir="{cache}"']
-    runs = {}
-    for solver, extra in (("sqp", []), ("codegen", codegen_options)):
-        cfg = load("tracking-6.2a", [*base, f'planner.solver="{solver}"', *extra]).config
-        runs[solver] = tracking.run_once(cfg, 0)
-    a, b = runs["sqp"], runs["codegen"]
-    np.testing.assert_allclose(b["controls"], a["controls"], rtol=0, atol=1e-9)
-    np.testing.assert_array_equal(b["iterations"], a["iterations"])
-    np.testing.assert_allclose(b["est_xy"], a["est_xy"], rtol=0, atol=1e-6)
+    _the_same_loop_in_c_and_python(cache, [])
 
 
 def test_the_closed_loop_on_the_information_form_flies_the_same_controls_in_c_as_in_python(built_lifted):
     """The same with planner.transcription = "lifted-information" (and its rate term and stand-off)."""
-    cache = built_lifted[1].parent
-    base = [
-        "time.duration=30",
-        "metrics.transient_s=0",
-        "planner.horizon=4",
+    extra = [
         'planner.transcription="lifted-information"',
         "planner.rate_weight=1e-3",
         "planner.standoff=1000.0",
     ]
+    _the_same_loop_in_c_and_python(built_lifted[1].parent, extra)
+
+
+def _the_same_loop_in_c_and_python(cache, extra):
+    """30 s of the tracking-6.2a loop at N_p = 4 (and ``extra``) steered by sqp and by codegen (built
+    in ``cache``): the same controls, iterations and estimates."""
+    base = ["time.duration=30", "metrics.transient_s=0", "planner.horizon=4", *extra]
     codegen_options = [f'planner.options.cflags="{CFLAGS}"', f'planner.options.build_dir="{cache}"']
     runs = {}
-    for solver, extra in (("sqp", []), ("codegen", codegen_options)):
-        cfg = load("tracking-6.2a", [*base, f'planner.solver="{solver}"', *extra]).config
+    for solver, options in (("sqp", []), ("codegen", codegen_options)):
+        cfg = load("tracking-6.2a", [*base, f'planner.solver="{solver}"', *options]).config
         runs[solver] = tracking.run_once(cfg, 0)
     a, b = runs["sqp"], runs["codegen"]
     np.testing.assert_allclose(b["controls"], a["controls"], rtol=0, atol=1e-9)

@@ -97,15 +97,21 @@ def test_fatrop_reaches_the_same_optimum(turned_snapshot2, snapshot3):
     _same_optimum(PlannerConfig(n_uav=3, horizon=15, criterion="A-pos"), snapshot3, "fatrop", tight)
 
 
-def test_the_start_is_feasible_and_its_covariances_are_the_numpy_recursion(turned_snapshot2):
-    cfg = small_config(rate_weight=1.0, standoff=1000.0)
-    pb = Problem(cfg.replace(transcription="lifted"))
-    ss, ls = SingleShooting(pb), LiftedShooting(pb)
+def _random_start(cfg, snapshot, cls):
+    """The transcription ``cls`` of ``cfg`` and its start from a random plan: ``(problem, single
+    shooting, transcription, plan, p, rolled-out states, w)``."""
+    pb = Problem(cfg)
+    ss, tr = SingleShooting(pb), cls(pb)
     rng = np.random.default_rng(0)
     plan = cfg.uav.u_center + cfg.uav.u_halfwidth * rng.uniform(-1, 1, (2, cfg.horizon, 2))
-    p = pb.pack(turned_snapshot2)
+    p = pb.pack(snapshot)
     states = ss.states(plan, p)
-    w = ls.initial_guess(plan, states, p)
+    return pb, ss, tr, plan, p, states, tr.initial_guess(plan, states, p)
+
+
+def test_the_start_is_feasible_and_its_covariances_are_the_numpy_recursion(turned_snapshot2):
+    cfg = small_config(rate_weight=1.0, standoff=1000.0, transcription="lifted")
+    pb, ss, ls, plan, p, states, w = _random_start(cfg, turned_snapshot2, LiftedShooting)
     assert ls.violation(w, p) < 1e-12
     np.testing.assert_allclose(ls.plan_from(w), plan, rtol=0, atol=1e-12)
     # each stage's covariance variable is the numpy recursion of the plan's positions, scaled
@@ -236,15 +242,11 @@ def _sqp_information_optimum(cfg, snap):
 def test_the_information_form_starts_feasible_at_the_whitened_information_of_the_numpy_recursion(
     turned_snapshot2,
 ):
-    cfg = small_config(rate_weight=1.0, standoff=1000.0, criterion="A-pos")
-    pb = Problem(cfg.replace(transcription="lifted-information"))
-    ss, li = SingleShooting(pb), LiftedInformation(pb)
-    rng = np.random.default_rng(0)
-    plan = cfg.uav.u_center + cfg.uav.u_halfwidth * rng.uniform(-1, 1, (2, cfg.horizon, 2))
-    p = pb.pack(turned_snapshot2)
-    states = ss.states(plan, p)
-    w = li.initial_guess(plan, states, p)
-    assert li.violation(w, p) < 1e-8  # O(1) entries, each step through two inverses of a covariance
+    cfg = small_config(
+        rate_weight=1.0, standoff=1000.0, criterion="A-pos", transcription="lifted-information"
+    )
+    pb, ss, li, plan, p, states, w = _random_start(cfg, turned_snapshot2, LiftedInformation)
+    assert li.violation(w, p) < 1e-8  # the start is rolled out in the stage variables themselves
     snap = pb.check_snapshot(turned_snapshot2)
     m, idx = pb.model, list(pb.lifted_index)
     xy = np.concatenate([states[j, 1:, :2] for j in range(2)], axis=1)
